@@ -1,0 +1,220 @@
+"""Exact Fresnel reflectance between two real (lossless) media, with total internal reflection.
+
+Conventions
+-----------
+Light arrives from the medium of index ``n_i`` (default 1, vacuum or air) onto the medium
+of index ``n``; ``cos_theta_i`` is the cosine of the angle of incidence, measured from the
+normal on the incident side and clamped to ``[0, 1]``. With the relative index
+``eta = n / n_i`` and ``g = eta cos(theta_t) = sqrt(eta**2 - 1 + cos_theta_i**2)``, the
+amplitude coefficients (Born & Wolf, *Principles of Optics*, 7th ed., §1.5.2) are
+
+    r_s = (c - g) / (c + g) = (1 - eta**2) / (c + g)**2
+    r_p = (eta**2 c - g) / (eta**2 c + g) = (eta**2 - 1)(eta**2 c**2 - sin**2) / (eta**2 c + g)**2
+
+The second form of each follows from ``(c - g)(c + g) = 1 - eta**2`` and is what this
+module evaluates: it has no cancellation near index matching, and ``1 - eta**2`` is formed
+as ``(n_i - n)(n_i + n) / n_i**2`` so that it is exact to rounding when ``n`` is close to
+``n_i``; ``sin**2 = (1 - c)(1 + c)``, and ``g**2`` is taken from whichever of its two forms
+cancels less (:func:`stable_difference`). The factor ``eta**2 c**2 - sin**2`` vanishes at
+Brewster's angle, and only there.
+
+Edge cases, all handled with masks (no Python branches on values):
+
+* ``n == n_i``: R = 0 at every angle, grazing included.
+* ``cos_theta_i == 0`` with ``n != n_i``: R = 1.
+* ``n < n_i`` at or beyond the critical angle (``g**2 <= 0``): R = 1 exactly, with zero
+  gradient with respect to every input (the function is constant there).
+* ``n <= 0`` or ``n_i <= 0``: NaN (outside the physical domain, never a plausible number).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.typing import ArrayLike
+
+from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_sqrt
+
+Polarization = Literal["unpolarized", "s", "p"]
+POLARIZATIONS: tuple[str, ...] = ("unpolarized", "s", "p")
+
+__all__ = ["critical_angle", "dielectric", "refract"]
+
+
+def select_polarization(r_s: Array, r_p: Array, polarization: str) -> Array:
+    """Return ``r_s``, ``r_p`` or their mean, after checking the name."""
+    if polarization == "s":
+        return r_s
+    if polarization == "p":
+        return r_p
+    if polarization == "unpolarized":
+        return 0.5 * (r_s + r_p)
+    raise ValueError(
+        f"polarization must be one of {', '.join(map(repr, POLARIZATIONS))}, got {polarization!r}"
+    )
+
+
+def stable_difference(c2: Array, one_minus_eta2: Array, eta2: Array, s2: Array) -> Array:
+    """``g**2 = cos**2 - (1 - eta**2) = eta**2 - sin**2``, from whichever form cancels less.
+
+    The first form is exact to rounding near index matching (``1 - eta**2`` is formed from
+    ``n_i - n``); the second near normal incidence on a medium of much lower index, where
+    ``1 - eta**2`` is close to 1 and ``cos**2 - (1 - eta**2)`` would lose its digits.
+    Works for real ``eta**2`` and for the real part of a complex one.
+    """
+    form_a = c2 - one_minus_eta2
+    form_b = eta2 - s2
+    return jnp.where(c2 + jnp.abs(one_minus_eta2) <= jnp.abs(eta2) + s2, form_a, form_b)
+
+
+def dielectric_sp(cos_theta_i: Array, n: Array, n_i: Array) -> tuple[Array, Array]:
+    """Exact ``(R_s, R_p)`` for real indices; inputs already float arrays of one dtype."""
+    c = clamp_cos(cos_theta_i)
+    one_minus_eta2 = (n_i - n) * (n_i + n) / (n_i * n_i)  # exact near index matching
+    eta2 = (n / n_i) ** 2
+    c2, s2 = c * c, (1 - c) * (1 + c)  # cos**2, sin**2 without cancellation
+    g2 = stable_difference(c2, one_minus_eta2, eta2, s2)  # (eta cos theta_t)**2
+    tir = (g2 <= 0) & (one_minus_eta2 > 0)  # only possible for n < n_i
+    g = safe_sqrt(g2)
+    # Where R is known without them (R = 1 under TIR, R = 0 at index matching) the
+    # denominators are set to 1: near grazing incidence they are tiny, and the quotient (or
+    # its gradient, num / den**2) would overflow or underflow to inf or 0 / 0 in float32.
+    skip = tir | (one_minus_eta2 == 0)
+    den_s = jnp.where(skip, 1, (c + g) ** 2)
+    den_p = jnp.where(skip, 1, (eta2 * c + g) ** 2)
+    r_s = one_minus_eta2 / den_s
+    r_p = one_minus_eta2 * (c2 * eta2 - s2) / den_p
+    valid = (n > 0) & (n_i > 0)
+
+    grazing = (c == 0) & (one_minus_eta2 != 0)
+
+    def finish(r: Array) -> Array:
+        reflectance = pin(grazing, 1, clamp_unit(r * r))  # 1 - 2**-52 would break R = 1
+        return jnp.where(valid, jnp.where(tir, 1, reflectance), jnp.nan)
+
+    return finish(r_s), finish(r_p)
+
+
+@functools.partial(jax.jit, static_argnames="polarization")
+def dielectric(
+    cos_theta_i: ArrayLike,
+    n: ArrayLike,
+    *,
+    n_i: ArrayLike = 1.0,
+    polarization: Polarization = "unpolarized",
+) -> Array:
+    """Exact Fresnel reflectance of an interface between two real media.
+
+    Parameters
+    ----------
+    cos_theta_i
+        Cosine of the angle of incidence, clamped to ``[0, 1]`` (as a shader has
+        ``dot(N, L)``).
+    n
+        Refractive index of the medium the light arrives at (> 0).
+    n_i
+        Refractive index of the incident medium (> 0), default 1. ``n_i > n`` (glass to
+        air, water to air) gives total internal reflection beyond the critical angle.
+    polarization
+        ``"unpolarized"`` (mean of s and p), ``"s"`` (TE) or ``"p"`` (TM).
+
+    Returns
+    -------
+    Array
+        Reflectance in ``[0, 1]``, broadcast over the inputs, in their floating dtype.
+        R = 0 at every angle when ``n == n_i``; R = 1 at grazing incidence otherwise and
+        at or beyond the critical angle; NaN for ``n <= 0`` or ``n_i <= 0``.
+
+    Notes
+    -----
+    Evaluated in the cancellation-free form given in the module docstring (Born & Wolf,
+    *Principles of Optics*, §1.5.2). Gradients are finite everywhere, including exactly at
+    the critical angle (zero on the TIR side) and at index-matched grazing incidence.
+
+    Examples
+    --------
+    >>> import fresnel_fit as ff
+    >>> round(float(ff.dielectric(1.0, 1.5)), 6)  # glass at normal incidence
+    0.04
+    >>> round(float(ff.dielectric(0.5, 1.5, polarization="s")), 6)  # 60 degrees, s
+    0.176571
+    >>> float(ff.dielectric(0.5, 1.0, n_i=1.5))  # glass to air beyond 41.8 degrees
+    1.0
+    """
+    c, n_, n_i_ = as_float(cos_theta_i, n, n_i)
+    r_s, r_p = dielectric_sp(c, n_, n_i_)
+    return select_polarization(r_s, r_p, polarization)
+
+
+@jax.jit
+def critical_angle(n_i: ArrayLike, n: ArrayLike) -> Array:
+    """Critical angle for total internal reflection, in radians.
+
+    Parameters
+    ----------
+    n_i
+        Index of the incident medium (> 0).
+    n
+        Index of the medium beyond the interface (> 0).
+
+    Returns
+    -------
+    Array
+        ``arcsin(n / n_i)`` where ``n < n_i``. Where ``n >= n_i`` there is no critical angle
+        and the result is NaN, so that ``theta > critical_angle(n_i, n)`` is False: total
+        internal reflection never occurs. NaN also for ``n <= 0`` or ``n_i <= 0``. The
+        gradient is finite everywhere (zero where the result is NaN).
+
+    Examples
+    --------
+    >>> import math, fresnel_fit as ff
+    >>> round(math.degrees(float(ff.critical_angle(1.5, 1.0))), 4)  # glass to air
+    41.8103
+    >>> bool(jnp.isnan(ff.critical_angle(1.0, 1.5)))  # air to glass: none
+    True
+    """
+    n_i_, n_ = as_float(n_i, n)
+    exists = (n_ < n_i_) & (n_ > 0) & (n_i_ > 0)
+    ratio = jnp.where(exists, n_ / jnp.where(exists, n_i_, 1), 0.5)
+    return jnp.where(exists, jnp.arcsin(ratio), jnp.nan)
+
+
+@jax.jit
+def refract(incident: ArrayLike, normal: ArrayLike, eta: ArrayLike) -> Array:
+    """Refracted direction with GLSL ``refract`` semantics.
+
+    Parameters
+    ----------
+    incident
+        Unit incident direction ``I`` (pointing *towards* the surface), shape ``(..., d)``.
+    normal
+        Unit surface normal ``N`` on the incident side (``dot(N, I) <= 0``), shape
+        ``(..., d)``.
+    eta
+        Ratio of indices ``n_i / n`` (incident over transmitted), shape broadcastable to
+        ``incident.shape[:-1]``.
+
+    Returns
+    -------
+    Array
+        ``eta I - (eta dot(N, I) + sqrt(k)) N`` with ``k = 1 - eta**2 (1 - dot(N, I)**2)``,
+        a unit vector obeying Snell's law; the zero vector where ``k < 0`` (total internal
+        reflection). At ``k == 0`` (exactly critical) the gradient of ``sqrt(k)`` is taken as
+        zero rather than infinite.
+
+    Examples
+    --------
+    >>> import fresnel_fit as ff
+    >>> ff.refract(jnp.array([0.0, 0.0, -1.0]), jnp.array([0.0, 0.0, 1.0]), 1 / 1.5).tolist()
+    [0.0, 0.0, -1.0]
+    """
+    incident_, normal_, eta_ = as_float(incident, normal, eta)
+    eta_ = eta_[..., None]
+    n_dot_i = jnp.sum(normal_ * incident_, axis=-1, keepdims=True)
+    k = 1 - eta_ * eta_ * (1 - n_dot_i * n_dot_i)
+    refracted = eta_ * incident_ - (eta_ * n_dot_i + safe_sqrt(k)) * normal_
+    return jnp.where(k < 0, 0, refracted)

@@ -1,0 +1,85 @@
+"""Gradient-safe primitives: the only place where NaN guards live.
+
+Every guard here is a *double where*: the unsafe operation is first fed a harmless
+argument where it would fail, and the result is then replaced where the guard is on.
+A single ``jnp.where`` is not enough, because the gradient of the discarded branch is
+still computed and ``0 * inf`` is NaN. The rule throughout: *zero gradient rather than
+NaN* at the guarded point, and the exact operation everywhere else.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.typing import ArrayLike
+
+__all__ = [
+    "as_float",
+    "clamp_cos",
+    "clamp_unit",
+    "pin",
+    "safe_div",
+    "safe_sqrt",
+]
+
+
+def as_float(*args: ArrayLike) -> tuple[Array, ...]:
+    """Convert the arguments to arrays of their common floating dtype.
+
+    The dtype follows the inputs with JAX's promotion rules: Python scalars are weak,
+    so ``float32`` arrays stay ``float32``; integers become the default float. Nothing
+    here changes JAX's global configuration.
+    """
+    dtype = jnp.result_type(float, *args)
+    return tuple(jnp.asarray(a, dtype=dtype) for a in args)
+
+
+def safe_sqrt(x: Array) -> Array:
+    """``sqrt(x)`` for ``x > 0`` and ``0`` for ``x <= 0``, with zero gradient there.
+
+    The naive ``jnp.sqrt`` has an infinite derivative at 0 and a NaN one below it.
+    """
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1)), 0)
+
+
+def safe_div(num: Array, den: Array, fill: ArrayLike = 0) -> Array:
+    """``num / den`` where ``den != 0``, and ``fill`` (default 0) where ``den == 0``.
+
+    The gradient with respect to both arguments is zero where the guard is on, rather
+    than the NaN that ``0 / 0`` would give.
+    """
+    zero = den == 0
+    return jnp.where(zero, fill, num / jnp.where(zero, 1, den))
+
+
+def clamp_cos(cos_theta: Array) -> Array:
+    """Clamp a cosine to ``[0, 1]``, as a shader clamps ``dot(N, L)``.
+
+    Inside ``[0, 1]`` (ends included) the value and its unit gradient pass through
+    unchanged; outside, the clamped value has zero gradient. NaN stays NaN. ``jnp.clip``
+    would halve the gradient at the ends.
+    """
+    inside = (cos_theta >= 0) & (cos_theta <= 1)
+    return jnp.where(inside, cos_theta, jnp.clip(cos_theta, 0, 1))
+
+
+def clamp_unit(r: Array) -> Array:
+    """Clamp a reflectance to ``[0, 1]`` with a straight-through gradient.
+
+    Used only to remove rounding-level excursions (``1 + 2**-52``) of formulas that are
+    exactly within ``[0, 1]`` in real arithmetic; the gradient is that of the formula,
+    so a fit sitting at ``R = 1`` is not frozen by the clamp.
+    """
+    return r - jax.lax.stop_gradient(r - jnp.clip(r, 0, 1))
+
+
+def pin(mask: Array, value: ArrayLike, r: Array) -> Array:
+    """``value`` where ``mask``, ``r`` elsewhere, keeping the gradient of ``r`` everywhere.
+
+    For limits that hold exactly in real arithmetic but only to rounding in the formula
+    (R = 1 at grazing incidence): the value is made exact, and the one-sided derivative of
+    the formula is kept rather than replaced by zero. ``r`` must be finite where ``mask``.
+    """
+    return r + jax.lax.stop_gradient(jnp.where(mask, value - r, 0))

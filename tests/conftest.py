@@ -1,0 +1,9 @@
+"""Test configuration: x64 on for the reference comparisons.
+
+The package itself never touches JAX's configuration; the tests enable x64 so that float64
+inputs stay float64. float32 tests pass float32 arrays explicitly.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)

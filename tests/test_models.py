@@ -1,0 +1,350 @@
+"""Conventions, references, gradients and invariants of the core models."""
+
+import math
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mpmath
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import fresnel_fit as ff
+from helpers import reference, smooth_points
+
+POLARIZATIONS = ("unpolarized", "s", "p")
+
+
+# --- conventions ---------------------------------------------------------------------------
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_index_matching_is_zero_at_every_angle(polarization, dtype):
+    c = jnp.linspace(0, 1, 101, dtype=dtype)
+    for n in (1.0, 1.33, 1.5):
+        d = ff.dielectric(c, n, n_i=n, polarization=polarization)
+        m = ff.conductor(c, n, 0.0, n_i=n, polarization=polarization)
+        assert np.all(np.asarray(d) == 0) and np.all(np.asarray(m) == 0)
+
+
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+def test_grazing_incidence_reflects_everything(polarization):
+    for n, k, n_i in [(1.5, 0.0, 1.0), (1.0, 0.0, 1.5), (0.2, 3.0, 1.0), (1 + 1e-9, 0.0, 1.0)]:
+        assert float(ff.conductor(0.0, n, k, n_i=n_i, polarization=polarization)) == 1.0
+        if k == 0:
+            assert float(ff.dielectric(0.0, n, n_i=n_i, polarization=polarization)) == 1.0
+
+
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+def test_total_internal_reflection_is_exactly_one(polarization):
+    crit = float(ff.critical_angle(1.5, 1.0))
+    theta = jnp.linspace(crit, math.pi / 2, 50)
+    r = ff.dielectric(jnp.cos(theta[1:]), 1.0, n_i=1.5, polarization=polarization)
+    assert np.all(np.asarray(r) == 1.0)
+    grads = jax.grad(
+        lambda c, n, ni: ff.dielectric(c, n, n_i=ni, polarization=polarization).sum(),
+        argnums=(0, 1, 2),
+    )(jnp.cos(theta[1:]), 1.0, 1.5)
+    assert all(np.all(np.asarray(g) == 0) for g in grads)
+
+
+def test_cos_is_clamped():
+    assert float(ff.dielectric(1.2, 1.5)) == float(ff.dielectric(1.0, 1.5))
+    assert float(ff.dielectric(-0.3, 1.5)) == 1.0
+    assert float(ff.schlick(-0.3, 0.04)) == 1.0
+
+
+@pytest.mark.parametrize(
+    ("call", "why"),
+    [
+        (lambda: ff.dielectric(0.5, 0.0), "n = 0"),
+        (lambda: ff.dielectric(0.5, -1.5), "n < 0"),
+        (lambda: ff.dielectric(0.5, 1.5, n_i=0.0), "n_i = 0"),
+        (lambda: ff.conductor(0.5, 1.5, -0.1), "k < 0"),
+        (lambda: ff.conductor(0.5, -0.2, 3.0), "n < 0"),
+        (lambda: ff.schlick(0.5, 1.2), "f0 > 1"),
+        (lambda: ff.schlick(0.5, -0.1), "f0 < 0"),
+        (lambda: ff.schlick(0.5, 0.04, f90=1.5), "f90 > 1"),
+        (lambda: ff.f0_from_ior(-1.0), "n < 0"),
+        (lambda: ff.ior_from_f0(1.5), "f0 > 1"),
+        (lambda: ff.metallic_f0(0.5, 1.5), "metallic > 1"),
+        (lambda: ff.diffuse_color(-0.5, 0.5), "base_color < 0"),
+        (lambda: ff.energy_split(0.5, 0.04, 2.0)[1], "metallic > 1"),
+        (lambda: ff.critical_angle(1.0, 1.5), "no critical angle"),
+    ],
+)
+def test_outside_the_domain_is_nan(call, why):
+    assert np.isnan(float(call())), why
+
+
+def test_polarization_name_is_checked():
+    with pytest.raises(ValueError, match="polarization must be one of"):
+        ff.dielectric(0.5, 1.5, polarization="te")
+    with pytest.raises(ValueError, match="'x'"):
+        ff.conductor(0.5, 1.5, 1.0, polarization="x")
+
+
+# --- dtype, broadcasting, transformations --------------------------------------------------
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_dtype_follows_inputs(dtype):
+    c = jnp.linspace(0, 1, 5, dtype=dtype)
+    outputs = [
+        ff.schlick(c, 0.04),
+        ff.dielectric(c, 1.5),
+        ff.conductor(c, 0.2, 3.0, polarization="s"),
+        ff.f0_from_ior(c + 1, 0.5),
+        ff.ior_from_f0(c * 0.5),
+        ff.metallic_f0(c, 0.5),
+        ff.diffuse_color(c, 0.5),
+        *ff.energy_split(c, 0.04, 0.5),
+        ff.critical_angle(2.0, c + 0.5),
+        ff.refract(jnp.stack([c, c, -c], axis=-1), jnp.array([0.0, 0.0, 1.0], dtype), 0.7),
+    ]
+    assert all(o.dtype == dtype for o in outputs)
+
+
+def test_broadcasting_like_numpy():
+    c = jnp.linspace(0, 1, 7)[:, None]
+    n = jnp.array([0.2, 1.1, 2.0])
+    k = jnp.array([[3.0], [0.0], [0.5], [1.0], [2.0], [0.1], [0.0]])
+    r = ff.conductor(c, n, k)
+    assert r.shape == (7, 3)
+    np.testing.assert_allclose(r[2, 1], ff.conductor(c[2, 0], n[1], k[2, 0]), rtol=1e-15)
+    assert ff.schlick(c, jnp.array([1.0, 0.71, 0.29])).shape == (7, 3)
+
+
+def test_vmap_and_jit_agree_with_direct_calls():
+    c = jnp.linspace(0, 1, 11)
+    n = jnp.linspace(0.5, 2.5, 11)
+    k = jnp.linspace(0.0, 4.0, 11)
+    direct = ff.conductor(c, n, k)
+    mapped = jax.vmap(lambda ci, ni, ki: ff.conductor(ci, ni, ki))(c, n, k)
+    jitted = jax.jit(lambda ci, ni, ki: ff.conductor(ci, ni, ki, polarization="unpolarized"))(
+        c, n, k
+    )
+    np.testing.assert_array_equal(direct, mapped)
+    np.testing.assert_array_equal(direct, jitted)
+
+
+def test_retrace_guard():
+    """Same shapes and dtypes, new values: one compilation per model, not one per call."""
+    compiles = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        rng = np.random.default_rng(0)
+        shape = (17, 3)  # a shape no other test uses
+        for model in (
+            lambda c, x: ff.dielectric(c, 1 + x),
+            lambda c, x: ff.conductor(c, 0.5 + x, x, n_i=1.2),
+            lambda c, x: ff.schlick(c, x / 2),
+        ):
+            before = len(compiles)
+            for _ in range(5):
+                model(rng.random(shape), rng.random(shape)).block_until_ready()
+            assert len(compiles) - before == 1
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
+def test_import_leaves_jax_configuration_alone():
+    code = (
+        "import jax; before = jax.config.jax_enable_x64; import fresnel_fit as ff; "
+        "assert jax.config.jax_enable_x64 == before == False; "
+        "assert ff.dielectric(0.5, 1.5).dtype == jax.numpy.float32; print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "ok"
+
+
+# --- references ----------------------------------------------------------------------------
+def test_schlick_matches_its_formula_and_is_exact_at_normal_incidence():
+    c = np.linspace(0, 1, 21)
+    for f0, f90 in [(0.04, 1.0), (0.9, 1.0), (0.3, 0.8)]:
+        expected = [float(mpmath.mpf(f0) + (f90 - f0) * (1 - mpmath.mpf(x)) ** 5) for x in c]
+        np.testing.assert_allclose(ff.schlick(c, f0, f90), expected, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("n", "k", "n_i", "published", "digits"),
+    [
+        (1.5, 0.0, 1.0, 0.04, 2),  # glass: the F0 of the metallic workflow
+        (1.333, 0.0, 1.0, 0.020, 3),  # water
+        (2.417, 0.0, 1.0, 0.172, 3),  # diamond
+    ],
+)
+def test_f0_against_published_values(n, k, n_i, published, digits):
+    """Quoted F0 values (Real-Time Rendering, 4th ed., §9.5), to the digits they give."""
+    assert round(float(ff.f0_from_ior(n, k, n_i=n_i)), digits) == published
+
+
+def test_f0_from_ior_is_the_exact_normal_incidence_limit():
+    for n, k, n_i in [(1.5, 0, 1), (0.2, 3.0, 1.0), (1e3, 1e3, 1.33), (0.05, 0.0, 1.5)]:
+        assert float(ff.f0_from_ior(n, k, n_i=n_i)) == pytest.approx(
+            reference(1.0, n, k, n_i), abs=1e-15
+        )
+        for pol in POLARIZATIONS:
+            assert float(ff.conductor(1.0, n, k, n_i=n_i, polarization=pol)) == pytest.approx(
+                float(ff.f0_from_ior(n, k, n_i=n_i)), abs=1e-15
+            )
+
+
+def test_ior_from_f0_inverts_f0_from_ior():
+    n = jnp.linspace(1.0, 4.0, 50)
+    for n_i in (1.0, 1.33):
+        back = ff.ior_from_f0(ff.f0_from_ior(n * n_i, n_i=n_i), n_i=n_i)
+        np.testing.assert_allclose(back, n * n_i, rtol=1e-12)
+    assert float(ff.ior_from_f0(1.0)) == math.inf
+    assert float(ff.ior_from_f0(0.0)) == 1.0
+    for f0 in (0.0, 1.0):
+        assert np.isfinite(float(jax.grad(lambda f: ff.ior_from_f0(f))(f0)))
+
+
+def test_brewster_angle_zero_of_p():
+    for n, n_i in [(1.5, 1.0), (1.0, 1.5), (2.4, 1.33)]:
+        theta_b = math.atan(n / n_i)
+        assert float(ff.dielectric(math.cos(theta_b), n, n_i=n_i, polarization="p")) < 1e-30
+
+
+def test_critical_angle_and_refract():
+    assert float(ff.critical_angle(1.5, 1.0)) == pytest.approx(math.asin(1 / 1.5), rel=1e-15)
+    assert float(ff.critical_angle(1.33, 1.0)) == pytest.approx(math.radians(48.75346), abs=1e-6)
+    g = jax.grad(lambda n: ff.critical_angle(1.5, n))
+    assert np.isfinite(float(g(1.5))) and np.isfinite(float(g(2.0)))
+    # refract at 45 degrees into glass
+    incident = jnp.array([math.sqrt(0.5), 0.0, -math.sqrt(0.5)])
+    t = ff.refract(incident, jnp.array([0.0, 0.0, 1.0]), 1 / 1.5)
+    assert float(t[0]) == pytest.approx(math.sqrt(0.5) / 1.5, rel=1e-14)
+    assert float(jnp.linalg.norm(t)) == pytest.approx(1.0, rel=1e-14)
+    # beyond the critical angle: the zero vector, with finite gradient
+    assert ff.refract(incident, jnp.array([0.0, 0.0, 1.0]), 1.5).tolist() == [0.0, 0.0, 0.0]
+    crit = float(ff.critical_angle(1.5, 1.0))
+    at_crit = jnp.array([math.sin(crit), 0.0, -math.cos(crit)])
+    grad = jax.grad(lambda v: ff.refract(v, jnp.array([0.0, 0.0, 1.0]), 1.5).sum())(at_crit)
+    assert np.all(np.isfinite(grad))
+
+
+def test_metallic_workflow_ends():
+    base = jnp.array([1.0, 0.71, 0.29])
+    np.testing.assert_array_equal(ff.metallic_f0(base, 1.0), base)
+    np.testing.assert_allclose(ff.metallic_f0(base, 0.0), 0.04, rtol=1e-15)
+    np.testing.assert_array_equal(ff.diffuse_color(base, 1.0), 0.0)
+    np.testing.assert_array_equal(ff.diffuse_color(base, 0.0), base)
+    k_s, k_d = ff.energy_split(0.0, 0.04, 0.0)
+    assert (float(k_s), float(k_d)) == (1.0, 0.0)
+
+
+# --- gradients against finite differences --------------------------------------------------
+def _central_difference(f, args, i, h=1e-6):
+    up, down = list(args), list(args)
+    step = h * np.maximum(1.0, np.abs(args[i]))
+    up[i] = args[i] + step
+    down[i] = args[i] - step
+    return (np.asarray(f(*up)) - np.asarray(f(*down))) / (2 * step)
+
+
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+@pytest.mark.parametrize("model", ["dielectric", "conductor"])
+def test_gradients_match_finite_differences(model, polarization):
+    c, n, k, n_i = smooth_points(with_k=model == "conductor")
+    if model == "dielectric":
+
+        def f(c, n, k, n_i):
+            return ff.dielectric(c, n, n_i=n_i, polarization=polarization)
+    else:
+
+        def f(c, n, k, n_i):
+            return ff.conductor(c, n, k, n_i=n_i, polarization=polarization)
+
+    args = (c, n, k, n_i)
+    grads = jax.grad(lambda *a: f(*a).sum(), argnums=(0, 1, 2, 3))(*args)
+    for i, name in enumerate(("cos", "n", "k", "n_i")):
+        if model == "dielectric" and name == "k":
+            continue
+        fd = _central_difference(f, args, i)
+        np.testing.assert_allclose(grads[i], fd, rtol=1e-6, atol=1e-9, err_msg=f"d/d{name}")
+
+
+def test_schlick_and_pbr_gradients_match_finite_differences():
+    c = np.linspace(0.1, 0.9, 9)
+    f0 = np.linspace(0.02, 0.95, 9)
+    for argnum in (0, 1):
+        g = jax.grad(lambda a, b: ff.schlick(a, b).sum(), argnums=argnum)(c, f0)
+        fd = _central_difference(lambda a, b: ff.schlick(a, b), (c, f0), argnum)
+        np.testing.assert_allclose(g, fd, rtol=1e-6)
+    g = jax.grad(lambda f: ff.ior_from_f0(f).sum())(f0)
+    np.testing.assert_allclose(g, _central_difference(ff.ior_from_f0, (f0,), 0), rtol=1e-6)
+
+
+# --- properties (hypothesis) ---------------------------------------------------------------
+cosines = st.floats(0.0, 1.0)
+indices = st.floats(0.01, 10.0)
+extinctions = st.floats(0.0, 10.0)
+unit = st.floats(0.0, 1.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=cosines, n=indices, k=extinctions, n_i=st.floats(0.5, 3.0))
+def test_reflectance_is_a_fraction(c, n, k, n_i):
+    for pol in POLARIZATIONS:
+        r = float(ff.conductor(c, n, k, n_i=n_i, polarization=pol))
+        assert 0.0 <= r <= 1.0
+        r = float(ff.dielectric(c, n, n_i=n_i, polarization=pol))
+        assert 0.0 <= r <= 1.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=cosines, n=indices, n_i=st.floats(0.5, 3.0))
+def test_s_reflects_at_least_as_much_as_p(c, n, n_i):
+    r_s = float(ff.dielectric(c, n, n_i=n_i, polarization="s"))
+    r_p = float(ff.dielectric(c, n, n_i=n_i, polarization="p"))
+    assert r_s >= r_p - 1e-15
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=cosines, n=indices, n_i=st.floats(0.5, 3.0))
+def test_conductor_at_zero_k_is_dielectric(c, n, n_i):
+    for pol in POLARIZATIONS:
+        assert float(ff.conductor(c, n, 0.0, n_i=n_i, polarization=pol)) == pytest.approx(
+            float(ff.dielectric(c, n, n_i=n_i, polarization=pol)), abs=1e-13
+        )
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=indices, k=extinctions, n_i=st.floats(0.5, 3.0))
+def test_normal_incidence_is_f0_and_schlick_is_exact_there(n, k, n_i):
+    f0 = float(ff.f0_from_ior(n, k, n_i=n_i))
+    assert float(ff.conductor(1.0, n, k, n_i=n_i)) == pytest.approx(f0, abs=1e-14)
+    assert float(ff.schlick(1.0, f0)) == f0
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=cosines, f0=unit, metallic=unit)
+def test_energy_is_conserved(c, f0, metallic):
+    k_s, k_d = ff.energy_split(c, f0, metallic)
+    assert float(k_s) + float(k_d) <= 1.0 + 1e-15
+    assert float(k_s) >= 0 and float(k_d) >= 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(theta=st.floats(0.0, math.pi / 2), phi=st.floats(0.0, 2 * math.pi), eta=st.floats(0.2, 3))
+def test_refract_obeys_snell_and_is_zero_exactly_under_tir(theta, phi, eta):
+    incident = np.array(
+        [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), -math.cos(theta)]
+    )
+    normal = np.array([0.0, 0.0, 1.0])
+    t = np.asarray(ff.refract(incident, normal, eta))
+    k = 1 - eta**2 * (1 - math.cos(theta) ** 2)
+    if k < 0:
+        assert np.all(t == 0)
+    else:
+        assert np.linalg.norm(t) == pytest.approx(1.0, abs=1e-12)
+        sin_t = math.hypot(t[0], t[1])
+        assert sin_t == pytest.approx(eta * math.sin(theta), abs=1e-12)  # Snell
+        assert t[2] <= 0  # transmitted into the far side

@@ -1,0 +1,55 @@
+"""Each guard of _safe.py at the point where the naive operation fails."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fresnel_fit._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt
+
+
+def test_safe_sqrt_gradient_at_zero_and_below():
+    assert not np.isfinite(jax.grad(jnp.sqrt)(0.0))  # the failure being guarded against
+    for x in (0.0, -1.0):
+        assert float(jax.grad(safe_sqrt)(x)) == 0.0
+        assert float(safe_sqrt(jnp.asarray(x))) == 0.0
+    assert float(jax.grad(safe_sqrt)(4.0)) == 0.25
+    assert float(safe_sqrt(jnp.asarray(2.25))) == 1.5
+
+
+def test_safe_div_zero_over_zero():
+    assert np.isnan(jax.grad(lambda x: x / x)(0.0))
+    value, grads = jax.value_and_grad(lambda a, b: safe_div(a, b), argnums=(0, 1))(0.0, 0.0)
+    assert float(value) == 0.0 and all(float(g) == 0.0 for g in grads)
+    assert float(safe_div(jnp.asarray(1.0), jnp.asarray(0.0), fill=7.0)) == 7.0
+    assert float(safe_div(jnp.asarray(3.0), jnp.asarray(2.0))) == 1.5
+
+
+def test_clamp_cos_keeps_unit_gradient_at_the_ends():
+    assert float(jax.grad(lambda c: jnp.clip(c, 0.0, 1.0))(1.0)) == 0.5  # what clip does
+    for c in (0.0, 0.3, 1.0):
+        assert float(jax.grad(clamp_cos)(c)) == 1.0
+    for c in (-0.2, 1.2):
+        assert float(jax.grad(clamp_cos)(c)) == 0.0
+    assert clamp_cos(jnp.array([-0.5, 1.5])).tolist() == [0.0, 1.0]
+    assert np.isnan(clamp_cos(jnp.asarray(np.nan)))
+
+
+def test_clamp_unit_is_straight_through():
+    r = jnp.asarray(1.0 + 2**-52)
+    assert float(clamp_unit(r)) == 1.0
+    assert float(jax.grad(lambda x: clamp_unit(3 * x))(r)) == 3.0
+
+
+def test_as_float_follows_inputs():
+    assert all(a.dtype == jnp.float32 for a in as_float(jnp.ones(2, jnp.float32), 1.5, 2))
+    assert all(a.dtype == jnp.float64 for a in as_float(np.ones(2), 1.5))
+    assert as_float(np.ones(2, np.int32))[0].dtype == jnp.float64  # x64 is on in the tests
+
+
+def test_pin_makes_the_value_exact_and_keeps_the_gradient():
+    def f(x):
+        return pin(x == 0, 1.0, 1 - 1e-16 - 2 * x)
+
+    assert float(f(jnp.asarray(0.0))) == 1.0
+    assert float(jax.grad(f)(0.0)) == -2.0
+    assert float(f(jnp.asarray(0.25))) == 1 - 1e-16 - 0.5
