@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 run: $(STAMP)  ## the main job on shipped data
-	$(BIN)/fresnel-fit table
+	$(BIN)/fresnel-fit fit data/synthetic/gold_spectral_noisy.csv data/synthetic/glass_noisy.csv
 
 test: $(STAMP)  ## the test suite (doctests included)
 	$(BIN)/python -m pytest
@@ -25,6 +25,7 @@ lint: $(STAMP)  ## ruff (lint + format check) and mypy on src/
 
 bench: $(STAMP)  ## speed benchmarks (figures, not assertions)
 	$(BIN)/python benchmarks/bench_models.py
+	$(BIN)/python benchmarks/bench_fit.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .hypothesis

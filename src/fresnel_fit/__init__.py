@@ -8,24 +8,40 @@ from ._conductor import conductor as conductor
 from ._dielectric import critical_angle as critical_angle
 from ._dielectric import dielectric as dielectric
 from ._dielectric import refract as refract
+from ._fit import FitResult as FitResult
+from ._fit import fit_f0 as fit_f0
+from ._fit import fit_ior as fit_ior
+from ._fit import fit_nk as fit_nk
 from ._pbr import diffuse_color as diffuse_color
 from ._pbr import energy_split as energy_split
 from ._pbr import f0_from_ior as f0_from_ior
 from ._pbr import ior_from_f0 as ior_from_f0
 from ._pbr import metallic_f0 as metallic_f0
 from ._schlick import schlick as schlick
+from .io import MeasurementError as MeasurementError
+from .io import Measurements as Measurements
+from .io import read_measurements as read_measurements
+from .io import write_results as write_results
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FitResult",
+    "MeasurementError",
+    "Measurements",
     "conductor",
     "critical_angle",
     "dielectric",
     "diffuse_color",
     "energy_split",
     "f0_from_ior",
+    "fit_f0",
+    "fit_ior",
+    "fit_nk",
     "ior_from_f0",
     "metallic_f0",
+    "read_measurements",
     "refract",
     "schlick",
+    "write_results",
 ]

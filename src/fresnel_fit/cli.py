@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
 
-from ._conductor import conductor
+from ._conductor import conductor, conductor_sp
+from ._dielectric import dielectric_sp
+from ._fit import FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
+from .io import MeasurementError, Measurements, read_measurements, write_results
 
 # Demonstration materials for `fresnel-fit table`: (name, n, k, source).
 TABLE_MATERIALS = (
@@ -48,6 +56,263 @@ def _table(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- fit -----------------------------------------------------------------------------------
+FIT_MODELS = ("schlick", "dielectric", "conductor", "auto")
+PARAMETERS = {"schlick": ("f0",), "dielectric": ("n",), "conductor": ("n", "k")}
+
+
+def _load(args: argparse.Namespace) -> list[Measurements]:
+    """Read and check every input before anything is fitted or written."""
+    if args.n_i is not None and not (math.isfinite(args.n_i) and args.n_i > 0):
+        raise UsageError(f"--n-i: must be a finite number > 0, got {args.n_i:g}")
+    inputs = [Path(f) for f in args.files]
+    for option in ("out", "plot"):
+        target = getattr(args, option)
+        if target is None:
+            continue
+        for source in inputs:
+            if Path(target).exists() and source.exists() and os.path.samefile(target, source):
+                raise UsageError(f"--{option} {target}: refusing to write over an input file")
+        if not Path(target).resolve().parent.is_dir():
+            raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
+    needed = 2 if args.model in ("conductor", "auto") else 1
+    loaded = []
+    progress = _Progress(len(inputs), "reading")
+    for i, path in enumerate(inputs):
+        progress.update(i, path.name)
+        data = read_measurements(path)
+        if args.n_i is not None and data.n_i_line is not None and data.n_i != args.n_i:
+            raise MeasurementError(
+                f"{path}, line {data.n_i_line}: n_i={data.n_i:g} in the file disagrees with "
+                f"--n-i {args.n_i:g}"
+            )
+        for curve in data.curves:
+            if curve.theta_deg.size < needed:
+                at = "" if curve.wavelength_nm is None else f" at {curve.wavelength_nm:g} nm"
+                raise MeasurementError(
+                    f"{path}, line {curve.lines[0]}: {curve.theta_deg.size} point(s){at}; "
+                    f"the {args.model} model needs at least {needed}"
+                )
+        loaded.append(data)
+    progress.done()
+    return loaded
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown only when stdout is a terminal."""
+
+    def __init__(self, total: int, verb: str) -> None:
+        self.total, self.verb = total, verb
+        self.on = total > 1 and sys.stdout.isatty()
+
+    def update(self, done: int, name: str) -> None:
+        if self.on:
+            width = 30
+            filled = width * done // self.total
+            bar = "#" * filled + "-" * (width - filled)
+            print(
+                f"\r{self.verb} [{bar}] {done}/{self.total} {name[:30]:30}",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def done(self) -> None:
+        if self.on:
+            print("\r" + " " * 80 + "\r", end="", file=sys.stderr, flush=True)
+
+
+def _batch_fit(
+    model: str, curves: list[tuple[Measurements, Any]], n_i: float | None, max_steps: int
+) -> FitResult:
+    """Fit curves of one polarisation layout in one padded, vmapped call."""
+    length = max(c.theta_deg.shape[-1] for _, c in curves)
+    sp = curves[0][0].polarization == "sp"
+    shape = (2, length) if sp else (length,)
+    theta = np.zeros((len(curves), length))
+    r = np.zeros((len(curves), *shape))
+    sigma = np.full((len(curves), *shape), np.inf)  # inf = padding, ignored
+    for i, (_, c) in enumerate(curves):
+        m = c.theta_deg.shape[-1]
+        theta[i, :m] = c.theta_deg
+        r[i, ..., :m] = c.R
+        sigma[i, ..., :m] = 1.0 if c.sigma is None else c.sigma
+    absolute = np.array([c.sigma is not None for _, c in curves])
+    n_i_values = np.array([d.n_i if n_i is None else n_i for d, _ in curves])
+    polarization = "sp" if sp else "unpolarized"
+    common = {
+        "sigma": sigma,
+        "polarization": polarization,
+        "absolute_sigma": absolute,
+        "max_steps": max_steps,
+    }
+    if model == "schlick":
+        return fit_f0(theta, r, **common)
+    fit = fit_ior if model == "dielectric" else fit_nk
+    return fit(theta, r, n_i=n_i_values, **common)
+
+
+def _fit_all(
+    model: str, data: list[Measurements], n_i: float | None, max_steps: int
+) -> list[dict[str, Any]]:
+    groups: dict[str, list[tuple[int, Measurements, Any]]] = {}
+    order = 0
+    for d in data:
+        for c in d.curves:
+            groups.setdefault(d.polarization, []).append((order, d, c))
+            order += 1
+    records: list[dict[str, Any] | None] = [None] * order
+    for members in groups.values():
+        pairs = [(d, c) for _, d, c in members]
+        models = ("dielectric", "conductor") if model == "auto" else (model,)
+        fits = {m: _batch_fit(m, pairs, n_i, max_steps).records() for m in models}
+        for j, (index, d, c) in enumerate(members):
+            if model == "auto":
+                record, reason = _choose(fits["dielectric"][j], fits["conductor"][j])
+            else:
+                record, reason = fits[model][j], None
+            row: dict[str, Any] = {
+                "file": d.path,
+                "wavelength_nm": c.wavelength_nm,
+                "n_i": d.n_i if n_i is None else n_i,
+                "polarization": d.polarization,
+            }
+            row.update(record)
+            if reason is not None:
+                row["reason"] = reason
+            row["_curve"] = c
+            records[index] = row
+    return [r for r in records if r is not None]
+
+
+def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> tuple[dict[str, Any], str]:
+    """``--model auto``: a likelihood-ratio test of ``k = 0`` against ``k`` free.
+
+    ``Delta = (SSE_dielectric - SSE_conductor) / s**2`` (``s = 1`` with absolute sigma, else
+    the conductor fit's residual variance) is chi-squared with one degree of freedom when
+    ``k = 0``; above 4 (about 2 sigma) the conductor wins. A test on ``k / stderr(k)`` would
+    be wrong here: near ``k = 0`` the reflectance depends on ``k**2``, and linearised errors of
+    ``k`` understate the uncertainty by a factor of two. A conductor fit whose n and k trade
+    off cannot tell the models apart: it is reported, flagged, not a precise dielectric n.
+    """
+    if not math.isfinite(conductor["k_stderr"]):  # on the boundary k = 0
+        return dielectric, "k = 0 fits best (k >= 0): dielectric"
+    if conductor["poorly_determined"] or not conductor["converged"]:
+        return conductor, (
+            "n and k trade off in these data (correlation condition number "
+            f"{conductor['condition']:.3g}): cannot tell a dielectric from a conductor"
+        )
+    m = conductor["num_points"]
+    if conductor["chi2_dof"] is not None and dielectric["chi2_dof"] is not None:
+        delta = dielectric["chi2_dof"] * (m - 1) - conductor["chi2_dof"] * (m - 2)
+    else:
+        variance = conductor["rms"] ** 2 * m / max(m - 2, 1)
+        delta = (dielectric["rms"] ** 2 - conductor["rms"] ** 2) * m / variance if variance else 0.0
+    k = f"k = {conductor['k']:.4g} ± {conductor['k_stderr']:.2g}"
+    if delta > 4:
+        return conductor, f"{k}: fixing k = 0 raises chi-squared by {delta:.3g} (> 4): conductor"
+    return dielectric, f"{k}: freeing k lowers chi-squared by only {delta:.3g} (<= 4): dielectric"
+
+
+def _format_value(value: float, err: float) -> str:
+    if not math.isfinite(err):
+        return f"{value:.6g} ± undetermined"
+    digits = max(0, min(12, 1 - math.floor(math.log10(err)))) if err > 0 else 12
+    return f"{value:.{digits}f} ± {err:.2g}"
+
+
+def _print_table(records: list[dict[str, Any]]) -> None:
+    print(f"{'file':28} {'lambda_nm':>9}  {'model':10} {'parameters':44} {'rms':>9}  conv  steps")
+    for r in records:
+        params = ", ".join(
+            f"{name} = {_format_value(r[name], r[name + '_stderr'])}"
+            for name in PARAMETERS[r["model"]]
+        )
+        wl = "-" if r["wavelength_nm"] is None else f"{r['wavelength_nm']:g}"
+        conv = "yes" if r["converged"] else "NO"
+        print(
+            f"{Path(r['file']).name:28} {wl:>9}  {r['model']:10} {params:44} "
+            f"{r['rms']:9.2e}  {conv:4}  {r['num_steps']:5d}"
+        )
+    for r in records:
+        where = Path(r["file"]).name + (
+            "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
+        )
+        if "reason" in r:
+            print(f"note: {where}: {r['reason']}")
+        if not r["converged"]:
+            print(f"error: {where}: fit did not converge ({r['message']})")
+        elif r["poorly_determined"]:
+            print(
+                f"warning: {where}: parameters poorly determined by these data "
+                f"(correlation condition number {r['condition']:.3g}); do not read the values "
+                "as precise — measure over a wider range of angles"
+            )
+
+
+def _curve_model(record: dict[str, Any]) -> Any:
+    def evaluate(theta_deg: np.ndarray) -> np.ndarray:
+        c = np.cos(np.radians(theta_deg))
+        with jax.enable_x64(True):
+            if record["model"] == "schlick":
+                r = np.asarray(schlick(c, record["f0"]))
+                return np.stack([r, r]) if record["polarization"] == "sp" else r
+            if record["model"] == "dielectric":
+                r_s, r_p = dielectric_sp(
+                    *(jax.numpy.asarray(x) for x in (c, record["n"], record["n_i"]))
+                )
+            else:
+                r_s, r_p = conductor_sp(
+                    *(jax.numpy.asarray(x) for x in (c, record["n"], record["k"], record["n_i"]))
+                )
+            if record["polarization"] == "sp":
+                return np.stack([np.asarray(r_s), np.asarray(r_p)])
+            unpolarized: np.ndarray = 0.5 * (np.asarray(r_s) + np.asarray(r_p))
+            return unpolarized
+
+    return evaluate
+
+
+def _fit_command(args: argparse.Namespace) -> int:
+    try:
+        data = _load(args)
+    except MeasurementError as error:
+        raise UsageError(str(error)) from None
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
+    records = _fit_all(args.model, data, args.n_i, args.max_steps)
+    curves = [r.pop("_curve") for r in records]
+    if args.json:
+        print(json.dumps(records, indent=2, allow_nan=False, default=_json_default))
+    else:
+        _print_table(records)
+    if args.out is not None:
+        write_results(args.out, records, inputs=args.files)
+    if args.plot is not None:
+        from ._plot import plot_fits
+
+        panels = []
+        for r, c in zip(records, curves, strict=True):
+            label = Path(r["file"]).name + (
+                "" if r["wavelength_nm"] is None else f" {r['wavelength_nm']:g} nm"
+            )
+            panels.append(
+                {
+                    "label": label,
+                    "theta_deg": c.theta_deg,
+                    "R": c.R,
+                    "sigma": c.sigma,
+                    "model_R": _curve_model(r),
+                }
+            )
+        plot_fits(args.plot, panels)
+    return 0 if all(r["converged"] for r in records) else 1
+
+
+def _json_default(value: Any) -> Any:
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fresnel-fit",
@@ -66,10 +331,55 @@ def build_parser() -> argparse.ArgumentParser:
         help="angles of incidence in degrees (default: %(default)s)",
     )
     table.set_defaults(run=_table)
+
+    fit = commands.add_parser(
+        "fit",
+        help="fit F0, an IOR or n + ik to reflectance CSV files",
+        description="Fit each file (and each wavelength in it) and print the results.",
+    )
+    fit.add_argument("files", nargs="+", metavar="FILE", help="measurement CSV files")
+    fit.add_argument(
+        "--model",
+        choices=FIT_MODELS,
+        default="auto",
+        help="schlick (F0), dielectric (n), conductor (n, k), or auto: dielectric unless k "
+        "differs from 0 (default: %(default)s)",
+    )
+    fit.add_argument(
+        "--n-i",
+        type=float,
+        default=None,
+        metavar="N",
+        help="index of the incident medium (default: the file's '# n_i=' comment, else 1)",
+    )
+    fit.add_argument(
+        "--max-steps",
+        type=int,
+        default=256,
+        metavar="N",
+        help="solver step limit per fit (default: %(default)s)",
+    )
+    fit.add_argument("--json", action="store_true", help="print a JSON list, one object per fit")
+    fit.add_argument("--plot", metavar="PNG", help="write data, fits and residuals to a PNG")
+    fit.add_argument("--out", metavar="CSV", help="write the results to a CSV file (atomically)")
+    fit.set_defaults(run=_fit_command)
     return parser
 
 
+def _enable_compilation_cache() -> None:
+    """Keep compiled fits between runs of the command (never done by the library itself).
+
+    ``FRESNEL_FIT_CACHE_DIR`` chooses the folder; an empty value turns the cache off.
+    """
+    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fresnel-fit"
+    folder = os.environ.get("FRESNEL_FIT_CACHE_DIR", str(default))
+    if folder:
+        jax.config.update("jax_compilation_cache_dir", folder)  # type: ignore[no-untyped-call]
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # type: ignore[no-untyped-call]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _enable_compilation_cache()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -1,0 +1,135 @@
+"""Fitting speed: fresnel-fit (optimistix, jitted, vmapped) against scipy, side by side.
+
+On the same curves (91 angles, 0-90 degrees, real metal and glass parameters with Gaussian
+noise sigma = 1e-3) it measures, in one process:
+
+* the compile time of the first fit_nk call (this script makes it first);
+* warm single-fit latency of fit_nk on one curve;
+* throughput of one batched fit_nk call over --curves curves;
+* scipy.optimize.least_squares looped over the same curves, method "lm" (unbounded) and
+  "trf" with bounds n > 0, k >= 0, both from the start (n, k) = (1, 1), with a numpy
+  complex128 residual.
+
+    python benchmarks/bench_fit.py [--curves 10000] [--scipy-curves 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import fresnel_fit as ff
+
+MATERIALS = [
+    (0.338, 2.549),
+    (0.059, 3.32),
+    (0.958, 6.69),
+    (3.18, 3.33),
+    (1.49, 1.91),
+    (0.143, 3.703),
+    (1.5168, 0.0),
+    (2.417, 0.0),
+]  # Au, Ag, Al, Cr, Au, Au, BK7, diamond
+
+
+def numpy_conductor(c, n, k):
+    index = n + 1j * k
+    n_cos_t = np.sqrt(index * index - (1 - c * c))
+    r_s = (c - n_cos_t) / (c + n_cos_t)
+    r_p = (index * index * c - n_cos_t) / (index * index * c + n_cos_t)
+    return 0.5 * (np.abs(r_s) ** 2 + np.abs(r_p) ** 2)
+
+
+def make_curves(count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    theta = np.linspace(0.0, 90.0, 91)
+    c = np.cos(np.radians(theta))
+    truth = np.array([MATERIALS[i % len(MATERIALS)] for i in range(count)])
+    clean = np.stack([numpy_conductor(c, n, k) for n, k in truth])
+    return theta, np.clip(clean + rng.normal(0, 1e-3, clean.shape), 0, 1), truth
+
+
+def scipy_loop(theta, curves, method):
+    from scipy.optimize import least_squares
+
+    c = np.cos(np.radians(theta))
+    kwargs = {"method": method}
+    if method == "trf":
+        kwargs["bounds"] = ([1e-6, 0.0], [np.inf, np.inf])
+    out = []
+    for r in curves:
+
+        def residual(p, r=r):
+            return numpy_conductor(c, p[0], abs(p[1])) - r
+
+        out.append(least_squares(residual, np.array([1.0, 1.0]), **kwargs).x)
+    out = np.array(out)
+    out[:, 1] = np.abs(out[:, 1])
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--curves", type=int, default=10_000)
+    parser.add_argument("--scipy-curves", type=int, default=10_000)
+    parser.add_argument("--repeat", type=int, default=20)
+    args = parser.parse_args()
+    rng = np.random.default_rng(0)
+    theta, curves, truth = make_curves(args.curves, rng)
+
+    start = time.perf_counter()
+    ff.fit_nk(theta, curves[0], sigma=1e-3)
+    compile_single = time.perf_counter() - start
+    times = []
+    for i in range(args.repeat):
+        start = time.perf_counter()
+        ff.fit_nk(theta, curves[i % len(curves)], sigma=1e-3)
+        times.append(time.perf_counter() - start)
+    single = float(np.median(times))
+
+    start = time.perf_counter()
+    ff.fit_nk(theta, curves[:2], sigma=1e-3)  # a new batch shape: compile once more
+    compile_batch = time.perf_counter() - start
+    ff.fit_nk(theta, curves, sigma=1e-3)  # compile for this batch size
+    start = time.perf_counter()
+    fit = ff.fit_nk(theta, curves, sigma=1e-3)
+    batch = time.perf_counter() - start
+    ours_err = np.max(np.abs(fit.values - truth) / np.maximum(truth, 1e-3) * (truth > 0))
+
+    m = min(args.scipy_curves, args.curves)
+    rows = [
+        ("fresnel-fit fit_nk batched (LM)", batch / args.curves, ours_err, fit.converged.mean())
+    ]
+    for method in ("lm", "trf"):
+        start = time.perf_counter()
+        values = scipy_loop(theta, curves[:m], method)
+        elapsed = time.perf_counter() - start
+        err = np.max(np.abs(values - truth[:m]) / np.maximum(truth[:m], 1e-3) * (truth[:m] > 0))
+        label = "scipy least_squares lm, looped" if method == "lm" else "scipy trf + bounds, looped"
+        rows.append((label, elapsed / m, err, float("nan")))
+
+    print(
+        f"fitting benchmark: {args.curves:,} curves x 91 angles (scipy: first {m:,}), "
+        "n + ik, sigma = 1e-3"
+    )
+    print(f"first-call compile (single curve)  {compile_single:8.2f} s   (target <= 2 s)")
+    print(f"first-call compile (new batch)     {compile_batch:8.2f} s")
+    print(f"warm single fit latency (median)   {single * 1e6:8.0f} us  (target <= 300 us)")
+    print(
+        f"{'method':36} {'us/curve':>10} {'curves/s':>10} {'vs scipy lm':>12} {'max rel err':>12}"
+    )
+    lm = rows[1][1]
+    for label, per_curve, err, _ in rows:
+        print(
+            f"{label:36} {per_curve * 1e6:10.1f} {1 / per_curve:10.0f} {lm / per_curve:11.1f}x "
+            f"{err:12.2e}"
+        )
+    print(
+        f"fresnel-fit converged: {fit.converged.mean():.1%}; "
+        "max rel err: largest |fit - truth| / truth over the metals' n, k (noise included)"
+    )
+
+
+if __name__ == "__main__":
+    main()

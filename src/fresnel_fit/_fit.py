@@ -1,0 +1,685 @@
+"""Least-squares fits of F0, a dielectric index, or a complex index to reflectance curves.
+
+Every fit is one jitted, vmapped optimistix solve over a batch of curves (a single curve is
+a batch of one). Parameters are kept physical by a smooth reparametrisation that has no
+boundary to stall at:
+
+* ``F0 = sin(z)**2`` covers ``[0, 1]`` and both ends are reached at finite ``z``;
+* ``n = exp(z)`` keeps ``n > 0`` on a scale-free axis;
+* ``k = |z|``. The reflectance of ``n + ik`` equals that of ``n - ik`` (complex
+  conjugation of the index leaves ``|r|`` unchanged), so ``R(n, |z|)`` is an even, smooth
+  function of ``z`` across ``k = 0`` (outside total internal reflection, where R is linear in
+  ``k``). Dielectric data fitted with a conductor model therefore converge to ``k ~ 0``
+  quadratically, instead of crawling towards a boundary as ``k = z**2`` or ``exp(z)`` do.
+
+Uncertainties are computed in the physical parameters from the Jacobian at the solution,
+``C = s**2 (J^T W J)^-1``: with ``sigma`` given, ``W = 1/sigma**2`` and ``s = 1`` (absolute
+errors); without, ``W = 1`` and ``s**2`` is the residual variance ``SSE / (m - p)``.
+
+Starts come from a coarse grid of candidates evaluated in one vectorised pass (the best
+sum of squares wins), which keeps realistic curves away from the wrong side of a critical
+angle or a local minimum, followed by Levenberg-Marquardt from there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax import Array
+
+from ._conductor import conductor_sp
+from ._dielectric import POLARIZATIONS, dielectric_sp
+from ._schlick import schlick_weight
+
+__all__ = ["FitResult", "fit_f0", "fit_ior", "fit_nk"]
+
+FIT_POLARIZATIONS = (*POLARIZATIONS, "sp")
+#: Any optimistix least-squares solver (``optx.AbstractLeastSquaresSolver``).
+Solver = Any
+#: Condition number of the correlation matrix above which a fit is flagged as poorly
+#: determined: its parameters trade off against each other (|correlation| > 0.998 for two).
+CONDITION_LIMIT = 1e3
+_RESULT_NAMES = tuple(optx.RESULTS._name_to_item)  # enumeration order of optimistix
+
+
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=[
+        "values",
+        "stderr",
+        "covariance",
+        "correlation",
+        "rms",
+        "chi2_dof",
+        "condition",
+        "num_points",
+        "num_steps",
+        "converged",
+        "poorly_determined",
+        "message",
+    ],
+    meta_fields=["model", "names"],
+)
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """Result of a batch of fits (a single curve is a batch of shape ``()``).
+
+    Attributes
+    ----------
+    model
+        ``"schlick"``, ``"dielectric"`` or ``"conductor"``.
+    names
+        Parameter names, in the order of the last axis of ``values``: ``("f0",)``,
+        ``("n",)`` or ``("n", "k")``.
+    values, stderr
+        Fitted parameters and their standard errors, shape ``batch + (p,)``.
+    covariance, correlation
+        Shape ``batch + (p, p)``.
+    rms
+        Root-mean-square residual (unweighted, in reflectance units).
+    chi2_dof
+        Chi-squared per degree of freedom when ``sigma`` was given, else NaN.
+    condition
+        Condition number of the correlation matrix (1 for independent parameters).
+    num_points, num_steps
+        Points used and solver steps taken.
+    converged
+        The solver met its tolerances and every output is finite.
+    poorly_determined
+        The data cannot pin the parameters down (``condition > CONDITION_LIMIT``, or no
+        degrees of freedom left): the values must not be read as precise.
+    message
+        Per curve, what happened, in words: ``"converged"`` or the reason it did not.
+    """
+
+    model: str
+    names: tuple[str, ...]
+    values: np.ndarray
+    stderr: np.ndarray
+    covariance: np.ndarray
+    correlation: np.ndarray
+    rms: np.ndarray
+    chi2_dof: np.ndarray
+    condition: np.ndarray
+    num_points: np.ndarray
+    num_steps: np.ndarray
+    converged: np.ndarray
+    poorly_determined: np.ndarray
+    message: np.ndarray
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return tuple(self.rms.shape)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Fitted value of the named parameter: ``result["n"]``."""
+        return np.asarray(self.values[..., self._index(name)])
+
+    def error(self, name: str) -> np.ndarray:
+        """Standard error of the named parameter."""
+        return np.asarray(self.stderr[..., self._index(name)])
+
+    def _index(self, name: str) -> int:
+        if name not in self.names:
+            raise KeyError(f"no parameter {name!r}; this {self.model} fit has {self.names}")
+        return self.names.index(name)
+
+    def records(self) -> list[dict[str, Any]]:
+        """One flat dict per curve (row-major over the batch), as the CLI prints them."""
+        out = []
+        for index in np.ndindex(*self.batch_shape):
+            row: dict[str, Any] = {"model": self.model}
+            for j, name in enumerate(self.names):
+                row[name] = float(self.values[index][j])
+                row[f"{name}_stderr"] = float(self.stderr[index][j])
+            row.update(
+                rms=float(self.rms[index]),
+                chi2_dof=_none_if_nan(float(self.chi2_dof[index])),
+                condition=float(self.condition[index]),
+                num_points=int(self.num_points[index]),
+                num_steps=int(self.num_steps[index]),
+                converged=bool(self.converged[index]),
+                poorly_determined=bool(self.poorly_determined[index]),
+                message=str(self.message[index]),
+            )
+            out.append(row)
+        return out
+
+
+def _none_if_nan(x: float) -> float | None:
+    return None if np.isnan(x) else x
+
+
+# --- models and their parametrisations -----------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class _Model:
+    name: str
+    names: tuple[str, ...]
+    to_physical: Callable[[Array], Array]
+    to_internal: Callable[[Array], Array]
+    # reflectance(cos, params, n_i, f90, polarization) -> (2, m) for "sp" else (m,)
+    reflectance: Callable[[Array, Array, Array, Array, str], Array]
+    grid: Callable[[Array], Array]  # n_i -> (candidates, p) physical starts
+
+
+def _pick(r_s: Array, r_p: Array, polarization: str) -> Array:
+    if polarization == "sp":  # cos has shape (2, m): row 0 for s, row 1 for p
+        return jnp.stack([r_s[0], r_p[1]])
+    if polarization == "s":
+        return r_s
+    if polarization == "p":
+        return r_p
+    return 0.5 * (r_s + r_p)
+
+
+def _schlick_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
+    r = p[0] + (f90 - p[0]) * schlick_weight(c)
+    return jnp.stack([r, r]) if pol == "sp" else r
+
+
+def _dielectric_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
+    return _pick(*dielectric_sp(c, p[0], n_i), pol)
+
+
+def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
+    return _pick(*conductor_sp(c, p[0], p[1], n_i), pol)
+
+
+def _f0_grid(n_i: Array) -> Array:
+    return jnp.linspace(0.005, 0.995, 12)[:, None]
+
+
+def _n_grid(n_i: Array) -> Array:
+    return (n_i * jnp.geomspace(0.05, 20.0, 40))[:, None]
+
+
+def _nk_grid(n_i: Array) -> Array:
+    n = n_i * jnp.geomspace(0.05, 10.0, 12)
+    k = jnp.concatenate([jnp.zeros(1), n_i * jnp.geomspace(0.02, 12.0, 11)])
+    nn, kk = jnp.meshgrid(n, k, indexing="ij")
+    return jnp.stack([nn.ravel(), kk.ravel()], axis=-1)
+
+
+MODELS = {
+    "schlick": _Model(
+        "schlick",
+        ("f0",),
+        lambda z: jnp.sin(z) ** 2,
+        lambda p: jnp.arcsin(jnp.sqrt(jnp.clip(p, 0, 1))),
+        _schlick_reflectance,
+        _f0_grid,
+    ),
+    "dielectric": _Model(
+        "dielectric",
+        ("n",),
+        jnp.exp,
+        jnp.log,
+        _dielectric_reflectance,
+        _n_grid,
+    ),
+    "conductor": _Model(
+        "conductor",
+        ("n", "k"),
+        lambda z: jnp.stack([jnp.exp(z[0]), jnp.abs(z[1])]),
+        lambda p: jnp.stack([jnp.log(p[..., 0]), p[..., 1]], axis=-1),
+        _conductor_reflectance,
+        _nk_grid,
+    ),
+}
+
+
+# --- the batched solve ---------------------------------------------------------------------
+def _solve_one(
+    model: _Model,
+    polarization: str,
+    solver: Solver,
+    max_steps: int,
+    cos: Array,
+    reflectance: Array,
+    weight: Array,
+    n_i: Array,
+    f90: Array,
+) -> dict[str, Array]:
+    """Fit one curve. ``weight`` is 1/sigma (0 drops a point); shapes as ``reflectance``."""
+    p = len(model.names)
+    m = jnp.sum(weight > 0)
+
+    def residuals(params: Array) -> Array:
+        return (model.reflectance(cos, params, n_i, f90, polarization) - reflectance) * weight
+
+    def internal_residuals(z: Array, _: Any) -> Array:
+        return residuals(model.to_physical(z))
+
+    def solve(start: Array) -> tuple[Array, Array, Array]:
+        sol: Any = optx.least_squares(
+            internal_residuals, solver, model.to_internal(start), max_steps=max_steps, throw=False
+        )
+        return sol.value, sol.result._value, sol.stats["num_steps"]
+
+    candidates = model.grid(n_i)
+    sse = jax.vmap(lambda q: jnp.sum(residuals(q) ** 2))(candidates)
+    sse = jnp.where(jnp.isfinite(sse), sse, jnp.inf)
+    if model.name == "schlick":  # Schlick is linear in F0: start at the weighted LSQ optimum
+        w = 1 - schlick_weight(cos)
+        target = reflectance - f90 * schlick_weight(cos)
+        f0 = jnp.sum(weight**2 * w * target) / jnp.sum(weight**2 * w * w)
+        z, code, steps = solve(jnp.clip(f0, 0.0, 1.0)[None])
+    elif model.name == "conductor":
+        z, code, steps = _solve_conductor(solve, residuals, candidates, sse)
+    else:
+        z, code, steps = solve(candidates[jnp.argmin(sse)])
+    codes = jnp.stack([code == getattr(optx.RESULTS, name)._value for name in _RESULT_NAMES])
+    sol_value, sol_steps = z, steps
+    values = model.to_physical(sol_value)
+    jac = jax.jacfwd(residuals)(values).reshape(-1, p)  # weighted, physical parameters
+    res = residuals(values).ravel()
+    sse_final = jnp.sum(res**2)
+    dof = m - p
+    normal = jac.T @ jac
+    # A parameter with no first-order effect on the residuals (k at k = 0) is undetermined:
+    # its variance is infinite, and the others come from the problem without it.
+    diag = jnp.diagonal(normal)
+    free = diag > 1e-20 * jnp.max(diag)
+    both = free[:, None] & free[None, :]
+    reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
+    inverse = jnp.where(both, jnp.linalg.inv(reduced), 0.0)
+    inverse = inverse + jnp.diag(jnp.where(free, 0.0, jnp.inf))
+    scale = jnp.where(dof > 0, sse_final / jnp.maximum(dof, 1), jnp.nan)
+    unweighted = (model.reflectance(cos, values, n_i, f90, polarization) - reflectance) * (
+        weight > 0
+    )
+    return {
+        "values": values,
+        "inverse": inverse,
+        "scale": scale,
+        "sse": sse_final,
+        "rms": jnp.sqrt(jnp.sum(unweighted**2) / jnp.maximum(m, 1)),
+        "dof": dof,
+        "num_points": m,
+        "num_steps": sol_steps,
+        "code": jnp.argmax(codes),
+    }
+
+
+def _solve_conductor(
+    solve: Callable[[Array], tuple[Array, Array, Array]],
+    residuals: Callable[[Array], Array],
+    candidates: Array,
+    sse: Array,
+) -> tuple[Array, Array, Array]:
+    """Fit ``n + ik`` with the bound ``k >= 0`` handled as a boundary check.
+
+    At ``k = 0`` the reflectance depends on ``k**2`` only, so no parametrisation makes the
+    boundary a regular point: a solver approaching it crawls. Instead, phase one fits on the
+    boundary (starting at ``k = 0``, where the k-gradient is zero, ``k`` stays 0) and checks
+    whether a small ``k`` (or the best grid point with ``k > 0``) lowers the sum of squares.
+    If not, the boundary fit is the answer
+    and phase two, started there, stops at once; if it does, phase two starts from the best
+    grid point with ``k > 0``. One scan over the phases compiles the solver once.
+    """
+    on_boundary = candidates[:, 1] == 0
+    boundary_start = candidates[jnp.argmin(jnp.where(on_boundary, sse, jnp.inf))]
+    interior_sse = jnp.where(on_boundary, jnp.inf, sse)
+    interior_start = candidates[jnp.argmin(interior_sse)]
+    interior_sse = jnp.min(interior_sse)
+
+    def phase(carry: tuple[Array, Array, Array], index: Array) -> tuple[Any, Array]:
+        start, _, total = carry
+        z, code, steps = solve(start)
+        n_b = jnp.exp(z[0])
+        probe = jnp.stack([n_b, 0.01 * n_b])
+        boundary = jnp.stack([n_b, jnp.zeros_like(n_b)])
+        boundary_sse = jnp.sum(residuals(boundary) ** 2)
+        lower_inside = (jnp.sum(residuals(probe) ** 2) < boundary_sse) | (
+            interior_sse < boundary_sse
+        )
+        next_start = jnp.where((index == 0) & lower_inside, interior_start, boundary)
+        return (next_start, code, total + steps), z
+
+    init = (boundary_start, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    (_, code, steps), zs = jax.lax.scan(phase, init, jnp.arange(2))
+    assert zs is not None
+    return zs[1], code, steps
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _solve_batch(
+    model_name: str,
+    polarization: str,
+    solver: Solver,
+    max_steps: int,
+    cos: Array,
+    reflectance: Array,
+    weight: Array,
+    n_i: Array,
+    f90: Array,
+) -> dict[str, Array]:
+    one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
+    return jax.vmap(one)(cos, reflectance, weight, n_i, f90)
+
+
+def _default_solver() -> Solver:
+    return optx.LevenbergMarquardt(rtol=1e-12, atol=1e-12)
+
+
+def _fit(
+    model_name: str,
+    theta_deg: Any,
+    reflectance: Any,
+    *,
+    sigma: Any,
+    n_i: Any,
+    f90: Any,
+    polarization: str,
+    solver: Solver | None,
+    max_steps: int,
+    absolute_sigma: Any = None,
+) -> FitResult:
+    if polarization not in FIT_POLARIZATIONS:
+        raise ValueError(
+            f"polarization must be one of {', '.join(map(repr, FIT_POLARIZATIONS))}, "
+            f"got {polarization!r}"
+        )
+    model = MODELS[model_name]
+    p = len(model.names)
+    theta = np.asarray(theta_deg, dtype=np.float64)
+    r = np.asarray(reflectance, dtype=np.float64)
+    curve_ndim = 2 if polarization == "sp" else 1
+    if theta.ndim < 1:
+        raise ValueError("theta_deg: expected at least one angle")
+    if polarization == "sp":
+        if r.ndim < 2 or r.shape[-2] != 2:
+            raise ValueError(
+                "R: for polarization='sp' give shape (..., 2, angles) with R[..., 0, :] = R_s "
+                f"and R[..., 1, :] = R_p, got shape {r.shape}"
+            )
+        theta = theta[..., None, :]
+    batch = np.broadcast_shapes(r.shape[: r.ndim - curve_ndim], theta.shape[: theta.ndim - 1])
+    curve_shape = r.shape[r.ndim - curve_ndim :]
+    try:
+        theta = np.broadcast_to(theta, (*batch, *curve_shape))
+    except ValueError:
+        raise ValueError(
+            f"theta_deg (shape {np.shape(theta_deg)}) and R (shape {r.shape}) do not match"
+        ) from None
+    r = np.broadcast_to(r, theta.shape)
+    if sigma is None:
+        weight = np.ones(theta.shape)
+    else:
+        s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), theta.shape)
+        if np.any(~(s > 0)):
+            raise ValueError("sigma: every value must be > 0 (inf drops a point)")
+        weight = 1 / s
+    n_i_ = np.broadcast_to(np.asarray(n_i, dtype=np.float64), batch)
+    f90_ = np.broadcast_to(np.asarray(f90, dtype=np.float64), batch)
+    if np.any(~(n_i_ > 0)):
+        raise ValueError("n_i: the incident index must be > 0")
+    if np.any(~((f90_ >= 0) & (f90_ <= 1))):
+        raise ValueError("f90: must lie in [0, 1]")
+
+    # Per-curve data problems mark that curve only; the rest of the batch is fitted.
+    used = weight > 0
+    finite = np.isfinite(theta) & np.isfinite(r)
+    problems = np.full(batch, "", dtype=object)
+    axes = tuple(range(len(batch), theta.ndim))
+    checks = [
+        (~np.all(finite | ~used, axis=axes), "non-finite theta_deg or R"),
+        (
+            np.any(used & finite & ((theta < 0) | (theta > 90)), axis=axes),
+            "theta_deg outside [0, 90]",
+        ),
+        (np.sum(used, axis=axes) < p, f"fewer points than the {p} parameter(s)"),
+    ]
+    for bad, why in checks:
+        problems[bad & (problems == "")] = why
+    bad_curve = problems != ""
+    if batch == () and bad_curve:
+        raise ValueError(f"cannot fit: {problems[()]}")
+    # Replace bad curves by a harmless one so that they cost one step, not max_steps.
+    safe_theta = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 0.0, theta)
+    safe_r = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 0.5, r)
+    safe_w = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 1.0, weight)
+    safe_theta = np.where(used, safe_theta, 0.0)
+    safe_r = np.where(used, safe_r, 0.0)
+
+    flat = int(np.prod(batch, dtype=np.int64))
+    cos = np.cos(np.radians(safe_theta)).reshape(flat, *curve_shape)
+    with jax.enable_x64(True):
+        out = _solve_batch(
+            model_name,
+            polarization,
+            solver if solver is not None else _default_solver(),
+            int(max_steps),
+            jnp.asarray(cos),
+            jnp.asarray(safe_r.reshape(flat, *curve_shape)),
+            jnp.asarray(safe_w.reshape(flat, *curve_shape)),
+            jnp.asarray(n_i_.reshape(flat)),
+            jnp.asarray(f90_.reshape(flat)),
+        )
+        out = jax.device_get(out)
+    out = {key: np.asarray(v).reshape((*batch, *np.shape(v)[1:])) for key, v in out.items()}
+    absolute = np.broadcast_to(
+        (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool), batch
+    )
+    return _summarise(model, out, absolute, problems)
+
+
+def _summarise(
+    model: _Model, out: dict[str, np.ndarray], has_sigma: np.ndarray, problems: np.ndarray
+) -> FitResult:
+    values = out["values"]
+    scale = np.where(has_sigma, 1.0, out["scale"])
+    with np.errstate(invalid="ignore"):  # inf * 0 for an undetermined parameter of exact data
+        covariance = out["inverse"] * scale[..., None, None]
+    covariance = np.where(np.isinf(out["inverse"]), np.inf, covariance)
+    variance = np.diagonal(covariance, axis1=-2, axis2=-1)
+    # A parameter the data do not determine to first order gets an infinite error bar
+    # (never a zero one); so does every parameter of a fit whose J^T J is singular.
+    singular = ~np.all(np.isfinite(np.where(np.isinf(covariance), 0, covariance)), axis=(-2, -1))
+    stderr = np.where(singular[..., None] | ~(variance >= 0), np.inf, np.sqrt(variance))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = covariance / (stderr[..., :, None] * stderr[..., None, :])
+        condition = np.linalg.cond(np.where(np.isfinite(correlation), correlation, 0.0))
+    dof = out["dof"]
+    chi2_dof = np.where(has_sigma & (dof > 0), out["sse"] / np.maximum(dof, 1), np.nan)
+    finite = np.all(np.isfinite(values), axis=-1)
+    solver_ok = out["code"] == 0
+    bad_data = problems != ""
+    converged = solver_ok & finite & ~bad_data
+    condition = np.where(np.isfinite(condition), condition, np.inf)
+    poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | np.any(np.isinf(stderr), axis=-1)
+    message = np.empty(problems.shape, dtype=object)
+    for index in np.ndindex(*problems.shape):
+        if bad_data[index]:
+            text = f"not fitted: {problems[index]}"
+        elif not solver_ok[index]:
+            text = _RESULT_NAMES[int(out["code"][index])].replace("_", " ")
+        elif not finite[index]:
+            text = "non-finite result"
+        else:
+            text = "converged"
+        message[index] = text
+    nan = np.where(bad_data[..., None], np.nan, 1.0)
+    return FitResult(
+        model=model.name,
+        names=model.names,
+        values=values * nan,
+        stderr=stderr * nan,
+        covariance=covariance * nan[..., None],
+        correlation=correlation * nan[..., None],
+        rms=np.where(bad_data, np.nan, out["rms"]),
+        chi2_dof=np.where(bad_data, np.nan, chi2_dof),
+        condition=np.where(bad_data, np.nan, condition),
+        num_points=np.where(bad_data, 0, out["num_points"]),
+        num_steps=np.where(bad_data, 0, out["num_steps"]),
+        converged=converged,
+        poorly_determined=poorly | bad_data,
+        message=message,
+    )
+
+
+# --- public entry points -------------------------------------------------------------------
+_COMMON_DOC = """
+    Parameters
+    ----------
+    theta_deg
+        Angles of incidence in degrees, shape ``(..., angles)``; a leading batch axis fits
+        one curve per row in a single vmapped call.
+    R
+        Measured reflectance, shape ``(..., angles)``; with ``polarization="sp"``, shape
+        ``(..., 2, angles)`` holding ``R_s`` then ``R_p``, fitted jointly.
+    sigma
+        Standard deviation of each point (broadcast like ``R``). Given: residuals are
+        weighted by ``1/sigma`` and the covariance is absolute. Absent: unit weights, and the
+        covariance is scaled by the residual variance. ``inf`` drops a point (padding of
+        ragged batches).
+    solver
+        Any optimistix least-squares solver; default ``LevenbergMarquardt(rtol=1e-12,
+        atol=1e-12)``.
+    max_steps
+        Solver step limit; a curve that reaches it is reported, not raised.
+    absolute_sigma
+        Whether ``sigma`` holds absolute standard deviations (default: True when ``sigma``
+        is given); a bool or one per curve. False treats it as relative weights and scales
+        the covariance by the residual variance.
+
+    Returns
+    -------
+    FitResult
+        Batch shape is that of ``R`` without its curve axes. A curve with bad data (NaN,
+        angles outside [0, 90], too few points) is reported in its own ``message`` and
+        never fails the batch; a single curve with bad data raises ``ValueError``.
+
+    Notes
+    -----
+    Computed in float64 whatever the caller's JAX settings, which are left unchanged.
+"""
+
+
+def _document(fn: Callable[..., FitResult]) -> Callable[..., FitResult]:
+    fn.__doc__ = (fn.__doc__ or "") + _COMMON_DOC
+    return fn
+
+
+@_document
+def fit_f0(
+    theta_deg: Any,
+    R: Any,
+    *,
+    sigma: Any = None,
+    f90: Any = 1.0,
+    polarization: str = "unpolarized",
+    solver: Solver | None = None,
+    max_steps: int = 256,
+    absolute_sigma: Any = None,
+) -> FitResult:
+    """Fit Schlick's F0 (with a fixed ``f90``, default 1) to reflectance over angle.
+
+    ``polarization`` only selects the layout of ``R`` (Schlick has no s/p split).
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = 0.04 + 0.96 * (1 - np.cos(np.radians(theta))) ** 5
+    >>> round(float(ff.fit_f0(theta, R)["f0"]), 10)
+    0.04
+    """
+    return _fit(
+        "schlick",
+        theta_deg,
+        R,
+        sigma=sigma,
+        n_i=1.0,
+        f90=f90,
+        polarization=polarization,
+        solver=solver,
+        max_steps=max_steps,
+        absolute_sigma=absolute_sigma,
+    )
+
+
+@_document
+def fit_ior(
+    theta_deg: Any,
+    R: Any,
+    *,
+    n_i: Any = 1.0,
+    sigma: Any = None,
+    polarization: str = "unpolarized",
+    solver: Solver | None = None,
+    max_steps: int = 256,
+    absolute_sigma: Any = None,
+) -> FitResult:
+    """Fit the real index ``n`` of a dielectric seen from a medium of index ``n_i``.
+
+    ``polarization`` is ``"unpolarized"``, ``"s"``, ``"p"`` or ``"sp"`` (joint s and p).
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = ff.dielectric(np.cos(np.radians(theta)), 1.5)
+    >>> round(float(ff.fit_ior(theta, R)["n"]), 6)
+    1.5
+    """
+    return _fit(
+        "dielectric",
+        theta_deg,
+        R,
+        sigma=sigma,
+        n_i=n_i,
+        f90=1.0,
+        polarization=polarization,
+        solver=solver,
+        max_steps=max_steps,
+        absolute_sigma=absolute_sigma,
+    )
+
+
+@_document
+def fit_nk(
+    theta_deg: Any,
+    R: Any,
+    *,
+    n_i: Any = 1.0,
+    sigma: Any = None,
+    polarization: str = "unpolarized",
+    solver: Solver | None = None,
+    max_steps: int = 256,
+    absolute_sigma: Any = None,
+) -> FitResult:
+    """Fit the complex index ``n + ik`` (``k >= 0``) of an absorbing medium.
+
+    ``polarization`` is ``"unpolarized"``, ``"s"``, ``"p"`` or ``"sp"`` (joint s and p).
+    Angles that are all near normal incidence cannot separate ``n`` from ``k`` (both
+    enter mainly through F0): such fits come back ``poorly_determined``.
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = ff.conductor(np.cos(np.radians(theta)), 0.34, 2.55)
+    >>> fit = ff.fit_nk(theta, R)
+    >>> round(float(fit["n"]), 6), round(float(fit["k"]), 6)
+    (0.34, 2.55)
+    """
+    return _fit(
+        "conductor",
+        theta_deg,
+        R,
+        sigma=sigma,
+        n_i=n_i,
+        f90=1.0,
+        polarization=polarization,
+        solver=solver,
+        max_steps=max_steps,
+        absolute_sigma=absolute_sigma,
+    )

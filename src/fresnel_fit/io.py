@@ -1,0 +1,330 @@
+"""Reading measurement CSV files and writing fit results.
+
+Measurement files
+-----------------
+UTF-8 text, comma separated, one header row, then one row per point::
+
+    # gold, 550 nm, from air       <- comments start with '#'; 'n_i=<value>' sets the
+    # n_i=1.0                         incident medium (default 1)
+    theta_deg,R,sigma
+    0,0.8369,0.001
+    ...
+
+Columns: ``theta_deg`` (degrees, in [0, 90]) and either ``R`` (unpolarised) or both ``R_s``
+and ``R_p``; optional ``sigma`` (with ``R``) or ``sigma_s`` and ``sigma_p`` (with ``R_s``,
+``R_p``), each > 0; optional ``wavelength_nm`` (> 0): rows are grouped by wavelength, one
+curve per wavelength. Reflectances may exceed [0, 1] by at most ``R_TOLERANCE`` (noise).
+
+Every problem raises :class:`MeasurementError` with one line that names the file, the line
+and, where there is one, the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "R_TOLERANCE",
+    "Curve",
+    "MeasurementError",
+    "Measurements",
+    "read_measurements",
+    "write_results",
+]
+
+#: How far a measured reflectance may lie outside [0, 1] (noise) before it is rejected.
+R_TOLERANCE = 0.02
+KNOWN_COLUMNS = ("theta_deg", "R", "R_s", "R_p", "sigma", "sigma_s", "sigma_p", "wavelength_nm")
+_N_I = re.compile(r"\bn_i\s*=\s*([^\s,;]+)")
+
+
+class MeasurementError(ValueError):
+    """A measurement file that cannot be used; the message is one line naming the place."""
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One reflectance curve: ``R`` is ``(angles,)``, or ``(2, angles)`` for s and p."""
+
+    theta_deg: np.ndarray
+    R: np.ndarray
+    sigma: np.ndarray | None
+    wavelength_nm: float | None
+    lines: tuple[int, ...]  # file line of each point, for messages
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """The curves of one measurement file."""
+
+    path: str
+    polarization: str  # "unpolarized" or "sp"
+    n_i: float
+    n_i_line: int | None  # the comment line that set n_i, if any
+    curves: tuple[Curve, ...]
+
+
+def _decode(path: Path) -> str:
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise MeasurementError(f"{path}: cannot read file ({error.strerror})") from None
+    if not data.strip():
+        raise MeasurementError(f"{path}: empty file")
+    if b"\x00" in data:
+        raise MeasurementError(f"{path}: binary file (NUL byte at offset {data.index(0)})")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise MeasurementError(
+            f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})"
+        ) from None
+
+
+def _number(text: str, where: str, column: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        shown = text if text.strip() else "an empty cell"
+        raise MeasurementError(f"{where}, column {column}: {shown!r} is not a number") from None
+    if not math.isfinite(value):
+        raise MeasurementError(f"{where}, column {column}: non-finite value {text!r}")
+    return value
+
+
+def read_measurements(path: str | os.PathLike[str]) -> Measurements:
+    """Read and validate an angle-resolved reflectance CSV file.
+
+    Returns
+    -------
+    Measurements
+        ``polarization`` is ``"unpolarized"`` for an ``R`` column, ``"sp"`` for ``R_s`` and
+        ``R_p``; ``curves`` holds one :class:`Curve` per wavelength (one in all when there is
+        no ``wavelength_nm`` column), in order of first appearance.
+
+    Raises
+    ------
+    MeasurementError
+        One line naming the file, line and column: empty, binary or non-UTF-8 files, a
+        missing header, missing, unknown or duplicate columns, ragged rows, non-numeric or
+        non-finite cells, angles outside [0, 90], reflectances outside [0, 1] beyond
+        ``R_TOLERANCE``, sigma <= 0, a file with no data rows.
+    """
+    path = Path(path)
+    text = _decode(path)
+    n_i, n_i_line = 1.0, None
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[str]]] = []
+    for number, line in enumerate(_io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            match = _N_I.search(stripped)
+            if match:
+                where = f"{path}, line {number}"
+                try:
+                    n_i = float(match.group(1))
+                except ValueError:
+                    raise MeasurementError(
+                        f"{where}: n_i={match.group(1)!r} is not a number"
+                    ) from None
+                if not (math.isfinite(n_i) and n_i > 0):
+                    raise MeasurementError(f"{where}: n_i must be a finite number > 0")
+                n_i_line = number
+            continue
+        cells = [c.strip() for c in next(csv.reader([stripped]))]
+        if header is None:
+            header, header_line = cells, number
+        else:
+            rows.append((number, cells))
+    if header is None:
+        raise MeasurementError(f"{path}: no header row and no data (only comments)")
+    columns = _check_header(path, header_line, header)
+    if not rows:
+        raise MeasurementError(f"{path}: no data rows after the header on line {header_line}")
+
+    values: dict[str, list[float]] = {name: [] for name in header}
+    lines: list[int] = []
+    for number, cells in rows:
+        where = f"{path}, line {number}"
+        if len(cells) != len(header):
+            raise MeasurementError(
+                f"{where}: expected {len(header)} cells ({','.join(header)}), found {len(cells)}"
+            )
+        for name, cell in zip(header, cells, strict=True):
+            value = _number(cell, where, name)
+            _check_range(where, name, value)
+            values[name].append(value)
+        lines.append(number)
+    return _group(path, columns, values, lines, n_i, n_i_line)
+
+
+def _check_header(path: Path, line: int, header: list[str]) -> dict[str, str]:
+    where = f"{path}, line {line}"
+    for position, name in enumerate(header, start=1):
+        try:
+            float(name)
+        except ValueError:
+            pass
+        else:
+            raise MeasurementError(
+                f"{where}: missing header row (column {position} is the number {name!r}; "
+                "expected names such as theta_deg,R)"
+            )
+        if name not in KNOWN_COLUMNS:
+            raise MeasurementError(
+                f"{where}, column {position} ({name!r}): unknown column; expected "
+                f"{', '.join(KNOWN_COLUMNS)}"
+            )
+        if header.count(name) > 1:
+            raise MeasurementError(f"{where}: column {name!r} appears more than once")
+    present = set(header)
+    if "theta_deg" not in present:
+        raise MeasurementError(f"{where}: missing column 'theta_deg'")
+    if "R" in present and present & {"R_s", "R_p", "sigma_s", "sigma_p"}:
+        raise MeasurementError(
+            f"{where}: give either R (unpolarised) or R_s and R_p (polarised), not both"
+        )
+    if "R" in present:
+        if present & {"sigma_s", "sigma_p"}:
+            raise MeasurementError(f"{where}: sigma_s/sigma_p go with R_s and R_p; use sigma")
+        return {"kind": "unpolarized"}
+    if not {"R_s", "R_p"} <= present:
+        missing = "R_p" if "R_s" in present else "R_s" if "R_p" in present else "R"
+        raise MeasurementError(f"{where}: missing column {missing!r}")
+    if "sigma" in present:
+        raise MeasurementError(f"{where}: with R_s and R_p give sigma_s and sigma_p, not sigma")
+    if ("sigma_s" in present) != ("sigma_p" in present):
+        raise MeasurementError(f"{where}: give both sigma_s and sigma_p, or neither")
+    return {"kind": "sp"}
+
+
+def _check_range(where: str, name: str, value: float) -> None:
+    if name == "theta_deg" and not 0 <= value <= 90:
+        raise MeasurementError(f"{where}, column theta_deg: {value:g} is outside [0, 90] degrees")
+    if name in ("R", "R_s", "R_p") and not -R_TOLERANCE <= value <= 1 + R_TOLERANCE:
+        raise MeasurementError(
+            f"{where}, column {name}: reflectance {value:g} is outside [0, 1] "
+            f"(beyond the noise tolerance {R_TOLERANCE:g})"
+        )
+    if name.startswith("sigma") and not value > 0:
+        raise MeasurementError(f"{where}, column {name}: sigma must be > 0, got {value:g}")
+    if name == "wavelength_nm" and not value > 0:
+        raise MeasurementError(f"{where}, column wavelength_nm: must be > 0, got {value:g}")
+
+
+def _group(
+    path: Path,
+    columns: dict[str, str],
+    values: dict[str, list[float]],
+    lines: list[int],
+    n_i: float,
+    n_i_line: int | None,
+) -> Measurements:
+    arrays = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
+    line_arr = np.asarray(lines)
+    sp = columns["kind"] == "sp"
+    if "wavelength_nm" in arrays:
+        wavelengths = list(dict.fromkeys(arrays["wavelength_nm"].tolist()))
+    else:
+        wavelengths = [None]
+    curves = []
+    for wavelength in wavelengths:
+        if wavelength is None:
+            mask = np.ones(len(lines), dtype=bool)
+        else:
+            mask = arrays["wavelength_nm"] == wavelength
+        if sp:
+            r = np.stack([arrays["R_s"][mask], arrays["R_p"][mask]])
+            sigma = (
+                np.stack([arrays["sigma_s"][mask], arrays["sigma_p"][mask]])
+                if "sigma_s" in arrays
+                else None
+            )
+        else:
+            r = arrays["R"][mask]
+            sigma = arrays["sigma"][mask] if "sigma" in arrays else None
+        curves.append(
+            Curve(
+                theta_deg=arrays["theta_deg"][mask],
+                R=r,
+                sigma=sigma,
+                wavelength_nm=wavelength,
+                lines=tuple(int(x) for x in line_arr[mask]),
+            )
+        )
+    return Measurements(
+        path=str(path),
+        polarization="sp" if sp else "unpolarized",
+        n_i=n_i,
+        n_i_line=n_i_line,
+        curves=tuple(curves),
+    )
+
+
+# --- results -------------------------------------------------------------------------------
+def write_results(
+    path: str | os.PathLike[str],
+    results: Any,
+    *,
+    inputs: Iterable[str | os.PathLike[str]] = (),
+) -> None:
+    """Write fit results as CSV, atomically: a temporary file in the same folder, renamed.
+
+    Parameters
+    ----------
+    path
+        Destination. It is never half-written: readers see the old file or the new one.
+    results
+        A :class:`~fresnel_fit.FitResult`, or a sequence of flat mappings (one per fit, as
+        ``FitResult.records()`` or the CLI's ``--json`` give). Columns are the union of keys,
+        in order of first appearance.
+    inputs
+        Measurement files of this run: writing over one of them is refused.
+    """
+    target = Path(path)
+    for source in inputs:
+        if target.exists() and os.path.samefile(target, source):
+            raise ValueError(f"{target}: refusing to write results over the input file")
+    records: Sequence[Mapping[str, Any]]
+    records = results.records() if hasattr(results, "records") else list(results)
+    fields: dict[str, None] = {}
+    for record in records:
+        fields.update(dict.fromkeys(record))
+    directory = target.parent if str(target.parent) else Path(".")
+    handle = tempfile.NamedTemporaryFile(
+        "w", dir=directory, prefix=f".{target.name}.", suffix=".tmp", delete=False, newline=""
+    )
+    try:
+        with handle:
+            writer = csv.DictWriter(handle, fieldnames=list(fields))
+            writer.writeheader()
+            for record in records:
+                writer.writerow({k: _cell(v) for k, v in record.items()})
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(handle.name, target)
+    except BaseException:
+        Path(handle.name).unlink(missing_ok=True)
+        raise
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return value

@@ -1,0 +1,150 @@
+"""`fresnel-fit fit`: output, JSON keys, files written, and every validation rule."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fresnel_fit.cli import main
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "synthetic"
+HEADER = "theta_deg,R\n"
+GOOD_ROWS = "".join(
+    f"{t},{0.04 + 0.96 * (1 - np.cos(np.radians(t))) ** 5:.6f}\n" for t in range(0, 90, 10)
+)
+
+
+def _run(capsys, *args):
+    status = main(["fit", *map(str, args)])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_json_keys_and_values(capsys, tmp_path):
+    status, out, _ = _run(
+        capsys, DATA / "gold_spectral_clean.csv", DATA / "glass_noisy.csv", "--json"
+    )
+    assert status == 0
+    records = json.loads(out)
+    assert [r["wavelength_nm"] for r in records] == [450.0, 550.0, 650.0, 587.6]
+    gold = records[1]
+    for key in (
+        "file",
+        "model",
+        "wavelength_nm",
+        "n",
+        "k",
+        "n_stderr",
+        "k_stderr",
+        "rms",
+        "converged",
+        "num_steps",
+    ):
+        assert key in gold
+    assert gold["model"] == "conductor" and abs(gold["n"] - 0.338) < 1e-8
+    glass = records[3]
+    assert glass["model"] == "dielectric" and "k" not in glass
+    assert abs(glass["n"] - 1.5168) < 3 * glass["n_stderr"]
+
+
+@pytest.mark.parametrize("model,key", [("schlick", "f0"), ("dielectric", "n")])
+def test_models_and_outputs_written(capsys, tmp_path, model, key):
+    out_csv, png = tmp_path / "r.csv", tmp_path / "r.png"
+    status, out, _ = _run(
+        capsys, DATA / "glass_noisy.csv", "--model", model, "--out", out_csv, "--plot", png
+    )
+    assert status == 0 and "glass_noisy.csv" in out
+    text = out_csv.read_text().splitlines()
+    assert key in text[0].split(",") and len(text) == 2
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*"))  # no temporary files left
+
+
+def test_poorly_determined_fits_are_warned_about(capsys):
+    status, out, _ = _run(capsys, DATA / "gold_near_normal_noisy.csv", "--model", "conductor")
+    assert "poorly determined" in out or "did not converge" in out
+    assert status in (0, 1)
+
+
+def test_refuses_to_write_over_an_input(capsys, tmp_path):
+    src = tmp_path / "m.csv"
+    src.write_text(HEADER + GOOD_ROWS)
+    before = src.read_text()
+    status, _, err = _run(capsys, src, "--out", src)
+    assert status == 2 and "input" in err and src.read_text() == before
+
+
+BAD_FILES = [
+    ("", "empty file"),
+    ("\x00\x01binary", "binary file"),
+    (b"theta_deg,R\n0,\xff\n", "not UTF-8"),
+    ("# only a comment\n", "no header row"),
+    ("0,0.04\n10,0.05\n", "line 1: missing header row"),
+    ("theta,R\n0,0.04\n", "line 1, column 1 ('theta'): unknown column"),
+    ("R\n0.04\n", "missing column 'theta_deg'"),
+    ("theta_deg,sigma\n0,0.1\n", "missing column 'R'"),
+    ("theta_deg,R,R_s,R_p\n0,0.04,0.04,0.04\n", "not both"),
+    ("theta_deg,R_s\n0,0.04\n", "missing column 'R_p'"),
+    ("theta_deg,R,R\n0,0.04,0.04\n", "appears more than once"),
+    (HEADER + "0,0.04\n10\n", "line 3: expected 2 cells"),
+    (HEADER + "0,abc\n", "line 2, column R: 'abc' is not a number"),
+    (HEADER + "0,nan\n", "line 2, column R: non-finite value 'nan'"),
+    (HEADER + "0,0.04\n95,0.5\n", "line 3, column theta_deg: 95 is outside [0, 90]"),
+    (HEADER + "0,1.2\n", "line 2, column R: reflectance 1.2 is outside [0, 1]"),
+    ("theta_deg,R,sigma\n0,0.04,0\n10,0.04,0.01\n", "line 2, column sigma: sigma must be > 0"),
+    ("theta_deg,R,sigma\n0,0.04,-1\n", "sigma must be > 0"),
+    (HEADER, "no data rows"),
+    ("# n_i=abc\n" + HEADER + GOOD_ROWS, "line 1: n_i='abc' is not a number"),
+    ("theta_deg,R\n0,0.9\n", "1 point(s); the auto model needs at least 2"),
+    ("wavelength_nm,theta_deg,R\n500,0,0.9\n500,10,0.9\n600,0,0.9\n", "at 600 nm"),
+]
+
+
+@pytest.mark.parametrize("content,message", BAD_FILES, ids=[m for _, m in BAD_FILES])
+def test_bad_files_exit_2_with_one_line_and_write_nothing(capsys, tmp_path, content, message):
+    path = tmp_path / "bad.csv"
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    out_csv, png = tmp_path / "out.csv", tmp_path / "out.png"
+    status, out, err = _run(capsys, path, "--out", out_csv, "--plot", png)
+    assert status == 2
+    assert err.count("\n") == 1 and str(path) in err and message in err, err
+    assert "Traceback" not in err and out == ""
+    assert not out_csv.exists() and not png.exists()
+
+
+def test_bad_second_file_writes_nothing_and_keeps_old_results(capsys, tmp_path):
+    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    good.write_text(HEADER + GOOD_ROWS)
+    bad.write_text(HEADER + "0,abc\n")
+    out_csv = tmp_path / "out.csv"
+    out_csv.write_text("old results\n")
+    status, _, err = _run(capsys, good, bad, "--out", out_csv)
+    assert status == 2 and "bad.csv, line 2" in err
+    assert out_csv.read_text() == "old results\n"
+
+
+def test_n_i_conflict_and_domain(capsys, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("# n_i=1.33\n" + HEADER + GOOD_ROWS)
+    status, _, err = _run(capsys, path, "--n-i", "1.0")
+    assert status == 2 and "line 1: n_i=1.33 in the file disagrees with --n-i 1" in err
+    status, _, err = _run(capsys, path, "--n-i", "-2")
+    assert status == 2 and "--n-i" in err
+
+
+def test_non_convergence_exits_1_and_still_reports(capsys, tmp_path):
+    out_csv = tmp_path / "out.csv"
+    status, out, _ = _run(
+        capsys,
+        DATA / "gold_spectral_noisy.csv",
+        "--model",
+        "conductor",
+        "--max-steps",
+        "2",
+        "--out",
+        out_csv,
+    )
+    assert status == 1
+    assert "did not converge" in out and "NO" in out
+    assert "False" in out_csv.read_text()

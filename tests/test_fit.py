@@ -1,0 +1,157 @@
+"""Fitting: recovery of noise-free parameters, calibrated error bars, batches, flags."""
+
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+import fresnel_fit as ff
+
+THETA = np.arange(0.0, 90.0, 1.0)
+COS = np.cos(np.radians(THETA))
+METALS = {
+    "gold": (0.338, 2.549),
+    "silver": (0.059, 3.32),
+    "aluminium": (0.958, 6.69),
+    "chromium": (3.18, 3.33),
+    "gold 450 nm": (1.49, 1.91),
+}
+DIELECTRICS = {"water": 1.333, "glass": 1.5168, "diamond": 2.417}
+
+
+def _curves(n, k, n_i=1.0, polarization="unpolarized"):
+    if polarization == "sp":
+        return np.stack(
+            [np.asarray(ff.conductor(COS, n, k, n_i=n_i, polarization=p)) for p in ("s", "p")]
+        )
+    return np.asarray(ff.conductor(COS, n, k, n_i=n_i, polarization=polarization))
+
+
+@pytest.mark.parametrize("polarization", ["unpolarized", "s", "p", "sp"])
+def test_noise_free_nk_recovered_to_1e_8(polarization):
+    truth = np.array(list(METALS.values()))
+    r = np.stack([_curves(n, k, polarization=polarization) for n, k in truth])
+    fit = ff.fit_nk(THETA, r, polarization=polarization)
+    assert fit.converged.all(), fit.message
+    np.testing.assert_allclose(fit.values, truth, rtol=1e-8)
+
+
+@pytest.mark.parametrize("polarization", ["unpolarized", "sp"])
+def test_noise_free_ior_recovered_to_1e_8_from_either_side(polarization):
+    n = np.array(list(DIELECTRICS.values()))
+    r = np.stack([_curves(x, 0.0, polarization=polarization) for x in n])
+    fit = ff.fit_ior(THETA, r, polarization=polarization)
+    np.testing.assert_allclose(fit["n"], n, rtol=1e-8)
+    # light inside the medium meeting air: total internal reflection beyond the critical angle
+    r = np.stack([_curves(1.0, 0.0, n_i=x, polarization=polarization) for x in n])
+    fit = ff.fit_ior(THETA, r, n_i=n, polarization=polarization)
+    assert fit.converged.all()
+    np.testing.assert_allclose(fit["n"], 1.0, rtol=1e-8)
+
+
+def test_noise_free_f0_recovered_to_1e_10():
+    f0 = np.array([0.0, 0.02, 0.04, 0.5, 0.95, 1.0])
+    r = f0[:, None] + (1 - f0[:, None]) * (1 - COS) ** 5
+    fit = ff.fit_f0(THETA, r)
+    assert fit.converged.all()
+    np.testing.assert_allclose(fit["f0"], f0, rtol=0, atol=1e-10)
+
+
+def test_dielectric_data_fitted_as_conductor_converge_to_k_zero():
+    r = np.stack([_curves(x, 0.0) for x in DIELECTRICS.values()])
+    fit = ff.fit_nk(THETA, r)
+    assert fit.converged.all() and (fit.num_steps < 256).all()
+    np.testing.assert_allclose(fit["n"], list(DIELECTRICS.values()), rtol=1e-8)
+    assert np.all(fit["k"] <= 1e-8)
+    assert np.all(np.isinf(fit.error("k")))  # R depends on k**2 at k = 0: no linear error bar
+
+
+def _coverage(fit, truth):
+    z = np.abs(fit.values - truth) / fit.stderr
+    return np.mean(z < 1, axis=0), np.mean(z < 2, axis=0)
+
+
+@pytest.mark.parametrize("weighted", [True, False])
+def test_error_bars_are_calibrated(weighted):
+    rng = np.random.default_rng(7)
+    replicates, sigma = 300, 1e-3
+    n, k = METALS["gold"]
+    r = _curves(n, k) + rng.normal(0, sigma, (replicates, THETA.size))
+    fit = ff.fit_nk(THETA, r, sigma=sigma if weighted else None)
+    assert fit.converged.all()
+    one, two = _coverage(fit, np.array([n, k]))
+    assert np.all(np.abs(one - 0.68) <= 0.07), one
+    assert np.all(np.abs(two - 0.95) <= 0.04), two
+    r = _curves(1.5168, 0.0) + rng.normal(0, sigma, (replicates, THETA.size))
+    fit = ff.fit_ior(THETA, r, sigma=sigma if weighted else None)
+    one, two = _coverage(fit, np.array([1.5168]))
+    assert np.all(np.abs(one - 0.68) <= 0.07), one
+    assert np.all(np.abs(two - 0.95) <= 0.04), two
+    if weighted:
+        assert abs(np.mean(fit.chi2_dof) - 1) < 0.05
+
+
+def test_one_bad_member_never_fails_the_batch():
+    good = _curves(0.338, 2.549)
+    r = np.stack([good, good, good])
+    r[1, 5] = np.nan
+    theta = np.stack([THETA, THETA, THETA])
+    theta[2, 3] = 95.0
+    fit = ff.fit_nk(theta, r)
+    assert fit.converged.tolist() == [True, False, False]
+    assert fit.message[1] == "not fitted: non-finite theta_deg or R"
+    assert fit.message[2] == "not fitted: theta_deg outside [0, 90]"
+    assert np.isnan(fit.values[1:]).all()
+    np.testing.assert_allclose(fit.values[0], [0.338, 2.549], rtol=1e-8)
+
+
+def test_single_bad_curve_raises_naming_the_problem():
+    with pytest.raises(ValueError, match="non-finite"):
+        ff.fit_ior(THETA, np.full(THETA.shape, np.nan))
+    with pytest.raises(ValueError, match="sigma"):
+        ff.fit_ior(THETA, _curves(1.5, 0.0), sigma=0.0)
+    with pytest.raises(ValueError, match="n_i"):
+        ff.fit_ior(THETA, _curves(1.5, 0.0), n_i=-1.0)
+    with pytest.raises(ValueError, match="polarization"):
+        ff.fit_nk(THETA, _curves(1.5, 0.0), polarization="x")
+    with pytest.raises(ValueError, match="fewer points"):
+        ff.fit_nk(THETA[:1], _curves(1.5, 0.0)[:1])
+
+
+def test_near_normal_angles_are_flagged_not_reported_as_precise():
+    rng = np.random.default_rng(3)
+    near = THETA < 15
+    r = _curves(0.338, 2.549)[near] + rng.normal(0, 1e-3, (20, near.sum()))
+    fit = ff.fit_nk(THETA[near], r, sigma=1e-3)
+    assert fit.poorly_determined.all()
+    full = ff.fit_nk(
+        THETA, _curves(0.338, 2.549) + rng.normal(0, 1e-3, (20, THETA.size)), sigma=1e-3
+    )
+    assert not full.poorly_determined.any()
+
+
+def test_result_fields_and_records():
+    fit = ff.fit_nk(THETA, _curves(0.338, 2.549) + 1e-3 * np.sin(THETA), sigma=1e-3)
+    assert fit.names == ("n", "k") and fit.values.shape == (2,)
+    assert fit.covariance.shape == fit.correlation.shape == (2, 2)
+    np.testing.assert_allclose(np.diag(fit.correlation), 1.0)
+    np.testing.assert_allclose(np.sqrt(np.diag(fit.covariance)), fit.stderr)
+    (record,) = fit.records()
+    assert {"n", "k", "n_stderr", "k_stderr", "rms", "converged", "num_steps"} <= set(record)
+    assert jax.tree_util.tree_leaves(fit)  # a pytree
+    with pytest.raises(KeyError, match="f0"):
+        fit["f0"]
+
+
+def test_fits_leave_the_callers_precision_alone():
+    code = (
+        "import jax, numpy as np, fresnel_fit as ff; "
+        "t = np.linspace(0, 80, 30); "
+        "f = ff.fit_ior(t, np.asarray(ff.dielectric(np.cos(np.radians(t)), 1.5))); "
+        "assert not jax.config.jax_enable_x64; assert abs(f['n'] - 1.5) < 1e-6; "
+        "print(f.values.dtype)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "float64"
