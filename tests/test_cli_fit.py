@@ -61,10 +61,20 @@ def test_models_and_outputs_written(capsys, tmp_path, model, key):
     assert not list(tmp_path.glob(".*"))  # no temporary files left
 
 
-def test_poorly_determined_fits_are_warned_about(capsys):
-    status, out, _ = _run(capsys, DATA / "gold_near_normal_noisy.csv", "--model", "conductor")
-    assert "poorly determined" in out or "did not converge" in out
-    assert status in (0, 1)
+@pytest.mark.parametrize("model", ["conductor", "auto"])
+def test_near_normal_angles_are_flagged_for_every_wavelength(capsys, model):
+    status, out, _ = _run(capsys, DATA / "gold_near_normal_noisy.csv", "--model", model)
+    flagged = [line for line in out.splitlines() if line.startswith(("warning:", "error:"))]
+    assert len(flagged) == 3, out  # one per wavelength: none reported as precise
+    for wavelength in ("450", "550", "650"):
+        assert any(f"at {wavelength} nm" in line for line in flagged)
+    if any(line.startswith("error:") for line in flagged):
+        assert status == 1
+
+
+def test_well_determined_fits_carry_no_warning(capsys):
+    status, out, _ = _run(capsys, DATA / "gold_spectral_noisy.csv")
+    assert status == 0 and "warning:" not in out and "error:" not in out
 
 
 def test_refuses_to_write_over_an_input(capsys, tmp_path):

@@ -62,10 +62,24 @@ def test_noise_free_f0_recovered_to_1e_10():
 def test_dielectric_data_fitted_as_conductor_converge_to_k_zero():
     r = np.stack([_curves(x, 0.0) for x in DIELECTRICS.values()])
     fit = ff.fit_nk(THETA, r)
-    assert fit.converged.all() and (fit.num_steps < 256).all()
+    assert fit.converged.all() and (fit.num_steps < 30).all(), fit.num_steps
     np.testing.assert_allclose(fit["n"], list(DIELECTRICS.values()), rtol=1e-8)
-    assert np.all(fit["k"] <= 1e-8)
-    assert np.all(np.isinf(fit.error("k")))  # R depends on k**2 at k = 0: no linear error bar
+    assert np.all(fit["k"] ** 2 <= 1e-12)  # R depends on k**2 here: no effect above 1e-12
+
+
+def test_noisy_dielectric_data_give_k_compatible_with_zero():
+    rng = np.random.default_rng(11)
+    r = _curves(1.5168, 0.0) + rng.normal(0, 1e-3, (100, THETA.size))
+    fit = ff.fit_nk(THETA, r, sigma=1e-3)
+    assert fit.converged.all() and (fit.num_steps < 60).all()
+    assert np.mean(fit["k"] == 0) > 0.3  # the bound is reached exactly, not crawled towards
+    # the error bar of k near 0 is the k of a one-sigma rise of kappa = k**2: finite, and
+    # kappa (in which R is regular) is within 2 sigma of 0 as often as a one-sided normal
+    # variable is (97.7 %)
+    k, err = fit["k"], fit.error("k")
+    assert np.all(np.isfinite(err)) and np.all(err > 0)
+    sigma_kappa = (k + err) ** 2 - k**2
+    assert np.mean(k**2 <= 2 * sigma_kappa) > 0.93
 
 
 def _coverage(fit, truth):

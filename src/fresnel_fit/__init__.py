@@ -18,6 +18,7 @@ from ._pbr import f0_from_ior as f0_from_ior
 from ._pbr import ior_from_f0 as ior_from_f0
 from ._pbr import metallic_f0 as metallic_f0
 from ._schlick import schlick as schlick
+from ._solver import SmallLevenbergMarquardt as SmallLevenbergMarquardt
 from .io import MeasurementError as MeasurementError
 from .io import Measurements as Measurements
 from .io import read_measurements as read_measurements
@@ -29,6 +30,7 @@ __all__ = [
     "FitResult",
     "MeasurementError",
     "Measurements",
+    "SmallLevenbergMarquardt",
     "conductor",
     "critical_angle",
     "dielectric",

@@ -1,16 +1,16 @@
 """Least-squares fits of F0, a dielectric index, or a complex index to reflectance curves.
 
 Every fit is one jitted, vmapped optimistix solve over a batch of curves (a single curve is
-a batch of one). Parameters are kept physical by a smooth reparametrisation that has no
-boundary to stall at:
+a batch of one). The solver works on internal parameters that keep the physical ones in
+their domain without a boundary to stall at:
 
-* ``F0 = sin(z)**2`` covers ``[0, 1]`` and both ends are reached at finite ``z``;
+* ``F0 = sin(z)**2`` covers ``[0, 1]``, and both ends are reached at finite ``z``;
 * ``n = exp(z)`` keeps ``n > 0`` on a scale-free axis;
-* ``k = |z|``. The reflectance of ``n + ik`` equals that of ``n - ik`` (complex
-  conjugation of the index leaves ``|r|`` unchanged), so ``R(n, |z|)`` is an even, smooth
-  function of ``z`` across ``k = 0`` (outside total internal reflection, where R is linear in
-  ``k``). Dielectric data fitted with a conductor model therefore converge to ``k ~ 0``
-  quadratically, instead of crawling towards a boundary as ``k = z**2`` or ``exp(z)`` do.
+* ``kappa = k**2 >= 0``, kept by projection (the default solver's ``lower_bound``). The
+  reflectance depends on k through ``k**2`` near ``k = 0`` (it is even in k), so in ``k``
+  itself, or in ``z`` with ``k = z**2`` or ``|z|``, the minimum of dielectric data at
+  ``k = 0`` is degenerate and a solver crawls towards it; in ``kappa`` it is a regular
+  point, and a projected step lands on it.
 
 Uncertainties are computed in the physical parameters from the Jacobian at the solution,
 ``C = s**2 (J^T W J)^-1``: with ``sigma`` given, ``W = 1/sigma**2`` and ``s = 1`` (absolute
@@ -37,6 +37,7 @@ from jax import Array
 from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
 from ._schlick import schlick_weight
+from ._solver import SmallLevenbergMarquardt, small_inverse
 
 __all__ = ["FitResult", "fit_f0", "fit_ior", "fit_nk"]
 
@@ -46,6 +47,11 @@ Solver = Any
 #: Condition number of the correlation matrix above which a fit is flagged as poorly
 #: determined: its parameters trade off against each other (|correlation| > 0.998 for two).
 CONDITION_LIMIT = 1e3
+#: How many of a curve's angles are used to score the grid of starting points.
+GRID_ANGLES = 8
+#: A conductor fit skips the boundary (k = 0) phase only when the grid's best start with
+#: k > 0 has less than this fraction of the sum of squares of its best with k = 0.
+ABSORBING_RATIO = 1e-3
 _RESULT_NAMES = tuple(optx.RESULTS._name_to_item)  # enumeration order of optimistix
 
 
@@ -79,7 +85,10 @@ class FitResult:
         Parameter names, in the order of the last axis of ``values``: ``("f0",)``,
         ``("n",)`` or ``("n", "k")``.
     values, stderr
-        Fitted parameters and their standard errors, shape ``batch + (p,)``.
+        Fitted parameters and their standard errors, shape ``batch + (p,)``. For ``k`` the
+        error is the rise of k for a one-sigma rise of ``k**2`` (in which the reflectance
+        is regular): the usual linear error for absorbing media, ``sqrt(sigma_kappa)`` at
+        ``k = 0``. Near 0 the uncertainty of k is one-sided; test ``k = 0`` on ``k**2``.
     covariance, correlation
         Shape ``batch + (p, p)``.
     rms
@@ -167,6 +176,9 @@ class _Model:
     # reflectance(cos, params, n_i, f90, polarization) -> (2, m) for "sp" else (m,)
     reflectance: Callable[[Array, Array, Array, Array, str], Array]
     grid: Callable[[Array], Array]  # n_i -> (candidates, p) physical starts
+    # reflectance as a function of the solver's internal parameters
+    internal_reflectance: Callable[[Array, Array, Array, Array, str], Array]
+    lower_bound: tuple[float, ...] | None = None  # on the internal parameters
 
 
 def _pick(r_s: Array, r_p: Array, polarization: str) -> Array:
@@ -192,45 +204,100 @@ def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str)
     return _pick(*conductor_sp(c, p[0], p[1], n_i), pol)
 
 
+#: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR.
+K_FLOOR = 1e-6
+
+
+@jax.custom_jvp
+def _conductor_kappa(c: Array, n: Array, kappa: Array, n_i: Array) -> Array:
+    """``(R_s, R_p)`` stacked, as a function of ``kappa = k**2`` (``k = sqrt(max(kappa, 0))``).
+
+    The reflectance is an even function of k (conjugating the index leaves ``|r|``
+    unchanged), hence a smooth function of ``kappa`` with a finite, non-zero derivative at
+    ``kappa = 0``, where ``dR/dk`` is zero. Autodiff through ``sqrt`` would give ``inf * 0``
+    there, so the derivative is ``(dR/dk) / (2k)`` evaluated at ``max(k, K_FLOOR)``, which
+    differs from the exact limit by a relative ``O(K_FLOOR**2)``.
+    """
+    return jnp.stack(conductor_sp(c, n, jnp.sqrt(jnp.maximum(kappa, 0)), n_i))
+
+
+@_conductor_kappa.defjvp
+def _conductor_kappa_jvp(
+    primals: tuple[Array, ...], tangents: tuple[Array, ...]
+) -> tuple[Array, Array]:
+    c, n, kappa, n_i = primals
+    dc, dn, dkappa, dn_i = tangents
+    k = jnp.maximum(jnp.sqrt(jnp.maximum(kappa, 0)), K_FLOOR)
+    _, tangent = jax.jvp(
+        lambda *a: jnp.stack(conductor_sp(*a)), (c, n, k, n_i), (dc, dn, dkappa / (2 * k), dn_i)
+    )
+    return _conductor_kappa(c, n, kappa, n_i), tangent
+
+
+def _conductor_internal(c: Array, z: Array, n_i: Array, f90: Array, pol: str) -> Array:
+    r = _conductor_kappa(c, jnp.exp(z[0]), z[1], n_i)
+    return _pick(r[0], r[1], pol)
+
+
+def _via_physical(
+    reflectance: Callable[..., Array], to_physical: Callable[[Array], Array]
+) -> Callable[..., Array]:
+    def internal(c: Array, z: Array, n_i: Array, f90: Array, pol: str) -> Array:
+        return reflectance(c, to_physical(z), n_i, f90, pol)
+
+    return internal
+
+
 def _f0_grid(n_i: Array) -> Array:
     return jnp.linspace(0.005, 0.995, 12)[:, None]
 
 
 def _n_grid(n_i: Array) -> Array:
-    return (n_i * jnp.geomspace(0.05, 20.0, 40))[:, None]
+    return (n_i * jnp.geomspace(0.05, 20.0, 24))[:, None]
 
 
 def _nk_grid(n_i: Array) -> Array:
-    n = n_i * jnp.geomspace(0.05, 10.0, 12)
-    k = jnp.concatenate([jnp.zeros(1), n_i * jnp.geomspace(0.02, 12.0, 11)])
+    """The dielectric grid on the boundary ``k = 0``, and a coarser one with ``k > 0``."""
+    n_boundary = _n_grid(n_i)
+    boundary = jnp.concatenate([n_boundary, jnp.zeros_like(n_boundary)], axis=-1)
+    n = n_i * jnp.geomspace(0.05, 10.0, 8)
+    k = n_i * jnp.geomspace(0.03, 12.0, 7)
     nn, kk = jnp.meshgrid(n, k, indexing="ij")
-    return jnp.stack([nn.ravel(), kk.ravel()], axis=-1)
+    return jnp.concatenate([boundary, jnp.stack([nn.ravel(), kk.ravel()], axis=-1)])
+
+
+def _f0_physical(z: Array) -> Array:
+    return jnp.sin(z) ** 2
 
 
 MODELS = {
     "schlick": _Model(
-        "schlick",
-        ("f0",),
-        lambda z: jnp.sin(z) ** 2,
-        lambda p: jnp.arcsin(jnp.sqrt(jnp.clip(p, 0, 1))),
-        _schlick_reflectance,
-        _f0_grid,
+        name="schlick",
+        names=("f0",),
+        to_physical=_f0_physical,
+        to_internal=lambda p: jnp.arcsin(jnp.sqrt(jnp.clip(p, 0, 1))),
+        reflectance=_schlick_reflectance,
+        grid=_f0_grid,
+        internal_reflectance=_via_physical(_schlick_reflectance, _f0_physical),
     ),
     "dielectric": _Model(
-        "dielectric",
-        ("n",),
-        jnp.exp,
-        jnp.log,
-        _dielectric_reflectance,
-        _n_grid,
+        name="dielectric",
+        names=("n",),
+        to_physical=jnp.exp,
+        to_internal=jnp.log,
+        reflectance=_dielectric_reflectance,
+        grid=_n_grid,
+        internal_reflectance=_via_physical(_dielectric_reflectance, jnp.exp),
     ),
     "conductor": _Model(
-        "conductor",
-        ("n", "k"),
-        lambda z: jnp.stack([jnp.exp(z[0]), jnp.abs(z[1])]),
-        lambda p: jnp.stack([jnp.log(p[..., 0]), p[..., 1]], axis=-1),
-        _conductor_reflectance,
-        _nk_grid,
+        name="conductor",
+        names=("n", "k"),
+        to_physical=lambda z: jnp.stack([jnp.exp(z[0]), jnp.sqrt(jnp.maximum(z[1], 0))]),
+        to_internal=lambda p: jnp.stack([jnp.log(p[..., 0]), p[..., 1] ** 2], axis=-1),
+        reflectance=_conductor_reflectance,
+        grid=_nk_grid,
+        internal_reflectance=_conductor_internal,
+        lower_bound=(-np.inf, 0.0),
     ),
 }
 
@@ -246,7 +313,7 @@ def _solve_one(
     weight: Array,
     n_i: Array,
     f90: Array,
-) -> dict[str, Array]:
+) -> Array:
     """Fit one curve. ``weight`` is 1/sigma (0 drops a point); shapes as ``reflectance``."""
     p = len(model.names)
     m = jnp.sum(weight > 0)
@@ -255,98 +322,90 @@ def _solve_one(
         return (model.reflectance(cos, params, n_i, f90, polarization) - reflectance) * weight
 
     def internal_residuals(z: Array, _: Any) -> Array:
-        return residuals(model.to_physical(z))
+        model_r = model.internal_reflectance(cos, z, n_i, f90, polarization)
+        return (model_r - reflectance) * weight
+
+    options = {}
+    if model.lower_bound is not None:
+        options["lower_bound"] = jnp.asarray(model.lower_bound, dtype=cos.dtype)
 
     def solve(start: Array) -> tuple[Array, Array, Array]:
+        """Solve from ``start``: internal value, index into _RESULT_NAMES, steps taken."""
         sol: Any = optx.least_squares(
-            internal_residuals, solver, model.to_internal(start), max_steps=max_steps, throw=False
+            internal_residuals,
+            solver,
+            model.to_internal(start),
+            options=options,
+            max_steps=max_steps,
+            throw=False,
         )
-        return sol.value, sol.result._value, sol.stats["num_steps"]
+        matches = [sol.result == getattr(optx.RESULTS, name) for name in _RESULT_NAMES]
+        code = jnp.argmax(jnp.stack(matches)).astype(jnp.int32)
+        return sol.value, code, jnp.asarray(sol.stats["num_steps"], jnp.int32)
 
-    candidates = model.grid(n_i)
-    sse = jax.vmap(lambda q: jnp.sum(residuals(q) ** 2))(candidates)
-    sse = jnp.where(jnp.isfinite(sse), sse, jnp.inf)
     if model.name == "schlick":  # Schlick is linear in F0: start at the weighted LSQ optimum
         w = 1 - schlick_weight(cos)
         target = reflectance - f90 * schlick_weight(cos)
         f0 = jnp.sum(weight**2 * w * target) / jnp.sum(weight**2 * w * w)
         z, code, steps = solve(jnp.clip(f0, 0.0, 1.0)[None])
-    elif model.name == "conductor":
-        z, code, steps = _solve_conductor(solve, residuals, candidates, sse)
     else:
+        # Score the grid of starts on at most GRID_ANGLES of the angles: enough to find the
+        # basin, at a fraction of the cost of the full curve.
+        stride = max(1, -(-cos.shape[-1] // GRID_ANGLES))
+        sub = (Ellipsis, slice(None, None, stride))
+
+        def coarse_sse(q: Array) -> Array:
+            model_r = model.reflectance(cos[sub], q, n_i, f90, polarization)
+            return jnp.sum(((model_r - reflectance[sub]) * weight[sub]) ** 2)
+
+        candidates = model.grid(n_i)
+        sse = jax.vmap(coarse_sse)(candidates)
+        sse = jnp.where(jnp.isfinite(sse), sse, jnp.inf)
         z, code, steps = solve(candidates[jnp.argmin(sse)])
-    codes = jnp.stack([code == getattr(optx.RESULTS, name)._value for name in _RESULT_NAMES])
-    sol_value, sol_steps = z, steps
-    values = model.to_physical(sol_value)
-    jac = jax.jacfwd(residuals)(values).reshape(-1, p)  # weighted, physical parameters
-    res = residuals(values).ravel()
-    sse_final = jnp.sum(res**2)
+    values = model.to_physical(z)
+    # The covariance is computed in the parameters the residuals are regular in: the
+    # physical ones, but kappa = k**2 instead of k (see _kappa_to_k).
+    q = jnp.stack([values[0], z[1]]) if model.name == "conductor" else values
+
+    def q_residuals(q: Array) -> Array:
+        internal = (
+            jnp.stack([jnp.log(q[0]), q[1]])
+            if model.name == "conductor"
+            else (model.to_internal(q))
+        )
+        return internal_residuals(internal, None)
+
+    jac = jax.jacfwd(q_residuals)(q).reshape(-1, p)
+    diff = model.reflectance(cos, values, n_i, f90, polarization) - reflectance
+    sse_final = jnp.sum((diff * weight) ** 2)
+    rms = jnp.sqrt(jnp.sum(jnp.where(weight > 0, diff, 0) ** 2) / jnp.maximum(m, 1))
     dof = m - p
     normal = jac.T @ jac
-    # A parameter with no first-order effect on the residuals (k at k = 0) is undetermined:
-    # its variance is infinite, and the others come from the problem without it.
+    # A parameter with no first-order effect on the residuals is undetermined: its variance
+    # is infinite, and the others come from the problem without it.
     diag = jnp.diagonal(normal)
     free = diag > 1e-20 * jnp.max(diag)
     both = free[:, None] & free[None, :]
     reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
-    inverse = jnp.where(both, jnp.linalg.inv(reduced), 0.0)
+    inverse = jnp.where(both, small_inverse(reduced), 0.0)
     inverse = inverse + jnp.diag(jnp.where(free, 0.0, jnp.inf))
     scale = jnp.where(dof > 0, sse_final / jnp.maximum(dof, 1), jnp.nan)
-    unweighted = (model.reflectance(cos, values, n_i, f90, polarization) - reflectance) * (
-        weight > 0
-    )
-    return {
-        "values": values,
-        "inverse": inverse,
-        "scale": scale,
-        "sse": sse_final,
-        "rms": jnp.sqrt(jnp.sum(unweighted**2) / jnp.maximum(m, 1)),
-        "dof": dof,
-        "num_points": m,
-        "num_steps": sol_steps,
-        "code": jnp.argmax(codes),
-    }
+    # One packed row per curve: a single device-to-host transfer (see _unpack).
+    scalars = jnp.stack([scale, sse_final, rms, dof, m, steps, code]).astype(values.dtype)
+    return jnp.concatenate([values, inverse.ravel(), scalars])
 
 
-def _solve_conductor(
-    solve: Callable[[Array], tuple[Array, Array, Array]],
-    residuals: Callable[[Array], Array],
-    candidates: Array,
-    sse: Array,
-) -> tuple[Array, Array, Array]:
-    """Fit ``n + ik`` with the bound ``k >= 0`` handled as a boundary check.
+_SCALARS = ("scale", "sse", "rms", "dof", "num_points", "num_steps", "code")
 
-    At ``k = 0`` the reflectance depends on ``k**2`` only, so no parametrisation makes the
-    boundary a regular point: a solver approaching it crawls. Instead, phase one fits on the
-    boundary (starting at ``k = 0``, where the k-gradient is zero, ``k`` stays 0) and checks
-    whether a small ``k`` (or the best grid point with ``k > 0``) lowers the sum of squares.
-    If not, the boundary fit is the answer
-    and phase two, started there, stops at once; if it does, phase two starts from the best
-    grid point with ``k > 0``. One scan over the phases compiles the solver once.
-    """
-    on_boundary = candidates[:, 1] == 0
-    boundary_start = candidates[jnp.argmin(jnp.where(on_boundary, sse, jnp.inf))]
-    interior_sse = jnp.where(on_boundary, jnp.inf, sse)
-    interior_start = candidates[jnp.argmin(interior_sse)]
-    interior_sse = jnp.min(interior_sse)
 
-    def phase(carry: tuple[Array, Array, Array], index: Array) -> tuple[Any, Array]:
-        start, _, total = carry
-        z, code, steps = solve(start)
-        n_b = jnp.exp(z[0])
-        probe = jnp.stack([n_b, 0.01 * n_b])
-        boundary = jnp.stack([n_b, jnp.zeros_like(n_b)])
-        boundary_sse = jnp.sum(residuals(boundary) ** 2)
-        lower_inside = (jnp.sum(residuals(probe) ** 2) < boundary_sse) | (
-            interior_sse < boundary_sse
-        )
-        next_start = jnp.where((index == 0) & lower_inside, interior_start, boundary)
-        return (next_start, code, total + steps), z
-
-    init = (boundary_start, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
-    (_, code, steps), zs = jax.lax.scan(phase, init, jnp.arange(2))
-    assert zs is not None
-    return zs[1], code, steps
+def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
+    out = {"values": packed[..., :p], "inverse": packed[..., p : p + p * p]}
+    out["inverse"] = out["inverse"].reshape((*packed.shape[:-1], p, p))
+    for i, name in enumerate(_SCALARS):
+        out[name] = packed[..., p + p * p + i]
+    for name in ("dof", "num_points", "num_steps", "code"):
+        out[name] = out[name].astype(np.int64)
+    return out
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
@@ -360,13 +419,12 @@ def _solve_batch(
     weight: Array,
     n_i: Array,
     f90: Array,
-) -> dict[str, Array]:
+) -> Array:
     one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
     return jax.vmap(one)(cos, reflectance, weight, n_i, f90)
 
 
-def _default_solver() -> Solver:
-    return optx.LevenbergMarquardt(rtol=1e-12, atol=1e-12)
+_DEFAULT_SOLVER = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
 
 
 def _fit(
@@ -451,24 +509,43 @@ def _fit(
 
     flat = int(np.prod(batch, dtype=np.int64))
     cos = np.cos(np.radians(safe_theta)).reshape(flat, *curve_shape)
-    with jax.enable_x64(True):
-        out = _solve_batch(
+    with jax.enable_x64(True):  # numpy float64 inputs stay float64 inside
+        packed = _solve_batch(
             model_name,
             polarization,
-            solver if solver is not None else _default_solver(),
+            solver if solver is not None else _DEFAULT_SOLVER,
             int(max_steps),
-            jnp.asarray(cos),
-            jnp.asarray(safe_r.reshape(flat, *curve_shape)),
-            jnp.asarray(safe_w.reshape(flat, *curve_shape)),
-            jnp.asarray(n_i_.reshape(flat)),
-            jnp.asarray(f90_.reshape(flat)),
+            cos,
+            safe_r.reshape(flat, *curve_shape),
+            safe_w.reshape(flat, *curve_shape),
+            np.ascontiguousarray(n_i_).reshape(flat),
+            np.ascontiguousarray(f90_).reshape(flat),
         )
-        out = jax.device_get(out)
-    out = {key: np.asarray(v).reshape((*batch, *np.shape(v)[1:])) for key, v in out.items()}
+        packed = np.asarray(packed).reshape((*batch, -1))
+    out = _unpack(packed, p)
     absolute = np.broadcast_to(
         (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool), batch
     )
     return _summarise(model, out, absolute, problems)
+
+
+def _kappa_to_k(k: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """Map a covariance in ``(n, kappa = k**2)`` to one in ``(n, k)``.
+
+    The standard error of k is the change of k for a one-sigma rise of kappa,
+    ``sqrt(k**2 + sigma_kappa) - k``: the delta-method ``sigma_kappa / (2k)`` for well
+    absorbing media, and ``sqrt(sigma_kappa)`` at ``k = 0``, where the delta method (and
+    any error bar linear in k) would give infinity or zero. Correlations are unchanged.
+    """
+    var_kappa = covariance[..., 1, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sigma_kappa = np.sqrt(var_kappa)
+        sigma_k = np.sqrt(k * k + sigma_kappa) - k
+        factor = np.where(sigma_kappa > 0, sigma_k / sigma_kappa, 0.0)
+        factor = np.where(np.isinf(var_kappa), 1.0, factor)  # undetermined stays infinite
+    scale = np.stack([np.ones_like(factor), factor], axis=-1)
+    mapped: np.ndarray = covariance * scale[..., :, None] * scale[..., None, :]
+    return mapped
 
 
 def _summarise(
@@ -479,11 +556,13 @@ def _summarise(
     with np.errstate(invalid="ignore"):  # inf * 0 for an undetermined parameter of exact data
         covariance = out["inverse"] * scale[..., None, None]
     covariance = np.where(np.isinf(out["inverse"]), np.inf, covariance)
+    if model.name == "conductor":
+        covariance = _kappa_to_k(values[..., 1], covariance)
     variance = np.diagonal(covariance, axis1=-2, axis2=-1)
     # A parameter the data do not determine to first order gets an infinite error bar
-    # (never a zero one); so does every parameter of a fit whose J^T J is singular.
-    singular = ~np.all(np.isfinite(np.where(np.isinf(covariance), 0, covariance)), axis=(-2, -1))
-    stderr = np.where(singular[..., None] | ~(variance >= 0), np.inf, np.sqrt(variance))
+    # (never a zero one); so does every parameter of a fit whose J^T J is singular (NaN).
+    singular = np.any(np.isnan(covariance), axis=(-2, -1))
+    stderr = np.where(singular[..., None] | ~(variance >= 0), np.inf, np.sqrt(np.abs(variance)))
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = covariance / (stderr[..., :, None] * stderr[..., None, :])
         condition = np.linalg.cond(np.where(np.isfinite(correlation), correlation, 0.0))
@@ -495,17 +574,10 @@ def _summarise(
     converged = solver_ok & finite & ~bad_data
     condition = np.where(np.isfinite(condition), condition, np.inf)
     poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | np.any(np.isinf(stderr), axis=-1)
-    message = np.empty(problems.shape, dtype=object)
-    for index in np.ndindex(*problems.shape):
-        if bad_data[index]:
-            text = f"not fitted: {problems[index]}"
-        elif not solver_ok[index]:
-            text = _RESULT_NAMES[int(out["code"][index])].replace("_", " ")
-        elif not finite[index]:
-            text = "non-finite result"
-        else:
-            text = "converged"
-        message[index] = text
+    solver_text = np.array([name.replace("_", " ") for name in _RESULT_NAMES], dtype=object)
+    message = np.where(finite, "converged", "non-finite result").astype(object)
+    message = np.where(solver_ok, message, solver_text[out["code"]])
+    message = np.where(bad_data, "not fitted: " + problems.astype(str).astype(object), message)
     nan = np.where(bad_data[..., None], np.nan, 1.0)
     return FitResult(
         model=model.name,
@@ -541,8 +613,10 @@ _COMMON_DOC = """
         covariance is scaled by the residual variance. ``inf`` drops a point (padding of
         ragged batches).
     solver
-        Any optimistix least-squares solver; default ``LevenbergMarquardt(rtol=1e-12,
-        atol=1e-12)``.
+        Any optimistix least-squares solver; default
+        ``SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)``, an optimistix solver with
+        closed-form normal equations that honours the bound ``k >= 0`` (other solvers see
+        ``k = sqrt(max(kappa, 0))``, flat below the bound).
     max_steps
         Solver step limit; a curve that reaches it is reported, not raised.
     absolute_sigma

@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._conductor import conductor, conductor_sp
-from ._dielectric import dielectric_sp
-from ._fit import FitResult, fit_f0, fit_ior, fit_nk
+from ._conductor import conductor
+from ._fit import MODELS, FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
 from .io import MeasurementError, Measurements, read_measurements, write_results
@@ -191,11 +191,11 @@ def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> tuple[dict
     ``Delta = (SSE_dielectric - SSE_conductor) / s**2`` (``s = 1`` with absolute sigma, else
     the conductor fit's residual variance) is chi-squared with one degree of freedom when
     ``k = 0``; above 4 (about 2 sigma) the conductor wins. A test on ``k / stderr(k)`` would
-    be wrong here: near ``k = 0`` the reflectance depends on ``k**2``, and linearised errors of
-    ``k`` understate the uncertainty by a factor of two. A conductor fit whose n and k trade
-    off cannot tell the models apart: it is reported, flagged, not a precise dielectric n.
+    be wrong here: near ``k = 0`` the reflectance depends on ``k**2`` and the uncertainty of
+    k is one-sided. A conductor fit whose n and k trade off cannot tell the models apart:
+    it is reported, flagged, rather than a precise-looking dielectric n.
     """
-    if not math.isfinite(conductor["k_stderr"]):  # on the boundary k = 0
+    if conductor["converged"] and conductor["k"] == 0:  # the fit ended on the bound k >= 0
         return dielectric, "k = 0 fits best (k >= 0): dielectric"
     if conductor["poorly_determined"] or not conductor["converged"]:
         return conductor, (
@@ -251,24 +251,23 @@ def _print_table(records: list[dict[str, Any]]) -> None:
 
 
 def _curve_model(record: dict[str, Any]) -> Any:
+    """The fitted reflectance of a record as a function of angle, in the data's layout."""
+    model = MODELS[record["model"]]
+    params = np.array([record[name] for name in model.names])
+
     def evaluate(theta_deg: np.ndarray) -> np.ndarray:
         c = np.cos(np.radians(theta_deg))
+        if record["polarization"] == "sp":
+            c = np.stack([c, c])
         with jax.enable_x64(True):
-            if record["model"] == "schlick":
-                r = np.asarray(schlick(c, record["f0"]))
-                return np.stack([r, r]) if record["polarization"] == "sp" else r
-            if record["model"] == "dielectric":
-                r_s, r_p = dielectric_sp(
-                    *(jax.numpy.asarray(x) for x in (c, record["n"], record["n_i"]))
-                )
-            else:
-                r_s, r_p = conductor_sp(
-                    *(jax.numpy.asarray(x) for x in (c, record["n"], record["k"], record["n_i"]))
-                )
-            if record["polarization"] == "sp":
-                return np.stack([np.asarray(r_s), np.asarray(r_p)])
-            unpolarized: np.ndarray = 0.5 * (np.asarray(r_s) + np.asarray(r_p))
-            return unpolarized
+            r = model.reflectance(
+                jnp.asarray(c),
+                jnp.asarray(params),
+                jnp.asarray(record["n_i"]),
+                jnp.asarray(1.0),
+                record["polarization"],
+            )
+            return np.asarray(r)
 
     return evaluate
 

@@ -1,0 +1,236 @@
+"""A Levenberg-Marquardt solver for least-squares problems with a handful of parameters.
+
+It is an ordinary optimistix solver (``optx.least_squares(fn, SmallLevenbergMarquardt(...),
+y0)``), specialised for what Fresnel fits are: two or three parameters, tens to hundreds of
+residuals, and batches of many curves under ``vmap``. Instead of a linear-operator
+factorisation of the augmented Jacobian (what ``optx.LevenbergMarquardt`` does, with a
+batched LAPACK QR and a linear transpose per step), it forms the p x p normal equations
+``(J^T J + lambda D) delta = -J^T r`` and solves them in closed form, so a step is one fused
+evaluation of the residuals and their forward-mode Jacobian.
+
+Algorithm: Marquardt's scaling ``D = diag(J^T J)`` (Marquardt 1963, SIAM J. Appl. Math. 11,
+431) and Nielsen's damping update (Nielsen 1999, IMM-REP-1999-05; Madsen, Nielsen & Tingleff,
+*Methods for Non-Linear Least Squares Problems*, 2004, algorithm 3.16): after an accepted
+step with gain ratio ``rho``, ``lambda *= max(1/3, 1 - (2 rho - 1)**3)``; after a rejected
+one, ``lambda *= nu`` and ``nu *= 2``. It stops, as MINPACK's ``lmder`` does, when the
+trial step is small (``max|delta| <= atol + rtol max|y|``), when an accepted step and the
+predicted reduction both change the loss by at most ``ftol`` relative (this ends the slow
+approach to a minimum where the residuals are flat to first order, such as ``k = 0``), or
+when the gradient ``J^T r`` vanishes.
+
+Box constraints: ``options={"lower_bound": lower}`` (an array like ``y``, ``-inf`` where
+unbounded) projects every trial point onto ``y >= lower`` (projected Levenberg-Marquardt),
+with the parameters that sit on their bound and whose gradient points outwards held fixed
+for the step; the predicted reduction uses the projected step. Other optimistix solvers
+ignore the option.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jax import Array
+
+__all__ = ["SmallLevenbergMarquardt", "small_inverse"]
+
+
+class _State(eqx.Module):
+    residual: Array  # flattened residuals at y
+    jtj: Array  # J^T J at y, (p, p)
+    gradient: Array  # J^T r at y, (p,)
+    loss: Array  # 0.5 |r|^2 at y
+    damping: Array  # lambda
+    growth: Array  # nu
+    done: Array
+    result: Any  # an optx.RESULTS item
+
+
+def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Array, Any]:
+    def evaluate(z: Array) -> tuple[Array, tuple[Array, Any]]:
+        out, aux = fn(z, args)
+        return out, (out, aux)
+
+    jac, (out, aux) = jax.jacfwd(evaluate, has_aux=True)(y)
+    r = out.reshape(-1)
+    j = jac.reshape(r.shape[0], -1)
+    return r, j.T @ j, j.T @ r, aux
+
+
+def _project(y: Array, options: dict[str, Any]) -> Array:
+    """Clip ``y`` to ``options["lower_bound"]`` (elementwise, ``-inf`` for none)."""
+    lower = options.get("lower_bound")
+    return y if lower is None else jnp.maximum(y, lower)
+
+
+def _solve_small(a: Array, b: Array) -> Array:
+    """Solve ``a x = b`` for a symmetric positive (semi-)definite p x p ``a``.
+
+    Closed form for p <= 2 (no LAPACK call per batch member); ``x = 0`` where ``a`` is
+    singular, which the caller reads as a zero step.
+    """
+    p = b.shape[0]
+    if p == 1:
+        den = a[0, 0]
+        return jnp.where(den > 0, b / jnp.where(den > 0, den, 1), 0)
+    if p == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        ok = det > 0
+        safe = jnp.where(ok, det, 1)
+        x0 = (a[1, 1] * b[0] - a[0, 1] * b[1]) / safe
+        x1 = (a[0, 0] * b[1] - a[1, 0] * b[0]) / safe
+        return jnp.where(ok, jnp.stack([x0, x1]), 0)
+    x = jnp.linalg.solve(a, b)
+    return jnp.where(jnp.all(jnp.isfinite(x)), x, 0)
+
+
+def small_inverse(a: Array) -> Array:
+    """Inverse of a small symmetric matrix, in closed form for p <= 2 (inf/NaN if singular)."""
+    p = a.shape[0]
+    if p == 1:
+        inverse: Array = 1 / a
+    elif p == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        rows = [jnp.stack([a[1, 1], -a[0, 1]]), jnp.stack([-a[1, 0], a[0, 0]])]
+        inverse = jnp.stack(rows) / det
+    else:
+        inverse = jnp.linalg.inv(a)
+    return inverse
+
+
+class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[type-arg]
+    """Levenberg-Marquardt with closed-form normal equations, for a few parameters.
+
+    Parameters
+    ----------
+    rtol, atol
+        Stop when the trial step satisfies ``max|delta| <= atol + rtol max|y|``.
+    ftol
+        Stop when an accepted step lowers the loss by at most ``ftol`` of it, and the model
+        predicted no more.
+    initial_damping
+        ``lambda`` at the start, relative to ``max diag(J^T J)``.
+    """
+
+    rtol: float
+    atol: float
+    norm: Callable[[Any], Array] = optx.max_norm
+    ftol: float = 1e-10
+    initial_damping: float = 1e-3
+
+    def _state(
+        self, fn: Any, y: Array, args: Any, damping: Array, growth: Array
+    ) -> tuple[_State, Any]:
+        r, jtj, grad, aux = _residual_and_normal(fn, y, args)
+        state = _State(
+            residual=r,
+            jtj=jtj,
+            gradient=grad,
+            loss=0.5 * jnp.sum(r * r),
+            damping=damping,
+            growth=growth,
+            done=jnp.array(False),
+            result=optx.RESULTS.successful,
+        )
+        return state, aux
+
+    def init(
+        self,
+        fn: Any,
+        y: Array,
+        args: Any,
+        options: dict[str, Any],
+        f_struct: Any,
+        aux_struct: Any,
+        tags: frozenset[object],
+    ) -> _State:
+        state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), jnp.full((), 2.0, y.dtype))
+        scale = jnp.max(jnp.diagonal(state.jtj))
+        initialised: _State = eqx.tree_at(lambda s: s.damping, state, self.initial_damping * scale)
+        return initialised
+
+    def step(
+        self,
+        fn: Any,
+        y: Array,
+        args: Any,
+        options: dict[str, Any],
+        state: _State,
+        tags: frozenset[object],
+    ) -> tuple[Array, _State, Any]:
+        diag = jnp.diagonal(state.jtj)
+        scale = jnp.maximum(diag, 1e-12 * jnp.max(diag))  # a dead parameter stays put
+        a = state.jtj + state.damping * jnp.diag(scale)
+        # Parameters held at their lower bound by a gradient pushing outwards are fixed for
+        # this step (projected Newton with an active set): solving for them and clipping
+        # would bias the step of the others, and the iteration would never settle.
+        lower = options.get("lower_bound")
+        if lower is not None:
+            active = (y <= lower) & (state.gradient > 0)
+            free = ~active
+            a = jnp.where(free[:, None] & free[None, :], a, jnp.diag(jnp.where(free, 0, 1.0)))
+            delta = jnp.where(free, _solve_small(a, -jnp.where(free, state.gradient, 0)), 0)
+        else:
+            delta = _solve_small(a, -state.gradient)
+        y_new = _project(y + delta, options)
+        delta = y_new - y  # the step actually taken, for the predicted reduction
+        trial, aux = self._state(fn, y_new, args, state.damping, state.growth)
+        predicted = -(delta @ state.gradient) - 0.5 * (delta @ state.jtj @ delta)
+        actual = state.loss - trial.loss
+        rho = jnp.where(predicted > 0, actual / jnp.where(predicted > 0, predicted, 1), -1.0)
+        accept = jnp.isfinite(trial.loss) & (actual > 0) & (rho > 1e-4)
+        shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
+        damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
+        growth = jnp.where(accept, 2.0, 2 * state.growth)
+        small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
+        flat = accept & (actual <= self.ftol * state.loss) & (predicted <= self.ftol * state.loss)
+        stationary = jnp.all(state.gradient == 0)
+        done = small_step | flat | stationary | ~jnp.isfinite(damping)
+        keep = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(accept, new, old),
+            (y_new, trial.residual, trial.jtj, trial.gradient, trial.loss),
+            (y, state.residual, state.jtj, state.gradient, state.loss),
+        )
+        y_out, residual, jtj, gradient, loss = keep
+        result = optx.RESULTS.where(
+            jnp.isfinite(damping), optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
+        )
+        new_state = _State(
+            residual=residual,
+            jtj=jtj,
+            gradient=gradient,
+            loss=loss,
+            damping=damping,
+            growth=growth,
+            done=done,
+            result=result,
+        )
+        return y_out, new_state, aux
+
+    def terminate(
+        self,
+        fn: Any,
+        y: Array,
+        args: Any,
+        options: dict[str, Any],
+        state: _State,
+        tags: frozenset[object],
+    ) -> tuple[Array, optx.RESULTS]:
+        return state.done, state.result
+
+    def postprocess(
+        self,
+        fn: Any,
+        y: Array,
+        aux: Any,
+        args: Any,
+        options: dict[str, Any],
+        state: _State,
+        tags: frozenset[object],
+        result: optx.RESULTS,
+    ) -> tuple[Array, Any, dict[str, Any]]:
+        return y, aux, {}
