@@ -169,3 +169,20 @@ def test_fits_leave_the_callers_precision_alone():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "float64"
+
+
+def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
+    """Large batches run in fixed-size chunks, and slow curves resume in later rounds."""
+    from fresnel_fit import _fit
+
+    rng = np.random.default_rng(5)
+    truth = np.array(list(METALS.values()) * 5 + [(x, 0.0) for x in DIELECTRICS.values()] * 3)
+    r = np.stack([_curves(n, k) for n, k in truth]) + rng.normal(0, 1e-3, (len(truth), THETA.size))
+    whole = ff.fit_nk(THETA, r, sigma=1e-3)
+    monkeypatch.setattr(_fit, "CHUNK", 8)
+    monkeypatch.setattr(_fit, "ROUND_STEPS", 2)
+    chunked = ff.fit_nk(THETA, r, sigma=1e-3)
+    assert whole.converged.all() and chunked.converged.all()
+    assert (chunked.num_steps > 2).any()  # some curves needed a second round
+    np.testing.assert_allclose(chunked.values, whole.values, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(chunked.stderr, whole.stderr, rtol=1e-5, atol=1e-9)

@@ -102,8 +102,9 @@ class FitResult:
     converged
         The solver met its tolerances and every output is finite.
     poorly_determined
-        The data cannot pin the parameters down (``condition > CONDITION_LIMIT``, or no
-        degrees of freedom left): the values must not be read as precise.
+        The data cannot pin the parameters down (``condition > CONDITION_LIMIT``, an error
+        bar larger than its value, or no degrees of freedom left): the values must not be
+        read as precise.
     message
         Per curve, what happened, in words: ``"converged"`` or the reason it did not.
     """
@@ -270,6 +271,22 @@ def _f0_physical(z: Array) -> Array:
     return jnp.sin(z) ** 2
 
 
+def _f0_family(cos: Array, reflectance: Array, weight: Array, n_i: Array) -> Array:
+    """Starts ``(n, k)`` that reproduce the reflectance measured closest to the normal.
+
+    Taking that reflectance as F0, each n has one k with ``f0_from_ior(n, k) = F0``:
+    ``k**2 = (F0 (n + n_i)**2 - (n - n_i)**2) / (1 - F0)`` (0 where negative). Scoring these
+    finds the right basin for metals far better than a coarse (n, k) grid of the same size.
+    """
+    c = cos.reshape(-1, cos.shape[-1])[0]
+    r = reflectance.reshape(-1, reflectance.shape[-1]).mean(axis=0)
+    used = weight.reshape(-1, weight.shape[-1])[0] > 0
+    f0 = jnp.clip(r[jnp.argmax(jnp.where(used, c, -1.0))], 0.0, 0.999)
+    n = n_i * jnp.geomspace(0.03, 10.0, 24)
+    k2 = (f0 * (n + n_i) ** 2 - (n - n_i) ** 2) / (1 - f0)
+    return jnp.stack([n, jnp.sqrt(jnp.maximum(k2, 0.0))], axis=-1)
+
+
 MODELS = {
     "schlick": _Model(
         name="schlick",
@@ -313,8 +330,16 @@ def _solve_one(
     weight: Array,
     n_i: Array,
     f90: Array,
+    resume: Array,
+    resume_damping: Array,
+    resuming: Array,
 ) -> Array:
-    """Fit one curve. ``weight`` is 1/sigma (0 drops a point); shapes as ``reflectance``."""
+    """Fit one curve. ``weight`` is 1/sigma (0 drops a point); shapes as ``reflectance``.
+
+    ``resuming`` curves start from ``resume`` (internal parameters, from an earlier round
+    that hit the step cap) with the solver's damping ``resume_damping``; the others from
+    the grid or closed-form start.
+    """
     p = len(model.names)
     m = jnp.sum(weight > 0)
 
@@ -325,29 +350,11 @@ def _solve_one(
         model_r = model.internal_reflectance(cos, z, n_i, f90, polarization)
         return (model_r - reflectance) * weight
 
-    options = {}
-    if model.lower_bound is not None:
-        options["lower_bound"] = jnp.asarray(model.lower_bound, dtype=cos.dtype)
-
-    def solve(start: Array) -> tuple[Array, Array, Array]:
-        """Solve from ``start``: internal value, index into _RESULT_NAMES, steps taken."""
-        sol: Any = optx.least_squares(
-            internal_residuals,
-            solver,
-            model.to_internal(start),
-            options=options,
-            max_steps=max_steps,
-            throw=False,
-        )
-        matches = [sol.result == getattr(optx.RESULTS, name) for name in _RESULT_NAMES]
-        code = jnp.argmax(jnp.stack(matches)).astype(jnp.int32)
-        return sol.value, code, jnp.asarray(sol.stats["num_steps"], jnp.int32)
-
     if model.name == "schlick":  # Schlick is linear in F0: start at the weighted LSQ optimum
         w = 1 - schlick_weight(cos)
         target = reflectance - f90 * schlick_weight(cos)
         f0 = jnp.sum(weight**2 * w * target) / jnp.sum(weight**2 * w * w)
-        z, code, steps = solve(jnp.clip(f0, 0.0, 1.0)[None])
+        start = jnp.clip(f0, 0.0, 1.0)[None]
     else:
         # Score the grid of starts on at most GRID_ANGLES of the angles: enough to find the
         # basin, at a fraction of the cost of the full curve.
@@ -359,9 +366,27 @@ def _solve_one(
             return jnp.sum(((model_r - reflectance[sub]) * weight[sub]) ** 2)
 
         candidates = model.grid(n_i)
+        if model.name == "conductor":
+            candidates = jnp.concatenate([candidates, _f0_family(cos, reflectance, weight, n_i)])
         sse = jax.vmap(coarse_sse)(candidates)
-        sse = jnp.where(jnp.isfinite(sse), sse, jnp.inf)
-        z, code, steps = solve(candidates[jnp.argmin(sse)])
+        start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
+
+    options = {"damping": jnp.where(resuming, resume_damping, 0.0)}
+    if model.lower_bound is not None:
+        options["lower_bound"] = jnp.asarray(model.lower_bound, dtype=cos.dtype)
+    sol: Any = optx.least_squares(
+        internal_residuals,
+        solver,
+        jnp.where(resuming, resume, model.to_internal(start)),
+        options=options,
+        max_steps=max_steps,
+        throw=False,
+    )
+    z = sol.value
+    damping = jnp.asarray(getattr(sol.state, "damping", 0.0), dtype=cos.dtype)
+    matches = [sol.result == getattr(optx.RESULTS, name) for name in _RESULT_NAMES]
+    code = jnp.argmax(jnp.stack(matches))
+    steps = sol.stats["num_steps"]
     values = model.to_physical(z)
     # The covariance is computed in the parameters the residuals are regular in: the
     # physical ones, but kappa = k**2 instead of k (see _kappa_to_k).
@@ -392,7 +417,7 @@ def _solve_one(
     scale = jnp.where(dof > 0, sse_final / jnp.maximum(dof, 1), jnp.nan)
     # One packed row per curve: a single device-to-host transfer (see _unpack).
     scalars = jnp.stack([scale, sse_final, rms, dof, m, steps, code]).astype(values.dtype)
-    return jnp.concatenate([values, inverse.ravel(), scalars])
+    return jnp.concatenate([values, inverse.ravel(), scalars, z, damping[None]])
 
 
 _SCALARS = ("scale", "sse", "rms", "dof", "num_points", "num_steps", "code")
@@ -405,6 +430,8 @@ def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
         out[name] = packed[..., p + p * p + i]
     for name in ("dof", "num_points", "num_steps", "code"):
         out[name] = out[name].astype(np.int64)
+    out["internal"] = packed[..., p + p * p + len(_SCALARS) : -1]
+    out["damping"] = packed[..., -1]
     return out
 
 
@@ -419,9 +446,79 @@ def _solve_batch(
     weight: Array,
     n_i: Array,
     f90: Array,
+    resume: Array,
+    resume_damping: Array,
+    resuming: Array,
 ) -> Array:
     one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
-    return jax.vmap(one)(cos, reflectance, weight, n_i, f90)
+    return jax.vmap(one)(cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
+
+
+#: Large batches are solved in chunks of this many curves: one compiled shape for any batch
+#: size, bounded memory, and arrays that stay in cache.
+CHUNK = 1024
+#: Steps per round, for batches of more than one chunk. Under vmap a chunk runs until its
+#: slowest member stops, so curves still going after ROUND_STEPS steps are set aside and
+#: resumed together in later chunks.
+ROUND_STEPS = 6
+_MAX_STEPS_CODES = (
+    _RESULT_NAMES.index("max_steps_reached"),
+    _RESULT_NAMES.index("nonlinear_max_steps_reached"),
+)
+
+
+def _solve_chunked(
+    model_name: str,
+    polarization: str,
+    solver: Solver,
+    max_steps: int,
+    arrays: tuple[np.ndarray, ...],
+) -> np.ndarray:
+    """Solve ``flat`` curves in chunks and rounds; returns the packed rows, shape (flat, -)."""
+    cos, reflectance, weight, n_i, f90 = arrays
+    flat = cos.shape[0]
+    p = len(MODELS[model_name].names)
+    size = min(flat, CHUNK)
+    cap = min(max_steps, ROUND_STEPS) if flat > CHUNK else max_steps
+    resume = np.zeros((flat, p))
+    resume_damping = np.zeros(flat)
+    resuming = np.zeros(flat, dtype=bool)
+    taken = np.zeros(flat, dtype=np.int64)
+    result: np.ndarray | None = None
+    queue = np.arange(flat)
+    while queue.size:
+        batch, queue = queue[:size], queue[size:]
+        index = np.resize(batch, size)  # pad a short last chunk by repeating members
+        packed = np.array(
+            _solve_batch(
+                model_name,
+                polarization,
+                solver,
+                cap,
+                cos[index],
+                reflectance[index],
+                weight[index],
+                n_i[index],
+                f90[index],
+                resume[index],
+                resume_damping[index],
+                resuming[index],
+            )
+        )[: batch.size]
+        if result is None:
+            result = np.empty((flat, packed.shape[1]))
+        out = _unpack(packed, p)
+        taken[batch] += out["num_steps"]
+        capped = np.isin(out["code"], _MAX_STEPS_CODES) & (taken[batch] < max_steps)
+        packed[:, p + p * p + _SCALARS.index("num_steps")] = taken[batch]
+        result[batch] = packed
+        again = batch[capped]
+        resume[again] = out["internal"][capped]
+        resume_damping[again] = out["damping"][capped]
+        resuming[again] = True
+        queue = np.concatenate([queue, again])
+    assert result is not None
+    return result
 
 
 _DEFAULT_SOLVER = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
@@ -509,19 +606,21 @@ def _fit(
 
     flat = int(np.prod(batch, dtype=np.int64))
     cos = np.cos(np.radians(safe_theta)).reshape(flat, *curve_shape)
+    arrays = (
+        cos,
+        safe_r.reshape(flat, *curve_shape),
+        safe_w.reshape(flat, *curve_shape),
+        np.ascontiguousarray(n_i_).reshape(flat),
+        np.ascontiguousarray(f90_).reshape(flat),
+    )
     with jax.enable_x64(True):  # numpy float64 inputs stay float64 inside
-        packed = _solve_batch(
+        packed = _solve_chunked(
             model_name,
             polarization,
             solver if solver is not None else _DEFAULT_SOLVER,
             int(max_steps),
-            cos,
-            safe_r.reshape(flat, *curve_shape),
-            safe_w.reshape(flat, *curve_shape),
-            np.ascontiguousarray(n_i_).reshape(flat),
-            np.ascontiguousarray(f90_).reshape(flat),
-        )
-        packed = np.asarray(packed).reshape((*batch, -1))
+            arrays,
+        ).reshape((*batch, -1))
     out = _unpack(packed, p)
     absolute = np.broadcast_to(
         (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool), batch
@@ -573,7 +672,11 @@ def _summarise(
     bad_data = problems != ""
     converged = solver_ok & finite & ~bad_data
     condition = np.where(np.isfinite(condition), condition, np.inf)
+    # Poorly determined: parameters that trade off, or one whose error bar exceeds its value
+    # (a parameter sitting exactly on its bound, k = 0, is an answer, not a failure).
+    vague = np.any((stderr > np.abs(values)) & (values != 0), axis=-1)
     poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | np.any(np.isinf(stderr), axis=-1)
+    poorly = poorly | vague
     solver_text = np.array([name.replace("_", " ") for name in _RESULT_NAMES], dtype=object)
     message = np.where(finite, "converged", "non-finite result").astype(object)
     message = np.where(solver_ok, message, solver_text[out["code"]])

@@ -21,8 +21,9 @@ when the gradient ``J^T r`` vanishes.
 Box constraints: ``options={"lower_bound": lower}`` (an array like ``y``, ``-inf`` where
 unbounded) projects every trial point onto ``y >= lower`` (projected Levenberg-Marquardt),
 with the parameters that sit on their bound and whose gradient points outwards held fixed
-for the step; the predicted reduction uses the projected step. Other optimistix solvers
-ignore the option.
+for the step; the predicted reduction uses the projected step. ``options={"damping": lam}``
+starts from the damping ``lam`` (where > 0) that an earlier solve ended with, to resume it.
+Other optimistix solvers ignore both options.
 """
 
 from __future__ import annotations
@@ -113,14 +114,15 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         Stop when an accepted step lowers the loss by at most ``ftol`` of it, and the model
         predicted no more.
     initial_damping
-        ``lambda`` at the start, relative to ``max diag(J^T J)``.
+        ``lambda`` at the start, relative to ``max diag(J^T J)``. Small, as fits here start
+        from a scored grid: Gauss-Newton steps from the first step, damping only on failure.
     """
 
     rtol: float
     atol: float
     norm: Callable[[Any], Array] = optx.max_norm
     ftol: float = 1e-10
-    initial_damping: float = 1e-3
+    initial_damping: float = 1e-9
 
     def _state(
         self, fn: Any, y: Array, args: Any, damping: Array, growth: Array
@@ -149,8 +151,11 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         tags: frozenset[object],
     ) -> _State:
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), jnp.full((), 2.0, y.dtype))
-        scale = jnp.max(jnp.diagonal(state.jtj))
-        initialised: _State = eqx.tree_at(lambda s: s.damping, state, self.initial_damping * scale)
+        damping = self.initial_damping * jnp.max(jnp.diagonal(state.jtj))
+        resumed = options.get("damping")  # the damping a previous solve ended with
+        if resumed is not None:
+            damping = jnp.where(resumed > 0, resumed, damping)
+        initialised: _State = eqx.tree_at(lambda s: s.damping, state, damping)
         return initialised
 
     def step(

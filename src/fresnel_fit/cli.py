@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._conductor import conductor
-from ._fit import MODELS, FitResult, fit_f0, fit_ior, fit_nk
+from ._fit import CONDITION_LIMIT, MODELS, FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
 from .io import MeasurementError, Measurements, read_measurements, write_results
@@ -197,7 +197,8 @@ def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> tuple[dict
     """
     if conductor["converged"] and conductor["k"] == 0:  # the fit ended on the bound k >= 0
         return dielectric, "k = 0 fits best (k >= 0): dielectric"
-    if conductor["poorly_determined"] or not conductor["converged"]:
+    trade_off = conductor["condition"] > CONDITION_LIMIT or conductor["n_stderr"] > conductor["n"]
+    if trade_off or not conductor["converged"]:
         return conductor, (
             "n and k trade off in these data (correlation condition number "
             f"{conductor['condition']:.3g}): cannot tell a dielectric from a conductor"
@@ -245,8 +246,8 @@ def _print_table(records: list[dict[str, Any]]) -> None:
         elif r["poorly_determined"]:
             print(
                 f"warning: {where}: parameters poorly determined by these data "
-                f"(correlation condition number {r['condition']:.3g}); do not read the values "
-                "as precise — measure over a wider range of angles"
+                f"(correlation condition number {r['condition']:.3g}, error bars as shown); "
+                "do not read the values as precise — measure over a wider range of angles"
             )
 
 
