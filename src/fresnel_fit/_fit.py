@@ -52,7 +52,27 @@ GRID_ANGLES = 8
 #: A conductor fit skips the boundary (k = 0) phase only when the grid's best start with
 #: k > 0 has less than this fraction of the sum of squares of its best with k = 0.
 ABSORBING_RATIO = 1e-3
-_RESULT_NAMES = tuple(optx.RESULTS._name_to_item)  # enumeration order of optimistix
+#: The optimistix outcomes a fit can report, by name; anything else is reported as
+#: "unknown solver outcome" (the last entry), never as success.
+_RESULT_NAMES = (
+    *(
+        name
+        for name in (
+            "successful",
+            "max_steps_reached",
+            "nonlinear_max_steps_reached",
+            "nonlinear_divergence",
+            "singular",
+            "breakdown",
+            "stagnation",
+            "conlim",
+            "nonfinite_input",
+            "nonfinite",
+        )
+        if hasattr(optx.RESULTS, name)
+    ),
+    "unknown_solver_outcome",
+)
 
 
 @functools.partial(
@@ -384,8 +404,8 @@ def _solve_one(
     )
     z = sol.value
     damping = jnp.asarray(getattr(sol.state, "damping", 0.0), dtype=cos.dtype)
-    matches = [sol.result == getattr(optx.RESULTS, name) for name in _RESULT_NAMES]
-    code = jnp.argmax(jnp.stack(matches))
+    matches = jnp.stack([sol.result == getattr(optx.RESULTS, n) for n in _RESULT_NAMES[:-1]])
+    code = jnp.where(jnp.any(matches), jnp.argmax(matches), len(_RESULT_NAMES) - 1)
     steps = sol.stats["num_steps"]
     values = model.to_physical(z)
     # The covariance is computed in the parameters the residuals are regular in: the
