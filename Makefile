@@ -26,6 +26,7 @@ lint: $(STAMP)  ## ruff (lint + format check) and mypy on src/
 bench: $(STAMP)  ## speed benchmarks (figures, not assertions)
 	$(BIN)/python benchmarks/bench_models.py
 	$(BIN)/python benchmarks/bench_fit.py
+	$(BIN)/python benchmarks/accuracy.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .hypothesis
