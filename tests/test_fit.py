@@ -186,3 +186,42 @@ def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
     assert (chunked.num_steps > 2).any()  # some curves needed a second round
     np.testing.assert_allclose(chunked.values, whole.values, rtol=1e-7, atol=1e-7)
     np.testing.assert_allclose(chunked.stderr, whole.stderr, rtol=1e-5, atol=1e-9)
+
+
+def _numpy_conductor(c, n, k):
+    index = complex(n, k)
+    root = np.sqrt(index * index - (1 - c * c))
+    r_s = (c - root) / (c + root)
+    r_p = (index * index * c - root) / (index * index * c + root)
+    return 0.5 * (np.abs(r_s) ** 2 + np.abs(r_p) ** 2)
+
+
+@pytest.mark.parametrize("solver", ["default", "optimistix LM"])
+def test_error_bars_match_an_independent_jacobian(solver):
+    """stderr = sqrt(diag((J^T J)^-1)) sigma, with J by central differences of numpy's model.
+
+    The default solver's errors come from its own final state; other solvers' from a fresh
+    Jacobian. Both must agree with the independent one.
+    """
+    import optimistix as optx
+
+    rng = np.random.default_rng(11)
+    r = _curves(0.338, 2.549) + rng.normal(0, 1e-3, THETA.size)
+    kwargs = {} if solver == "default" else {"solver": optx.LevenbergMarquardt(1e-12, 1e-12)}
+    fit = ff.fit_nk(THETA, r, sigma=1e-3, **kwargs)
+    n, k = fit.values
+    h = 1e-6
+    jac = (
+        np.stack(
+            [
+                (_numpy_conductor(COS, n + h, k) - _numpy_conductor(COS, n - h, k)) / (2 * h),
+                (_numpy_conductor(COS, n, k + h) - _numpy_conductor(COS, n, k - h)) / (2 * h),
+            ],
+            axis=-1,
+        )
+        / 1e-3
+    )
+    expected = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
+    np.testing.assert_allclose(fit.stderr, expected, rtol=2e-3)
+    residual = (_numpy_conductor(COS, n, k) - r) / 1e-3
+    np.testing.assert_allclose(fit.chi2_dof, residual @ residual / (THETA.size - 2), rtol=1e-8)

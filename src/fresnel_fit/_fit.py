@@ -38,6 +38,7 @@ from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
 from ._schlick import schlick_weight
 from ._solver import SmallLevenbergMarquardt, small_inverse
+from ._solver import _State as _SmallState
 
 __all__ = ["FitResult", "fit_f0", "fit_ior", "fit_nk"]
 
@@ -200,6 +201,10 @@ class _Model:
     # reflectance as a function of the solver's internal parameters
     internal_reflectance: Callable[[Array, Array, Array, Array, str], Array]
     lower_bound: tuple[float, ...] | None = None  # on the internal parameters
+    # physical values -> dz/dq, the diagonal Jacobian of the internal parameters z with
+    # respect to the covariance parameters q; None where it can vanish (F0 = sin(z)**2 at
+    # F0 = 0 or 1), and the covariance is then computed from a fresh Jacobian in q.
+    internal_scale: Callable[[Array], Array] | None = None
 
 
 def _pick(r_s: Array, r_p: Array, polarization: str) -> Array:
@@ -325,6 +330,7 @@ MODELS = {
         reflectance=_dielectric_reflectance,
         grid=_n_grid,
         internal_reflectance=_via_physical(_dielectric_reflectance, jnp.exp),
+        internal_scale=lambda p: 1 / p,  # z = log n
     ),
     "conductor": _Model(
         name="conductor",
@@ -335,6 +341,7 @@ MODELS = {
         grid=_nk_grid,
         internal_reflectance=_conductor_internal,
         lower_bound=(-np.inf, 0.0),
+        internal_scale=lambda p: jnp.stack([1 / p[0], jnp.ones_like(p[0])]),  # (log n, kappa)
     ),
 }
 
@@ -362,9 +369,6 @@ def _solve_one(
     """
     p = len(model.names)
     m = jnp.sum(weight > 0)
-
-    def residuals(params: Array) -> Array:
-        return (model.reflectance(cos, params, n_i, f90, polarization) - reflectance) * weight
 
     def internal_residuals(z: Array, _: Any) -> Array:
         model_r = model.internal_reflectance(cos, z, n_i, f90, polarization)
@@ -410,22 +414,31 @@ def _solve_one(
     values = model.to_physical(z)
     # The covariance is computed in the parameters the residuals are regular in: the
     # physical ones, but kappa = k**2 instead of k (see _kappa_to_k).
-    q = jnp.stack([values[0], z[1]]) if model.name == "conductor" else values
+    state = sol.state
+    if isinstance(state, _SmallState) and model.internal_scale is not None:
+        # The default solver ends holding the weighted residuals and J^T J at its answer,
+        # in internal parameters z; with q(z) diagonal, J_q = J_z diag(dz/dq).
+        scale = model.internal_scale(values)
+        normal = state.jtj * scale[:, None] * scale[None, :]
+        weighted = state.residual.reshape(reflectance.shape)
+    else:
+        q = jnp.stack([values[0], z[1]]) if model.name == "conductor" else values
 
-    def q_residuals(q: Array) -> Array:
-        internal = (
-            jnp.stack([jnp.log(q[0]), q[1]])
-            if model.name == "conductor"
-            else (model.to_internal(q))
-        )
-        return internal_residuals(internal, None)
+        def q_residuals(q: Array) -> Array:
+            internal = (
+                jnp.stack([jnp.log(q[0]), q[1]])
+                if model.name == "conductor"
+                else (model.to_internal(q))
+            )
+            return internal_residuals(internal, None)
 
-    jac = jax.jacfwd(q_residuals)(q).reshape(-1, p)
-    diff = model.reflectance(cos, values, n_i, f90, polarization) - reflectance
-    sse_final = jnp.sum((diff * weight) ** 2)
-    rms = jnp.sqrt(jnp.sum(jnp.where(weight > 0, diff, 0) ** 2) / jnp.maximum(m, 1))
+        jac = jax.jacfwd(q_residuals)(q).reshape(-1, p)
+        normal = jac.T @ jac
+        weighted = internal_residuals(z, None)
+    diff = jnp.where(weight > 0, weighted / jnp.where(weight > 0, weight, 1.0), 0.0)
+    sse_final = jnp.sum(weighted**2)
+    rms = jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1))
     dof = m - p
-    normal = jac.T @ jac
     # A parameter with no first-order effect on the residuals is undetermined: its variance
     # is infinite, and the others come from the problem without it.
     diag = jnp.diagonal(normal)
