@@ -23,32 +23,14 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fresnel_fit as ff  # noqa: E402
+from fresnel_fit._bench import (  # noqa: E402
+    numpy_conductor,
+    numpy_dielectric,
+    numpy_schlick,
+)
 
 N, K, N_I = 0.338, 2.549, 1.0  # gold at 550 nm
 N_GLASS = 1.5
-
-
-def numpy_schlick(c, f0):
-    return f0 + (1 - f0) * (1 - c) ** 5
-
-
-def numpy_dielectric(c, n, n_i=1.0):
-    eta = n / n_i
-    g2 = eta * eta - 1 + c * c
-    tir = g2 < 0
-    g = np.sqrt(np.where(tir, 0.0, g2))
-    r_s = ((c - g) / (c + g)) ** 2
-    e2c = eta * eta * c
-    r_p = ((e2c - g) / (e2c + g)) ** 2
-    return np.where(tir, 1.0, 0.5 * (r_s + r_p))
-
-
-def numpy_conductor(c, n, k, n_i=1.0):
-    index = (n + 1j * k) / n_i
-    n_cos_t = np.sqrt(index * index - (1 - c * c))
-    r_s = (c - n_cos_t) / (c + n_cos_t)
-    r_p = (index * index * c - n_cos_t) / (index * index * c + n_cos_t)
-    return 0.5 * (np.abs(r_s) ** 2 + np.abs(r_p) ** 2)
 
 
 def best_time(fn, repeat: int) -> float:

@@ -4,10 +4,16 @@ Importing this package never changes JAX's global configuration: precision follo
 inputs (float32 unless the caller enables x64 and passes float64).
 """
 
+from ._approx import f82_tint_from_nk as f82_tint_from_nk
+from ._approx import gulbrandsen_nk as gulbrandsen_nk
+from ._approx import gulbrandsen_rg as gulbrandsen_rg
+from ._approx import schlick_f82 as schlick_f82
 from ._conductor import conductor as conductor
 from ._dielectric import critical_angle as critical_angle
 from ._dielectric import dielectric as dielectric
 from ._dielectric import refract as refract
+from ._error import ErrorReport as ErrorReport
+from ._error import schlick_error as schlick_error
 from ._fit import FitResult as FitResult
 from ._fit import fit_f0 as fit_f0
 from ._fit import fit_ior as fit_ior
@@ -27,6 +33,7 @@ from .io import write_results as write_results
 __version__ = "0.1.0"
 
 __all__ = [
+    "ErrorReport",
     "FitResult",
     "MeasurementError",
     "Measurements",
@@ -37,13 +44,18 @@ __all__ = [
     "diffuse_color",
     "energy_split",
     "f0_from_ior",
+    "f82_tint_from_nk",
     "fit_f0",
     "fit_ior",
     "fit_nk",
+    "gulbrandsen_nk",
+    "gulbrandsen_rg",
     "ior_from_f0",
     "metallic_f0",
     "read_measurements",
     "refract",
     "schlick",
+    "schlick_error",
+    "schlick_f82",
     "write_results",
 ]

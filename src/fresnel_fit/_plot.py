@@ -54,6 +54,13 @@ def plot_fits(path: str | os.PathLike[str], panels: Sequence[dict[str, Any]]) ->
     bottom.set_xlabel("angle of incidence (degrees)")
     bottom.set_ylabel("data - fit")
     fig.tight_layout()
+    save_atomic(fig, path)
+
+
+def save_atomic(fig: Any, path: str | os.PathLike[str]) -> None:
+    """Save a figure as PNG through a temporary file and a rename, then close it."""
+    import matplotlib.pyplot as plt
+
     target = Path(path)
     handle = tempfile.NamedTemporaryFile(
         dir=target.parent, prefix=f".{target.name}.", suffix=".png", delete=False
@@ -67,3 +74,76 @@ def plot_fits(path: str | os.PathLike[str], panels: Sequence[dict[str, Any]]) ->
         raise
     finally:
         plt.close(fig)
+
+
+def plot_error_atlas(path: str | os.PathLike[str]) -> dict[str, float]:
+    """Heat maps of |Schlick - exact| and |F82-tint - exact| for dielectrics and metals.
+
+    Left: dielectrics from air, n from 1 to 3, error over angle. Right: the metal (n, k)
+    plane, maximum error over 0-90 degrees. Library materials at 550 nm are marked.
+    Returns the largest error of each map, for the caller to report.
+    """
+    import jax
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    from ._approx import f82_tint_from_nk, schlick_f82
+    from ._dielectric import dielectric
+    from ._error import schlick_error
+    from ._named import NAMED_550
+    from ._pbr import f0_from_ior
+    from ._schlick import schlick
+
+    theta = np.linspace(0, 90, 361)
+    n_d = np.linspace(1.0, 3.0, 201)
+    with jax.enable_x64(True):
+        c = np.cos(np.radians(theta))[:, None]
+        exact = np.asarray(dielectric(c, n_d[None, :]))
+        f0 = np.asarray(f0_from_ior(n_d))[None, :]
+        dielectric_maps = {
+            "schlick": np.abs(np.asarray(schlick(c, f0)) - exact),
+            "f82": np.abs(np.asarray(schlick_f82(c, f0, f82_tint_from_nk(n_d)[None, :])) - exact),
+        }
+    n_m, k_m = np.meshgrid(np.linspace(0.05, 4.0, 120), np.linspace(0.0, 8.0, 121), indexing="xy")
+    grid = np.linspace(0, 90, 361)
+    metal_maps = {
+        model: schlick_error(n_m, k_m, model=model, theta_deg=grid).max_abs_error
+        for model in ("schlick", "f82")
+    }
+    norm = LogNorm(1e-4, 1.0)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5), constrained_layout=True)
+    titles = {"schlick": "Schlick (F0 from n)", "f82": "F82-tint (tint from n, k)"}
+    for row, model in enumerate(("schlick", "f82")):
+        left, right = axes[row]
+        image = left.pcolormesh(
+            n_d, theta, np.maximum(dielectric_maps[model], 1e-6), norm=norm, shading="auto"
+        )
+        left.set(xlabel="n (dielectric, from air)", ylabel="angle of incidence (degrees)")
+        left.set_title(f"{titles[model]}: |R - R_exact|")
+        right.pcolormesh(n_m, k_m, np.maximum(metal_maps[model], 1e-6), norm=norm, shading="auto")
+        right.set(xlabel="n", ylabel="k")
+        right.set_title(f"{titles[model]}: max |R - R_exact| over 0-90 degrees")
+        for m in NAMED_550.values():
+            if m.kind == "dielectric":
+                left.axvline(m.n, color="w", lw=0.8, ls="--")
+                left.text(m.n, 2, f" {m.name}", color="w", rotation=90, fontsize=7)
+            else:
+                right.plot(m.n, m.k, "o", color="w", mec="k", ms=4)
+                right.annotate(
+                    m.name,
+                    (m.n, m.k),
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                    color="w",
+                    fontsize=7,
+                )
+        fig.colorbar(image, ax=[left, right], label="absolute error in R")
+    save_atomic(fig, path)
+    return {
+        f"{kind}_{model}": float(np.max(maps[model]))
+        for kind, maps in (("dielectric", dielectric_maps), ("metal", metal_maps))
+        for model in ("schlick", "f82")
+    }

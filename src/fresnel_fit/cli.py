@@ -309,6 +309,91 @@ def _fit_command(args: argparse.Namespace) -> int:
     return 0 if all(r["converged"] for r in records) else 1
 
 
+# --- schlick-error -------------------------------------------------------------------------
+ERROR_JSON_KEYS = (
+    "model",
+    "n",
+    "k",
+    "n_i",
+    "f0",
+    "max_abs_error",
+    "max_abs_error_theta_deg",
+    "max_rel_error",
+    "max_rel_error_theta_deg",
+    "rms_error",
+    "hemispherical_error",
+)
+
+
+def _finite(value: float | None, option: str, *, positive: bool) -> None:
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        raise UsageError(
+            f"{option}: must be a finite number {'>' if positive else '>='} 0, got {value:g}"
+        )
+
+
+def _schlick_error_command(args: argparse.Namespace) -> int:
+    from ._error import schlick_error
+
+    if args.atlas is None and args.n is None:
+        raise UsageError("--n is required (or --atlas PNG to draw the error atlas)")
+    _finite(args.n, "--n", positive=True)
+    _finite(args.k, "--k", positive=False)
+    _finite(args.n_i, "--n-i", positive=True)
+    if args.atlas is not None:
+        if not Path(args.atlas).resolve().parent.is_dir():
+            raise UsageError(
+                f"--atlas {args.atlas}: folder {Path(args.atlas).parent} does not exist"
+            )
+        from ._plot import plot_error_atlas
+
+        worst = plot_error_atlas(args.atlas)
+        if not args.json:
+            print(
+                f"wrote {args.atlas}; largest errors: "
+                + ", ".join(f"{k} {v:.3f}" for k, v in worst.items())
+            )
+    if args.n is None:
+        return 0
+    report = schlick_error(
+        args.n, args.k, n_i=args.n_i, model=args.model, polarization=args.polarization
+    ).as_dict()
+    if args.json:
+        out = {key: report[key] for key in ERROR_JSON_KEYS}
+        out.update({key: value for key, value in report.items() if key not in out})
+        print(
+            json.dumps(
+                {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
+            )
+        )
+        return 0
+    print(
+        f"{args.model} against exact ({args.polarization}) for n = {args.n:g} + {args.k:g}i "
+        f"from n_i = {args.n_i:g}, 0-90 degrees in 0.05 degree steps"
+    )
+    print(f"  F0 used                 {report['f0']:.6f}")
+    if args.model == "f82":
+        print(f"  F82 tint                {report['f82_tint']:.6f}")
+    print(
+        f"  max absolute error      {report['max_abs_error']:.6f} at "
+        f"{report['max_abs_error_theta_deg']:.2f} degrees"
+    )
+    print(
+        f"  max relative error      {report['max_rel_error']:.2%} at "
+        f"{report['max_rel_error_theta_deg']:.2f} degrees"
+    )
+    print(f"  rms error over angle    {report['rms_error']:.6f}")
+    print(
+        f"  hemispherical error     {report['hemispherical_error']:.6f}"
+        " (cosine-weighted mean |error|)"
+    )
+    print(f"  hemispherical bias      {report['hemispherical_bias']:+.6f} (error of the albedo)")
+    return 0
+
+
 def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {value!r}")
 
@@ -363,7 +448,62 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--plot", metavar="PNG", help="write data, fits and residuals to a PNG")
     fit.add_argument("--out", metavar="CSV", help="write the results to a CSV file (atomically)")
     fit.set_defaults(run=_fit_command)
+
+    from ._dielectric import POLARIZATIONS
+    from ._error import APPROXIMATIONS
+
+    error = commands.add_parser(
+        "schlick-error",
+        help="how far Schlick (or F82-tint) is from exact Fresnel for a material",
+        description="Compare an approximation with the exact Fresnel equations over 0-90 "
+        "degrees, or draw the error atlas.",
+    )
+    error.add_argument("--n", type=float, metavar="N", help="real part of the index")
+    error.add_argument(
+        "--k", type=float, default=0.0, metavar="K", help="extinction coefficient (default: 0)"
+    )
+    error.add_argument(
+        "--n-i", type=float, default=1.0, metavar="N", help="incident medium (default: 1)"
+    )
+    error.add_argument(
+        "--model",
+        choices=APPROXIMATIONS,
+        default="schlick",
+        help="the approximation judged (default: %(default)s)",
+    )
+    error.add_argument(
+        "--polarization",
+        choices=POLARIZATIONS,
+        default="unpolarized",
+        help="the exact reflectance compared with (default: %(default)s)",
+    )
+    error.add_argument("--json", action="store_true", help="print one JSON object")
+    error.add_argument(
+        "--atlas",
+        metavar="PNG",
+        help="draw Schlick's and F82-tint's errors over dielectrics and the metal (n, k) plane",
+    )
+    error.set_defaults(run=_schlick_error_command)
+
+    from . import _bench
+
+    bench = commands.add_parser(
+        "bench",
+        help="what accuracy costs in time: every model's error and speed, with peers",
+        description=(_bench.__doc__ or "").split("\n\n")[0],
+    )
+    _bench.add_arguments(bench)
+    bench.set_defaults(run=_bench_command)
     return parser
+
+
+def _bench_command(args: argparse.Namespace) -> int:
+    from . import _bench
+
+    problem = _bench.check_arguments(args)
+    if problem is not None:
+        raise UsageError(problem)
+    return _bench.run_from_args(args)
 
 
 def _enable_compilation_cache() -> None:
