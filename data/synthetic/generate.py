@@ -65,8 +65,7 @@ def main() -> None:
             with jax.enable_x64(True):
                 pols = ("s", "p") if polarised else ("unpolarized",)
                 curves = [
-                    np.asarray(ff.conductor(c, n_eff, k, n_i=n_i_eff, polarization=p))
-                    for p in pols
+                    np.asarray(ff.conductor(c, n_eff, k, n_i=n_i_eff, polarization=p)) for p in pols
                 ]
             if noisy:
                 curves = [r + rng.normal(0.0, SIGMA, r.shape) for r in curves]

@@ -4,10 +4,16 @@ Importing this package never changes JAX's global configuration: precision follo
 inputs (float32 unless the caller enables x64 and passes float64).
 """
 
+from . import materials as materials
 from ._approx import f82_tint_from_nk as f82_tint_from_nk
 from ._approx import gulbrandsen_nk as gulbrandsen_nk
 from ._approx import gulbrandsen_rg as gulbrandsen_rg
 from ._approx import schlick_f82 as schlick_f82
+from ._colour import renderer_error as renderer_error
+from ._colour import rgb_f0 as rgb_f0
+from ._colour import rgb_f82_tint as rgb_f82_tint
+from ._colour import rgb_reflectance as rgb_reflectance
+from ._colour import spectral_reflectance as spectral_reflectance
 from ._conductor import conductor as conductor
 from ._dielectric import critical_angle as critical_angle
 from ._dielectric import dielectric as dielectric
@@ -27,6 +33,8 @@ from ._schlick import schlick as schlick
 from ._solver import SmallLevenbergMarquardt as SmallLevenbergMarquardt
 from .io import MeasurementError as MeasurementError
 from .io import Measurements as Measurements
+from .io import NKData as NKData
+from .io import load_nk_csv as load_nk_csv
 from .io import read_measurements as read_measurements
 from .io import write_results as write_results
 
@@ -37,6 +45,7 @@ __all__ = [
     "FitResult",
     "MeasurementError",
     "Measurements",
+    "NKData",
     "SmallLevenbergMarquardt",
     "conductor",
     "critical_angle",
@@ -51,11 +60,18 @@ __all__ = [
     "gulbrandsen_nk",
     "gulbrandsen_rg",
     "ior_from_f0",
+    "load_nk_csv",
+    "materials",
     "metallic_f0",
     "read_measurements",
     "refract",
+    "renderer_error",
+    "rgb_f0",
+    "rgb_f82_tint",
+    "rgb_reflectance",
     "schlick",
     "schlick_error",
     "schlick_f82",
+    "spectral_reflectance",
     "write_results",
 ]

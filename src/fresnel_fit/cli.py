@@ -19,7 +19,7 @@ from ._conductor import conductor
 from ._fit import CONDITION_LIMIT, MODELS, FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
-from .io import MeasurementError, Measurements, read_measurements, write_results
+from .io import MeasurementError, Measurements, load_nk_csv, read_measurements, write_results
 
 # Demonstration materials for `fresnel-fit table`: (name, n, k, source).
 TABLE_MATERIALS = (
@@ -485,6 +485,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     error.set_defaults(run=_schlick_error_command)
 
+    listing = commands.add_parser("materials", help="the measured material library")
+    listing.add_argument("--json", action="store_true", help="print a JSON list")
+    listing.set_defaults(run=_materials_command)
+
+    from ._colour import COLOURSPACES
+
+    rgb = commands.add_parser(
+        "rgb",
+        help="renderer colours (RGB F0, F82 tint) of a spectral n, k",
+        description="Integrate exact spectral reflectance into linear RGB F0 and F82 tint, "
+        "and report how far Schlick and F82-tint are from the exact colour over angle.",
+    )
+    source = rgb.add_mutually_exclusive_group(required=True)
+    source.add_argument("--material", metavar="NAME", help="a library material (see materials)")
+    source.add_argument("--nk-csv", metavar="FILE", help="a wavelength_nm,n,k file")
+    rgb.add_argument("--colourspace", choices=COLOURSPACES, default="sRGB")
+    rgb.add_argument("--illuminant", default="D65", help="(default: %(default)s)")
+    rgb.add_argument("--json", action="store_true", help="print one JSON object")
+    rgb.set_defaults(run=_rgb_command)
+
     from . import _bench
 
     bench = commands.add_parser(
@@ -495,6 +515,99 @@ def build_parser() -> argparse.ArgumentParser:
     _bench.add_arguments(bench)
     bench.set_defaults(run=_bench_command)
     return parser
+
+
+def _materials_command(args: argparse.Namespace) -> int:
+    from . import materials
+
+    rows: list[dict[str, Any]] = []
+    for name in materials.names():
+        m = materials.load(name)
+        rows.append(
+            {
+                "name": m.name,
+                "kind": m.kind,
+                "aliases": list(m.aliases),
+                "wavelength_nm": [float(m.wavelength_nm[0]), float(m.wavelength_nm[-1])],
+                "reference": m.reference,
+                "database": m.database,
+            }
+        )
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    for row in rows:
+        low, high = row["wavelength_nm"]
+        aliases = ", ".join(row["aliases"])
+        print(f"{row['name']:13} {row['kind']:10} {low:g}-{high:g} nm  ({aliases})")
+        print(f"{'':13} {row['reference']}")
+        print(f"{'':13} {row['database']}")
+    return 0
+
+
+def _hex(rgb_linear: np.ndarray) -> str:
+    import colour
+
+    encoded = np.asarray(colour.cctf_encoding(np.clip(rgb_linear, 0, 1), function="sRGB"))
+    return "#" + "".join(f"{round(float(x) * 255):02x}" for x in encoded)
+
+
+def _rgb_command(args: argparse.Namespace) -> int:
+    from . import materials
+    from ._colour import renderer_error, rgb_f0, rgb_f82_tint
+
+    if args.material is not None:
+        try:
+            m = materials.load(args.material)
+        except KeyError as error:
+            raise UsageError(f"--material: {error.args[0]}") from None
+        label, wavelength, n, k = m.name, m.wavelength_nm, m.n, m.k
+    else:
+        data = load_nk_csv(args.nk_csv)
+        label, wavelength, n, k = (
+            data.metadata.get("name", args.nk_csv),
+            data.wavelength_nm,
+            data.n,
+            data.k,
+        )
+        low, high = wavelength[0], wavelength[-1]
+        if low > 380 or high < 780:
+            print(
+                f"fresnel-fit rgb: note: {args.nk_csv} covers {low:g}-{high:g} nm; n and k are "
+                "interpolated linearly and held constant beyond, over 380-780 nm",
+                file=sys.stderr,
+            )
+    options = {"colourspace": args.colourspace, "illuminant": args.illuminant}
+    with jax.enable_x64(True):
+        f0 = np.asarray(rgb_f0(wavelength, n, k, **options))
+        tint = np.asarray(rgb_f82_tint(wavelength, n, k, **options))
+        f0_srgb = np.asarray(rgb_f0(wavelength, n, k, illuminant=args.illuminant))
+    errors = renderer_error(wavelength, n, k, colourspace=args.colourspace)
+    out = {
+        "material": label,
+        "colourspace": args.colourspace,
+        "illuminant": args.illuminant,
+        "f0_rgb": [float(x) for x in f0],
+        "f82_tint_rgb": [float(x) for x in tint],
+        "f0_hex": _hex(f0_srgb),
+        **errors,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{label} in linear {args.colourspace} under {args.illuminant}")
+    print(f"  F0        ({', '.join(f'{x:.4f}' for x in f0)})   sRGB-encoded {out['f0_hex']}")
+    print(f"  F82 tint  ({', '.join(f'{x:.4f}' for x in tint)})")
+    if np.any(f0 > 1):
+        print("  F0 lies outside the colourspace's gamut (a channel > 1); renderers clip it")
+    for model, title in (("schlick", "Schlick (F0)"), ("f82", "F82-tint (F0, tint)")):
+        print(
+            f"  {title:20} max RGB error {errors[f'max_rgb_error_{model}']:.4f} at "
+            f"{errors[f'max_rgb_error_{model}_theta_deg']:g} deg, max CIEDE2000 "
+            f"{errors[f'max_delta_e_{model}']:.2f} at "
+            f"{errors[f'max_delta_e_{model}_theta_deg']:g} deg"
+        )
+    return 0
 
 
 def _bench_command(args: argparse.Namespace) -> int:
@@ -524,7 +637,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         status: int = args.run(args)
-    except UsageError as error:
+    except (UsageError, MeasurementError) as error:
         print(f"fresnel-fit {args.command}: error: {error}", file=sys.stderr)
         return 2
     return status

@@ -39,6 +39,8 @@ __all__ = [
     "Curve",
     "MeasurementError",
     "Measurements",
+    "NKData",
+    "load_nk_csv",
     "read_measurements",
     "write_results",
 ]
@@ -272,6 +274,146 @@ def _group(
         n_i=n_i,
         n_i_line=n_i_line,
         curves=tuple(curves),
+    )
+
+
+# --- spectral n, k files ----------------------------------------------------------------------
+#: Columns of a ``fresnel-fit fit --out`` file besides wavelength_nm, n and k: such a file is
+#: read as an n, k spectrum (every row must be a converged fit of one file).
+FIT_RESULT_COLUMNS = (
+    "file", "n_i", "polarization", "model", "n_stderr", "k_stderr", "rms", "chi2_dof",
+    "condition", "num_points", "num_steps", "converged", "poorly_determined", "message",
+    "reason", "f0", "f0_stderr",
+)  # fmt: skip
+_META = re.compile(r"^#\s*([A-Za-z_]+)\s*=\s*(.*)$")
+
+
+@dataclass(frozen=True)
+class NKData:
+    """A spectral complex index ``n + ik`` read from a file, sorted by wavelength."""
+
+    path: str
+    wavelength_nm: np.ndarray
+    n: np.ndarray
+    k: np.ndarray
+    metadata: dict[str, str]  # '# key=value' comment lines
+
+
+def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
+    """Read and validate a ``wavelength_nm,n,k`` CSV file (``k`` optional, default 0).
+
+    Comment lines start with ``#``; ``# key=value`` lines are kept as metadata (the library
+    files carry their provenance so). The file written by ``fresnel-fit fit --out`` is
+    accepted too: its other columns are ignored, and every row must be a converged
+    dielectric or conductor fit of the same input file.
+
+    Raises
+    ------
+    MeasurementError
+        One line naming the file, line and column: empty, binary or non-UTF-8 files, a
+        missing header, missing, unknown or duplicate columns, ragged rows, non-numeric or
+        non-finite cells, wavelength <= 0, n <= 0, k < 0, a wavelength given twice, a row
+        of a fit that did not converge or has no n, a file with no data rows.
+    """
+    path = Path(path)
+    text = _decode(path)
+    metadata: dict[str, str] = {}
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[str]]] = []
+    for number, line in enumerate(_io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            match = _META.match(stripped)
+            if match:
+                metadata[match.group(1)] = match.group(2).strip()
+            continue
+        cells = [c.strip() for c in next(csv.reader([stripped]))]
+        if header is None:
+            header, header_line = cells, number
+        else:
+            rows.append((number, cells))
+    if header is None:
+        raise MeasurementError(f"{path}: no header row and no data (only comments)")
+    where = f"{path}, line {header_line}"
+    fit_file = "model" in header
+    for position, name in enumerate(header, start=1):
+        try:
+            float(name)
+        except ValueError:
+            pass
+        else:
+            raise MeasurementError(
+                f"{where}: missing header row (column {position} is the number {name!r}; "
+                "expected wavelength_nm,n,k)"
+            )
+        allowed = name in ("wavelength_nm", "n", "k") or (fit_file and name in FIT_RESULT_COLUMNS)
+        if not allowed:
+            raise MeasurementError(
+                f"{where}, column {position} ({name!r}): unknown column; expected "
+                "wavelength_nm, n, k"
+            )
+        if header.count(name) > 1:
+            raise MeasurementError(f"{where}: column {name!r} appears more than once")
+    for required in ("wavelength_nm", "n"):
+        if required not in header:
+            raise MeasurementError(f"{where}: missing column {required!r}")
+    if not rows:
+        raise MeasurementError(f"{path}: no data rows after the header on line {header_line}")
+    col = {name: i for i, name in enumerate(header)}
+    wavelength, n, k, lines = [], [], [], []
+    files: dict[str, int] = {}
+    for number, cells in rows:
+        at = f"{path}, line {number}"
+        if len(cells) != len(header):
+            raise MeasurementError(
+                f"{at}: expected {len(header)} cells ({','.join(header)}), found {len(cells)}"
+            )
+        if fit_file:
+            model = cells[col["model"]]
+            if model not in ("dielectric", "conductor"):
+                raise MeasurementError(f"{at}, column model: a {model!r} fit has no n, k")
+            if "converged" in col and cells[col["converged"]] != "True":
+                raise MeasurementError(f"{at}, column converged: this fit did not converge")
+            if "file" in col:
+                files.setdefault(cells[col["file"]], number)
+        w = _number(cells[col["wavelength_nm"]], at, "wavelength_nm")
+        index = _number(cells[col["n"]], at, "n")
+        k_cell = cells[col["k"]] if "k" in col else ""
+        ext = 0.0 if ("k" not in col or (fit_file and not k_cell)) else _number(k_cell, at, "k")
+        if not w > 0:
+            raise MeasurementError(f"{at}, column wavelength_nm: must be > 0, got {w:g}")
+        if not index > 0:
+            raise MeasurementError(f"{at}, column n: must be > 0, got {index:g}")
+        if not ext >= 0:
+            raise MeasurementError(f"{at}, column k: must be >= 0 (index n + ik), got {ext:g}")
+        wavelength.append(w)
+        n.append(index)
+        k.append(ext)
+        lines.append(number)
+    if len(files) > 1:
+        first, second = list(files.items())[:2]
+        raise MeasurementError(
+            f"{path}, line {second[1]}, column file: fits of {len(files)} input files "
+            f"({first[0]}, {second[0]}, ...); an n, k spectrum needs those of one"
+        )
+    order = np.argsort(wavelength, kind="stable")
+    w_sorted = np.asarray(wavelength)[order]
+    repeated = np.flatnonzero(np.diff(w_sorted) == 0)
+    if repeated.size:
+        a, b = sorted((lines[order[repeated[0]]], lines[order[repeated[0] + 1]]))
+        raise MeasurementError(
+            f"{path}, line {b}, column wavelength_nm: {w_sorted[repeated[0]]:g} nm is also on "
+            f"line {a}"
+        )
+    return NKData(
+        path=str(path),
+        wavelength_nm=w_sorted,
+        n=np.asarray(n)[order],
+        k=np.asarray(k)[order],
+        metadata=metadata,
     )
 
 
