@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
 
 import jax
 
@@ -24,6 +23,7 @@ import numpy as np  # noqa: E402
 
 import fresnel_fit as ff  # noqa: E402
 from fresnel_fit._bench import (  # noqa: E402
+    best_time,
     numpy_conductor,
     numpy_dielectric,
     numpy_schlick,
@@ -31,16 +31,6 @@ from fresnel_fit._bench import (  # noqa: E402
 
 N, K, N_I = 0.338, 2.549, 1.0  # gold at 550 nm
 N_GLASS = 1.5
-
-
-def best_time(fn, repeat: int) -> float:
-    fn()  # warm up (and compile)
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:

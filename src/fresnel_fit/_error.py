@@ -37,22 +37,23 @@ _CHUNK = 2048
 Approximation = Callable[[Array, Array, Array, Array], Array]
 
 
+#: The per-material results of the compiled report, in the order it packs them.
+_FIELDS = (
+    "f0",
+    "f82_tint",
+    "max_abs_error",
+    "max_abs_error_theta_deg",
+    "max_rel_error",
+    "max_rel_error_theta_deg",
+    "rms_error",
+    "hemispherical_error",
+    "hemispherical_bias",
+)
+
+
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=[
-        "n",
-        "k",
-        "n_i",
-        "f0",
-        "f82_tint",
-        "max_abs_error",
-        "max_abs_error_theta_deg",
-        "max_rel_error",
-        "max_rel_error_theta_deg",
-        "rms_error",
-        "hemispherical_error",
-        "hemispherical_bias",
-    ],
+    data_fields=["n", "k", "n_i", *_FIELDS],
     meta_fields=["model", "polarization"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -184,19 +185,6 @@ def _report_batch(
     one = functools.partial(_report_one, model, polarization, theta_deg, cos, hemi)
     result: Array = jax.lax.map(one, materials, batch_size=_CHUNK)
     return result
-
-
-_FIELDS = (
-    "f0",
-    "f82_tint",
-    "max_abs_error",
-    "max_abs_error_theta_deg",
-    "max_rel_error",
-    "max_rel_error_theta_deg",
-    "rms_error",
-    "hemispherical_error",
-    "hemispherical_bias",
-)
 
 
 def schlick_error(

@@ -105,6 +105,28 @@ def _number(text: str, where: str, column: str) -> float:
     return value
 
 
+def _split(
+    path: Path, text: str, on_comment: Any
+) -> tuple[list[str] | None, int, list[tuple[int, list[str]]]]:
+    """Header cells, its line, and the data rows (line, cells); comments go to on_comment."""
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[str]]] = []
+    for number, line in enumerate(_io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            on_comment(number, stripped)
+            continue
+        cells = [c.strip() for c in next(csv.reader([stripped]))]
+        if header is None:
+            header, header_line = cells, number
+        else:
+            rows.append((number, cells))
+    return header, header_line, rows
+
+
 def read_measurements(path: str | os.PathLike[str]) -> Measurements:
     """Read and validate an angle-resolved reflectance CSV file.
 
@@ -126,32 +148,21 @@ def read_measurements(path: str | os.PathLike[str]) -> Measurements:
     path = Path(path)
     text = _decode(path)
     n_i, n_i_line = 1.0, None
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[tuple[int, list[str]]] = []
-    for number, line in enumerate(_io.StringIO(text), start=1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            match = _N_I.search(stripped)
-            if match:
-                where = f"{path}, line {number}"
-                try:
-                    n_i = float(match.group(1))
-                except ValueError:
-                    raise MeasurementError(
-                        f"{where}: n_i={match.group(1)!r} is not a number"
-                    ) from None
-                if not (math.isfinite(n_i) and n_i > 0):
-                    raise MeasurementError(f"{where}: n_i must be a finite number > 0")
-                n_i_line = number
-            continue
-        cells = [c.strip() for c in next(csv.reader([stripped]))]
-        if header is None:
-            header, header_line = cells, number
-        else:
-            rows.append((number, cells))
+
+    def comment(number: int, stripped: str) -> None:
+        nonlocal n_i, n_i_line
+        match = _N_I.search(stripped)
+        if match:
+            where = f"{path}, line {number}"
+            try:
+                n_i = float(match.group(1))
+            except ValueError:
+                raise MeasurementError(f"{where}: n_i={match.group(1)!r} is not a number") from None
+            if not (math.isfinite(n_i) and n_i > 0):
+                raise MeasurementError(f"{where}: n_i must be a finite number > 0")
+            n_i_line = number
+
+    header, header_line, rows = _split(path, text, comment)
     if header is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
     columns = _check_header(path, header_line, header)
@@ -318,23 +329,13 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
     path = Path(path)
     text = _decode(path)
     metadata: dict[str, str] = {}
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[tuple[int, list[str]]] = []
-    for number, line in enumerate(_io.StringIO(text), start=1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            match = _META.match(stripped)
-            if match:
-                metadata[match.group(1)] = match.group(2).strip()
-            continue
-        cells = [c.strip() for c in next(csv.reader([stripped]))]
-        if header is None:
-            header, header_line = cells, number
-        else:
-            rows.append((number, cells))
+
+    def comment(number: int, stripped: str) -> None:
+        match = _META.match(stripped)
+        if match:
+            metadata[match.group(1)] = match.group(2).strip()
+
+    header, header_line, rows = _split(path, text, comment)
     if header is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
     where = f"{path}, line {header_line}"
