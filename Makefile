@@ -27,6 +27,7 @@ bench: $(STAMP)  ## speed benchmarks (figures, not assertions)
 	$(BIN)/python benchmarks/bench_models.py
 	$(BIN)/python benchmarks/bench_fit.py
 	$(BIN)/python benchmarks/accuracy.py
+	$(BIN)/python benchmarks/bench_scene.py
 	DRJIT_LIBLLVM_PATH=$${DRJIT_LIBLLVM_PATH:-/usr/lib/x86_64-linux-gnu/libLLVM-19.so} \
 	  $(BIN)/fresnel-fit bench --png docs/accuracy_cost.png --readme README.md
 

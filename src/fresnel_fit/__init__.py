@@ -37,6 +37,8 @@ from .io import NKData as NKData
 from .io import load_nk_csv as load_nk_csv
 from .io import read_measurements as read_measurements
 from .io import write_results as write_results
+from .scene import Scene as Scene
+from .scene import SceneError as SceneError
 
 __version__ = "0.1.0"
 
@@ -46,6 +48,8 @@ __all__ = [
     "MeasurementError",
     "Measurements",
     "NKData",
+    "Scene",
+    "SceneError",
     "SmallLevenbergMarquardt",
     "conductor",
     "critical_angle",

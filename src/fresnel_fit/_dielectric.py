@@ -71,19 +71,25 @@ def stable_difference(c2: Array, one_minus_eta2: Array, eta2: Array, s2: Array) 
     return jnp.where(c2 + jnp.abs(one_minus_eta2) <= jnp.abs(eta2) + s2, form_a, form_b)
 
 
-def dielectric_sp(cos_theta_i: Array, n: Array, n_i: Array) -> tuple[Array, Array]:
-    """Exact ``(R_s, R_p)`` for real indices; inputs already float arrays of one dtype."""
+def dielectric_sp(
+    cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
+) -> tuple[Array, Array]:
+    """Exact ``(R_s, R_p)`` for real indices; inputs already float arrays of one dtype.
+
+    ``tir=False`` leaves out the total-internal-reflection branch, for callers that know it
+    cannot occur (``n >= n_i``, or a critical angle beyond every angle they evaluate).
+    """
     c = clamp_cos(cos_theta_i)
     one_minus_eta2 = (n_i - n) * (n_i + n) / (n_i * n_i)  # exact near index matching
     eta2 = (n / n_i) ** 2
     c2, s2 = c * c, (1 - c) * (1 + c)  # cos**2, sin**2 without cancellation
     g2 = stable_difference(c2, one_minus_eta2, eta2, s2)  # (eta cos theta_t)**2
-    tir = (g2 <= 0) & (one_minus_eta2 > 0)  # only possible for n < n_i
+    total = (g2 <= 0) & (one_minus_eta2 > 0) if tir else None  # only possible for n < n_i
     g = safe_sqrt(g2)
     # Where R is known without them (R = 1 under TIR, R = 0 at index matching) the
     # denominators are set to 1: near grazing incidence they are tiny, and the quotient (or
     # its gradient, num / den**2) would overflow or underflow to inf or 0 / 0 in float32.
-    skip = tir | (one_minus_eta2 == 0)
+    skip = (one_minus_eta2 == 0) if total is None else total | (one_minus_eta2 == 0)
     den_s = jnp.where(skip, 1, (c + g) ** 2)
     den_p = jnp.where(skip, 1, (eta2 * c + g) ** 2)
     r_s = one_minus_eta2 / den_s
@@ -94,7 +100,9 @@ def dielectric_sp(cos_theta_i: Array, n: Array, n_i: Array) -> tuple[Array, Arra
 
     def finish(r: Array) -> Array:
         reflectance = pin(grazing, 1, clamp_unit(r * r))  # 1 - 2**-52 would break R = 1
-        return jnp.where(valid, jnp.where(tir, 1, reflectance), jnp.nan)
+        if total is not None:
+            reflectance = jnp.where(total, 1, reflectance)
+        return jnp.where(valid, reflectance, jnp.nan)
 
     return finish(r_s), finish(r_p)
 

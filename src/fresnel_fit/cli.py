@@ -505,6 +505,25 @@ def build_parser() -> argparse.ArgumentParser:
     rgb.add_argument("--json", action="store_true", help="print one JSON object")
     rgb.set_defaults(run=_rgb_command)
 
+    scene = commands.add_parser(
+        "scene",
+        help="plan and evaluate a scene file: the cheapest model each surface needs",
+        description="Read a TOML scene, print each surface's model, effects and reasons "
+        "(--plan), or evaluate the compiled scene at angles (--eval DEG ...).",
+    )
+    scene.add_argument("file", metavar="FILE.toml")
+    scene.add_argument("--plan", action="store_true", help="print the plan")
+    scene.add_argument("--eval", action="store_true", help="evaluate the compiled scene")
+    scene.add_argument(
+        "--theta-deg",
+        type=float,
+        nargs="+",
+        metavar="DEG",
+        help="angles of incidence for --eval, in degrees",
+    )
+    scene.add_argument("--json", action="store_true", help="print JSON")
+    scene.set_defaults(run=_scene_command)
+
     from . import _bench
 
     bench = commands.add_parser(
@@ -607,6 +626,60 @@ def _rgb_command(args: argparse.Namespace) -> int:
             f"{errors[f'max_delta_e_{model}']:.2f} at "
             f"{errors[f'max_delta_e_{model}_theta_deg']:g} deg"
         )
+    return 0
+
+
+def _scene_command(args: argparse.Namespace) -> int:
+    from .scene import Scene, SceneError
+
+    if args.plan == args.eval:
+        raise UsageError("give exactly one of --plan or --eval")
+    if args.eval and not args.theta_deg:
+        raise UsageError("--eval needs --theta-deg DEG ...")
+    try:
+        scene = Scene.load(args.file)
+    except SceneError as error:
+        raise UsageError(str(error)) from None
+    plans = scene.plan()
+    if args.plan:
+        if args.json:
+            print(json.dumps([p.as_dict() for p in plans], indent=2))
+            return 0
+        for p in plans:
+            worst = "n/a" if p.max_error is None else f"{p.max_error:.3g}"
+            effects = ", ".join(p.effects) or "none"
+            print(
+                f"{p.surface}: model {p.model}, effects: {effects}, max error {worst} "
+                f"(tolerance {p.tolerance:g})"
+            )
+            for reason in p.reasons:
+                print(f"  - {reason}")
+        return 0
+    theta = np.asarray(args.theta_deg, dtype=np.float64)
+    if np.any(~np.isfinite(theta)) or np.any((theta < 0) | (theta > 90)):
+        raise UsageError("--theta-deg: angles must lie in [0, 90] degrees")
+    outside = [
+        f"{s.name} ({s.theta_deg[0]:g}-{s.theta_deg[1]:g})"
+        for s in scene.surfaces
+        if np.any((theta < s.theta_deg[0]) | (theta > s.theta_deg[1]))
+    ]
+    if outside:
+        print(
+            "fresnel-fit scene: note: angles outside the planned range of "
+            + ", ".join(outside)
+            + "; the tolerance is not promised there",
+            file=sys.stderr,
+        )
+    with jax.enable_x64(True):
+        values = scene.compile()(np.cos(np.radians(theta)))
+    out = {name: np.asarray(v).tolist() for name, v in values.items()}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for name, rows in out.items():
+        print(f"{name}:")
+        for t, value in zip(theta, rows, strict=True):
+            print(f"  {t:6.2f} deg  {value}")
     return 0
 
 

@@ -1,0 +1,632 @@
+"""Scenes: decide per surface which effects and which model it needs, and compile just that.
+
+A scene file (TOML) lists surfaces with their materials, the angles of interest and the
+accuracy wanted::
+
+    tolerance = 0.01           # max |R - R_exact| allowed, scene-wide default
+    theta_deg = [0.0, 80.0]    # angle range of interest
+    colour = "mono"            # "mono" | "spectral" | "rgb"
+    wavelength_nm = 550.0      # mono: the wavelength (default 550)
+    # wavelengths_nm = [450.0, 550.0, 650.0]   spectral: the channels
+    # colourspace = "sRGB"     rgb: "sRGB" or "ACEScg"
+    polarization = false       # true: the evaluator returns R_s and R_p
+
+    [[surface]]
+    name = "window"
+    n_i = 1.0                  # incident medium: an index, or medium = "<library material>"
+    material = "BK7"           # a library material; or n = 1.5 (and k = 0.0); or f0 = 0.04;
+                               # or base_color = [r, g, b] with metallic = 0..1
+    tolerance = 0.02           # optional per-surface tolerance, theta_deg, polarization
+
+:meth:`Scene.plan` chooses for each surface the cheapest model whose largest error against
+the exact reflectance over the surface's angle range (0.25 degree steps, every channel, s
+and p when polarisation is on) meets its tolerance, in the order of their measured cost
+(``fresnel-fit bench``): Schlick, Schlick with best-fit F0, F82-tint, exact dielectric
+(no absorption), exact conductor. It says which effects are on and why: the s/p split, the
+total-internal-reflection branch, absorption, spectral integration (exact RGB integrates
+81 wavelengths; approximations carry 3 channels). :meth:`Scene.compile` returns a jitted
+function of ``cos_theta`` that computes exactly that.
+
+Surfaces given by ``f0`` stand for the dielectric with that F0 (``n = ior_from_f0(f0)``).
+Surfaces given by ``base_color`` and ``metallic`` are renderer parameters with no physical
+index: their model is Schlick with ``F0 = metallic_f0(base_color, metallic)``, and there is
+no exact reflectance to measure it against.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from . import materials
+from ._approx import f82_tint_from_nk, schlick_f82
+from ._colour import COLOURSPACES, GRID_NM, colour_matrix
+from ._conductor import conductor_sp
+from ._dielectric import dielectric_sp
+from ._pbr import f0_from_ior, ior_from_f0, metallic_f0
+from ._schlick import schlick_weight
+
+__all__ = ["MODEL_COST_NS", "Plan", "Scene", "SceneError", "Surface"]
+
+#: ns/eval of each model's float32 evaluator over 10**6 angles on the 2-core development
+#: machine (``fresnel-fit bench``): the order in which models are tried.
+MODEL_COST_NS = {
+    "schlick": 0.52,
+    "schlick_fit": 0.52,
+    "f82": 0.68,
+    "dielectric": 1.85,
+    "conductor": 2.88,
+}
+EFFECTS = ("tir", "absorption", "polarization", "spectral")
+SCENE_KEYS = {
+    "tolerance", "theta_deg", "colour", "wavelength_nm", "wavelengths_nm", "colourspace",
+    "polarization", "surface",
+}  # fmt: skip
+SURFACE_KEYS = {
+    "name", "n_i", "medium", "material", "n", "k", "f0", "base_color", "metallic",
+    "tolerance", "theta_deg", "polarization",
+}  # fmt: skip
+#: Angle step of the grid on which errors are measured.
+STEP_DEG = 0.25
+
+
+class SceneError(ValueError):
+    """A scene that cannot be used; one line naming the file, the surface and the key."""
+
+
+@dataclass(frozen=True)
+class Surface:
+    """One surface, resolved to per-wavelength optical data.
+
+    ``n``, ``k`` and ``n_i`` hold one value per wavelength of the scene (81 for rgb
+    scenes); ``n`` is None for renderer-parameter surfaces, which carry ``f0_rgb``.
+    """
+
+    name: str
+    n: np.ndarray | None
+    k: np.ndarray | None
+    n_i: np.ndarray
+    tolerance: float
+    theta_deg: tuple[float, float]
+    polarization: bool
+    source: str  # how the material was given, for the plan
+    f0_rgb: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What one surface is evaluated with, and why."""
+
+    surface: str
+    model: str
+    effects: tuple[str, ...]
+    max_error: float | None
+    tolerance: float
+    reasons: tuple[str, ...]
+    # the model's parameters per channel (f0, tint, n, k, n_i), for compile()
+    parameters: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "surface": self.surface,
+            "model": self.model,
+            "effects": list(self.effects),
+            "max_error": self.max_error,
+            "tolerance": self.tolerance,
+            "reasons": list(self.reasons),
+        }
+
+
+def _fail(where: str, message: str) -> SceneError:
+    return SceneError(f"{where}: {message}")
+
+
+def _number(where: str, key: str, value: Any, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(where, f"key {key!r}: expected a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x) or (positive and x <= 0):
+        raise _fail(where, f"key {key!r}: must be a finite number{' > 0' if positive else ''}")
+    return x
+
+
+def _angles(where: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise _fail(where, f"key 'theta_deg': expected [low, high] in degrees, got {value!r}")
+    low, high = (_number(where, "theta_deg", v) for v in value)
+    if not 0 <= low < high <= 90:
+        raise _fail(
+            where, f"key 'theta_deg': [{low:g}, {high:g}] must satisfy 0 <= low < high <= 90"
+        )
+    return low, high
+
+
+def _bool(where: str, key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(where, f"key {key!r}: expected true or false, got {value!r}")
+    return value
+
+
+def _library(where: str, key: str, name: Any, wavelengths: np.ndarray) -> materials.Material:
+    if not isinstance(name, str):
+        raise _fail(where, f"key {key!r}: expected a material name, got {name!r}")
+    try:
+        m = materials.load(name)
+    except KeyError as error:
+        raise _fail(where, f"key {key!r}: {error.args[0]}") from None
+    if wavelengths[0] < m.wavelength_nm[0] or wavelengths[-1] > m.wavelength_nm[-1]:
+        raise _fail(
+            where,
+            f"key {key!r}: {m.name} is tabulated over {m.wavelength_nm[0]:g}-"
+            f"{m.wavelength_nm[-1]:g} nm, the scene needs {wavelengths[0]:g}-{wavelengths[-1]:g}",
+        )
+    return m
+
+
+class Scene:
+    """Surfaces with their tolerances, angle ranges and colour mode; see the module docs."""
+
+    def __init__(
+        self,
+        surfaces: Sequence[Surface],
+        *,
+        colour: str = "mono",
+        wavelengths_nm: Sequence[float] | np.ndarray = (550.0,),
+        colourspace: str = "sRGB",
+        source: str = "<scene>",
+    ) -> None:
+        if not surfaces:
+            raise SceneError(f"{source}: no [[surface]] in the scene")
+        names = [s.name for s in surfaces]
+        for name in names:
+            if names.count(name) > 1:
+                raise SceneError(f"{source}, surface {name!r}: the name is used twice")
+        self.surfaces = tuple(surfaces)
+        self.colour = colour
+        self.wavelengths_nm = np.asarray(wavelengths_nm, dtype=np.float64)
+        self.colourspace = colourspace
+        self.source = source
+        self._plans: tuple[Plan, ...] | None = None
+
+    # --- reading -------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Read and validate a TOML scene file."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except OSError as error:
+            raise SceneError(f"{path}: cannot read file ({error.strerror})") from None
+        except UnicodeDecodeError:
+            raise SceneError(f"{path}: not UTF-8 text") from None
+        except tomllib.TOMLDecodeError as error:
+            raise SceneError(f"{path}: not valid TOML ({error})") from None
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<scene>") -> Scene:
+        """Build a scene from Python objects laid out as the TOML file is."""
+        for key in data:
+            if key not in SCENE_KEYS:
+                raise SceneError(
+                    f"{source}: unknown key {key!r}; expected {', '.join(sorted(SCENE_KEYS))}"
+                )
+        tolerance = _number(source, "tolerance", data.get("tolerance", 0.01), positive=True)
+        theta = _angles(source, data.get("theta_deg", [0.0, 90.0]))
+        polarization = _bool(source, "polarization", data.get("polarization", False))
+        colour = data.get("colour", "mono")
+        if colour not in ("mono", "spectral", "rgb"):
+            raise SceneError(
+                f"{source}: key 'colour': expected mono, spectral or rgb, got {colour!r}"
+            )
+        given = {"mono": "wavelength_nm", "spectral": "wavelengths_nm", "rgb": "colourspace"}
+        for key in ("wavelength_nm", "wavelengths_nm", "colourspace"):
+            if key in data and given[colour] != key:
+                raise SceneError(f"{source}: key {key!r} does not apply to colour = {colour!r}")
+        colourspace = data.get("colourspace", "sRGB")
+        if colour == "mono":
+            wavelengths = np.array(
+                [_number(source, "wavelength_nm", data.get("wavelength_nm", 550.0), positive=True)]
+            )
+        elif colour == "spectral":
+            values = data.get("wavelengths_nm")
+            if not isinstance(values, list) or not values:
+                raise SceneError(
+                    f"{source}: key 'wavelengths_nm': colour = 'spectral' needs a list of "
+                    "wavelengths"
+                )
+            wavelengths = np.array(
+                [_number(source, "wavelengths_nm", v, positive=True) for v in values]
+            )
+            if np.any(np.diff(wavelengths) <= 0):
+                raise SceneError(f"{source}: key 'wavelengths_nm': wavelengths must increase")
+        else:
+            if colourspace not in COLOURSPACES:
+                raise SceneError(
+                    f"{source}: key 'colourspace': expected one of {', '.join(COLOURSPACES)}, "
+                    f"got {colourspace!r}"
+                )
+            wavelengths = GRID_NM
+        raw = data.get("surface", [])
+        if not isinstance(raw, list):
+            raise SceneError(f"{source}: key 'surface': expected [[surface]] tables")
+        surfaces = [
+            _surface(
+                source, i, entry, wavelengths, colour, tolerance, theta, polarization, colourspace
+            )
+            for i, entry in enumerate(raw)
+        ]
+        return cls(
+            surfaces,
+            colour=colour,
+            wavelengths_nm=wavelengths,
+            colourspace=colourspace,
+            source=source,
+        )
+
+    # --- planning ------------------------------------------------------------------------
+    def plan(self) -> tuple[Plan, ...]:
+        """For each surface: model, effects and the reasons (computed once, then kept)."""
+        if self._plans is None:
+            with jax.enable_x64(True):
+                self._plans = tuple(_plan(self, s) for s in self.surfaces)
+        return self._plans
+
+    def compile(self, *, everything: bool = False) -> Callable[[Any], dict[str, Array]]:
+        """A jitted ``cos_theta -> {surface: R}`` that computes what the plan chose.
+
+        Each value has shape ``cos_theta.shape`` for a mono scene, ``+ (channels,)``
+        otherwise; with polarisation on, ``R_s`` and ``R_p`` are stacked on an axis before
+        the channels (``(..., 2)`` for mono). ``everything=True`` gives the everything-on
+        evaluator of the same scene (exact conductor, s and p, the TIR branch, spectral
+        integration for rgb scenes), for comparison. Results hold within each surface's
+        tolerance over its angle range; outside it they are not promised.
+        """
+        plans = self.plan()
+        matrix = colour_matrix(self.colourspace) if self.colour == "rgb" else None
+        evaluators = {
+            p.surface: _evaluator(p, s, matrix, self.colour == "mono", everything)
+            for p, s in zip(plans, self.surfaces, strict=True)
+        }
+
+        @jax.jit
+        def evaluate(cos_theta: Any) -> dict[str, Array]:
+            c = jnp.asarray(cos_theta)
+            return {name: fn(c) for name, fn in evaluators.items()}
+
+        return evaluate
+
+
+def _surface(
+    source: str,
+    index: int,
+    entry: Any,
+    wavelengths: np.ndarray,
+    colour: str,
+    tolerance: float,
+    theta: tuple[float, float],
+    polarization: bool,
+    colourspace: str,
+) -> Surface:
+    if not isinstance(entry, Mapping):
+        raise SceneError(f"{source}: surface {index + 1}: expected a table")
+    name = entry.get("name", f"surface {index + 1}")
+    where = f"{source}, surface {name!r}"
+    if not isinstance(name, str) or not name:
+        raise SceneError(f"{source}: surface {index + 1}: key 'name': expected a non-empty string")
+    for key in entry:
+        if key not in SURFACE_KEYS:
+            raise _fail(where, f"unknown key {key!r}; expected {', '.join(sorted(SURFACE_KEYS))}")
+    tol = _number(where, "tolerance", entry.get("tolerance", tolerance), positive=True)
+    angles = _angles(where, entry["theta_deg"]) if "theta_deg" in entry else theta
+    pol = _bool(where, "polarization", entry.get("polarization", polarization))
+    if "n_i" in entry and "medium" in entry:
+        raise _fail(where, "give n_i or medium, not both")
+    if "medium" in entry:
+        m = _library(where, "medium", entry["medium"], wavelengths)
+        n_i = np.interp(wavelengths, m.wavelength_nm, m.n)
+        if np.max(np.interp(wavelengths, m.wavelength_nm, m.k)) > 1e-6:
+            raise _fail(
+                where,
+                f"key 'medium': {m.name} absorbs (k > 1e-6); the incident medium must be lossless",
+            )
+    else:
+        n_i = np.full(
+            wavelengths.shape, _number(where, "n_i", entry.get("n_i", 1.0), positive=True)
+        )
+    ways = [key for key in ("material", "n", "f0", "base_color") if key in entry]
+    if len(ways) != 1:
+        raise _fail(
+            where, "give exactly one of material, n (and k), f0, base_color (with metallic)"
+        )
+    way = ways[0]
+    for key, needs in (("k", "n"), ("metallic", "base_color")):
+        if key in entry and way != needs:
+            raise _fail(where, f"key {key!r} goes with {needs!r}")
+    if way == "material":
+        m = _library(where, "material", entry["material"], wavelengths)
+        n = np.interp(wavelengths, m.wavelength_nm, m.n)
+        k = np.interp(wavelengths, m.wavelength_nm, m.k)
+        entry_name = m.database.split(",")[0].replace("refractiveindex.info ", "")
+        text = f"{m.name} (refractiveindex.info {entry_name})"
+    elif way == "n":
+        n = np.full(wavelengths.shape, _number(where, "n", entry["n"], positive=True))
+        k_value = _number(where, "k", entry.get("k", 0.0))
+        if k_value < 0:
+            raise _fail(where, "key 'k': must be >= 0 (the index is n + ik)")
+        k = np.full(wavelengths.shape, k_value)
+        text = f"n = {n[0]:g} + {k_value:g}i"
+    elif way == "f0":
+        f0 = _number(where, "f0", entry["f0"])
+        if not 0 <= f0 < 1:
+            raise _fail(where, f"key 'f0': must lie in [0, 1), got {f0:g}")
+        with jax.enable_x64(True):
+            n_value = float(ior_from_f0(f0, n_i=float(n_i[0])))
+        n, k = np.full(wavelengths.shape, n_value), np.zeros(wavelengths.shape)
+        text = f"f0 = {f0:g}, the dielectric n = {n_value:.4f}"
+    else:
+        if pol:
+            raise _fail(
+                where, "key 'polarization': base_color/metallic (Schlick) cannot give s and p"
+            )
+        colour_value = entry["base_color"]
+        if not isinstance(colour_value, list) or len(colour_value) != 3:
+            raise _fail(where, f"key 'base_color': expected [r, g, b], got {colour_value!r}")
+        rgb = np.array([_number(where, "base_color", v) for v in colour_value])
+        metal = _number(where, "metallic", entry.get("metallic", 1.0))
+        if np.any((rgb < 0) | (rgb > 1)) or not 0 <= metal <= 1:
+            raise _fail(where, "keys 'base_color', 'metallic': values must lie in [0, 1]")
+        with jax.enable_x64(True):
+            f0_rgb = np.asarray(metallic_f0(rgb, metal))
+        if colour == "mono":  # relative luminance of the linear sRGB F0 (Rec. 709 weights)
+            f0_rgb = np.array([f0_rgb @ np.array([0.2126, 0.7152, 0.0722])])
+        elif colour == "spectral":
+            raise _fail(
+                where, "key 'base_color': an RGB colour has no spectrum (colour = 'spectral')"
+            )
+        return Surface(
+            name,
+            None,
+            None,
+            n_i,
+            tol,
+            angles,
+            pol,
+            f"base_color {rgb.tolist()}, metallic {metal:g}",
+            f0_rgb,
+        )
+    return Surface(name, n, k, n_i, tol, angles, pol, text)
+
+
+# --- the plan --------------------------------------------------------------------------------
+def _grid(surface: Surface) -> np.ndarray:
+    low, high = surface.theta_deg
+    steps = max(2, round((high - low) / STEP_DEG) + 1)
+    return np.cos(np.radians(np.linspace(low, high, steps)))
+
+
+def _exact(c: np.ndarray, n: np.ndarray, k: np.ndarray, n_i: np.ndarray) -> np.ndarray:
+    """(2, angles, wavelengths): R_s and R_p."""
+    r_s, r_p = conductor_sp(
+        jnp.asarray(c)[:, None], jnp.asarray(n), jnp.asarray(k), jnp.asarray(n_i)
+    )
+    return np.stack([np.asarray(r_s), np.asarray(r_p)])
+
+
+def _channels(r: np.ndarray, matrix: np.ndarray | None) -> np.ndarray:
+    return r if matrix is None else r @ matrix.T
+
+
+def _plan(scene: Scene, surface: Surface) -> Plan:
+    low, high = surface.theta_deg
+    span = f"over {low:g}-{high:g} degrees"
+    tol = surface.tolerance
+    if surface.n is None:
+        assert surface.f0_rgb is not None
+        return Plan(
+            surface.name, "schlick", (), None, tol,
+            (
+                f"material: {surface.source}",
+                "model Schlick: base_color/metallic are renderer parameters; there is no "
+                "exact index to measure them against",
+                "polarization off: not requested",
+            ),
+            {"f0": surface.f0_rgb},
+        )  # fmt: skip
+    assert surface.k is not None
+    matrix = colour_matrix(scene.colourspace) if scene.colour == "rgb" else None
+    c = _grid(surface)
+    n, k, n_i = surface.n, surface.k, surface.n_i
+    exact_sp = _channels(_exact(c, n, k, n_i), matrix)  # (2, angles, channels)
+    exact = exact_sp.mean(axis=0)
+    weight = np.asarray(schlick_weight(jnp.asarray(c)))[:, None]
+    reasons = [f"material: {surface.source}"]
+    if matrix is None:
+        f0 = np.asarray(f0_from_ior(n, k, n_i=n_i))
+        tint = np.asarray(f82_tint_from_nk(n, k, n_i=n_i))
+    else:  # the renderer's RGB parameters
+        f0 = np.clip(_channels(np.asarray(f0_from_ior(n, k, n_i=n_i)), matrix), 0, 1)
+        mu = np.array([1 / 7])
+        at_bar = _channels(_exact(mu, n, k, n_i).mean(axis=0), matrix)[0]
+        tint = at_bar / (f0 + (1 - f0) * (6 / 7) ** 5)
+    basis = 1 - weight
+    f0_fit = np.clip(np.sum(basis * (exact - weight), axis=0) / np.sum(basis * basis, axis=0), 0, 1)
+    candidates: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {
+        "schlick": (f0 + (1 - f0) * weight, {"f0": f0}),
+        "schlick_fit": (f0_fit + (1 - f0_fit) * weight, {"f0": f0_fit}),
+        "f82": (
+            np.asarray(schlick_f82(jnp.asarray(c)[:, None], f0, np.maximum(tint, 0))),
+            {"f0": f0, "tint": np.maximum(tint, 0)},
+        ),
+    }
+    no_k = _channels(_exact(c, n, np.zeros_like(k), n_i), matrix)
+    physical = {"n": n, "k": k, "n_i": n_i}
+    order = sorted(MODEL_COST_NS, key=lambda m: MODEL_COST_NS[m])
+    chosen, error = "conductor", 0.0
+    for model in order:
+        if model in candidates:
+            if surface.polarization:
+                reasons.append(f"{model} rejected: it cannot give s and p")
+                continue
+            err = float(np.max(np.abs(candidates[model][0] - exact)))
+        elif model == "dielectric":
+            err = float(
+                np.max(
+                    np.abs(
+                        (no_k if surface.polarization else no_k.mean(axis=0))
+                        - (exact_sp if surface.polarization else exact)
+                    )
+                )
+            )
+        else:
+            err = 0.0
+        if err <= tol:
+            chosen, error = model, err
+            break
+        reasons.append(f"{model} rejected: max error {err:.3g} > tolerance {tol:g} {span}")
+    names = {
+        "schlick": "Schlick",
+        "schlick_fit": "Schlick with best-fit F0",
+        "f82": "F82-tint",
+        "dielectric": "exact dielectric",
+        "conductor": "exact conductor",
+    }
+    reasons.append(f"model {names[chosen]}: max error {error:.3g} <= tolerance {tol:g} {span}")
+    effects = []
+    exact_model = chosen in ("dielectric", "conductor")
+    # absorption
+    if chosen == "conductor":
+        effects.append("absorption")
+        reasons.append(
+            f"absorption on: k up to {np.max(k):.3g} > 0 changes R by more than the tolerance"
+        )
+    elif np.max(k) > 0:
+        reasons.append(f"absorption off: k up to {np.max(k):.3g}, within the tolerance without it")
+    else:
+        reasons.append("absorption off: k = 0")
+    # total internal reflection
+    below = n < n_i
+    if not exact_model:
+        reasons.append(f"TIR off: the {names[chosen]} model has no TIR branch")
+    elif chosen == "conductor" and np.all(k > 0):
+        reasons.append(
+            "TIR off: absorbing medium, the conductor formula covers it without a branch"
+        )
+    elif not np.any(below):
+        reasons.append("TIR off: n_i < n, it cannot occur")
+    else:
+        critical = float(np.degrees(np.arcsin(np.min((n / n_i)[below]))))
+        if critical >= high:
+            reasons.append(
+                f"TIR off: the critical angle {critical:.2f} degrees lies beyond {high:g}"
+            )
+        else:
+            effects.append("tir")
+            reasons.append(
+                f"TIR on: n_i > n, critical angle {critical:.2f} degrees within {low:g}-{high:g}"
+            )
+    # polarisation
+    if surface.polarization:
+        effects.append("polarization")
+        reasons.append("polarization on: requested, R_s and R_p are returned")
+    else:
+        reasons.append("polarization off: not requested")
+    # spectral integration
+    if scene.colour == "rgb" and exact_model:
+        effects.append("spectral")
+        reasons.append(
+            f"spectral on: the exact colour integrates {GRID_NM.size} wavelengths into RGB"
+        )
+    elif scene.colour == "rgb":
+        reasons.append("spectral off: 3 RGB channels of the approximation's parameters")
+    elif scene.colour == "spectral":
+        effects.append("spectral")
+        reasons.append(f"spectral on: {scene.wavelengths_nm.size} wavelengths requested")
+    else:
+        reasons.append(f"spectral off: mono, one wavelength ({scene.wavelengths_nm[0]:g} nm)")
+    parameters = candidates[chosen][1] if chosen in candidates else physical
+    if chosen == "dielectric":
+        parameters = {"n": n, "n_i": n_i}
+    return Plan(
+        surface.name,
+        chosen,
+        tuple(e for e in EFFECTS if e in effects),
+        error,
+        tol,
+        tuple(reasons),
+        parameters,
+    )
+
+
+# --- compiled evaluators -----------------------------------------------------------------------
+def _evaluator(
+    plan: Plan, surface: Surface, matrix: np.ndarray | None, mono: bool, everything: bool
+) -> Callable[[Array], Array]:
+    polarized = surface.polarization
+
+    def finish(r: Array) -> Array:  # (..., [2,] channels) -> drop the channel axis for mono
+        return r[..., 0] if mono else r
+
+    if everything and surface.n is not None:
+        assert surface.k is not None
+        n, k, n_i = (jnp.asarray(x) for x in (surface.n, surface.k, surface.n_i))
+        spectral_matrix = matrix
+
+        def full(c: Array) -> Array:
+            r_s, r_p = conductor_sp(
+                c[..., None], n.astype(c.dtype), k.astype(c.dtype), n_i.astype(c.dtype)
+            )
+            r = jnp.stack([r_s, r_p], axis=-2)
+            if spectral_matrix is not None:
+                r = r @ jnp.asarray(spectral_matrix.T, c.dtype)
+            return finish(r if polarized else r.mean(axis=-2))
+
+        return full
+    p = {key: jnp.asarray(value) for key, value in plan.parameters.items()}
+    if plan.model in ("schlick", "schlick_fit"):
+
+        def approx(c: Array) -> Array:
+            f0 = p["f0"].astype(c.dtype)
+            return finish(f0 + (1 - f0) * schlick_weight(c)[..., None])
+
+        return approx
+    if plan.model == "f82":
+
+        def f82(c: Array) -> Array:
+            return finish(
+                schlick_f82(c[..., None], p["f0"].astype(c.dtype), p["tint"].astype(c.dtype))
+            )
+
+        return f82
+    tir = "tir" in plan.effects
+
+    def exact(c: Array) -> Array:
+        if plan.model == "dielectric":
+            r_s, r_p = dielectric_sp(
+                c[..., None], p["n"].astype(c.dtype), p["n_i"].astype(c.dtype), tir=tir
+            )
+        else:
+            r_s, r_p = conductor_sp(
+                c[..., None],
+                p["n"].astype(c.dtype),
+                p["k"].astype(c.dtype),
+                p["n_i"].astype(c.dtype),
+            )
+        if polarized:
+            r = jnp.stack([r_s, r_p], axis=-2)
+        else:
+            r = 0.5 * (r_s + r_p)
+        if matrix is not None:
+            r = r @ jnp.asarray(matrix.T, c.dtype)
+        return finish(r)
+
+    return exact
