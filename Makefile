@@ -19,8 +19,8 @@ test: $(STAMP)  ## the test suite (doctests included)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)  ## ruff (lint + format check) and mypy on src/
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks notebooks data
+	$(BIN)/ruff format --check src tests benchmarks notebooks data
 	$(BIN)/mypy
 
 bench: $(STAMP)  ## speed benchmarks (figures, not assertions)

@@ -1,0 +1,496 @@
+"""Write the notebooks from the cell sources below (outputs stripped, ids fixed).
+
+The .ipynb files are the documents users open; this script is how they are kept: edit the
+cells here, run ``python notebooks/build.py``, commit both. Stored notebooks carry no
+outputs, so diffs show only source changes; the test suite executes every notebook.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = Path(__file__).resolve().parent
+NOTEBOOKS: dict[str, list[tuple[str, str]]] = {}
+
+NOTEBOOKS["01_fit_ior_from_csv.ipynb"] = [
+    (
+        "md",
+        """# Fit an index of refraction from a measurement file
+
+**Question:** what is the refractive index of the sample in `data/synthetic/glass_noisy.csv`,
+how well is it determined, and is it a dielectric or an absorbing material? And what goes wrong
+when only angles near normal incidence are measured?""",
+    ),
+    (
+        "code",
+        """from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import fresnel_fit as ff
+
+DATA = Path("..") / "data" / "synthetic"
+glass = ff.read_measurements(DATA / "glass_noisy.csv")
+curve = glass.curves[0]
+print(f"{curve.theta_deg.size} angles from {curve.theta_deg.min():g} to {curve.theta_deg.max():g} degrees, "
+      f"sigma = {curve.sigma[0]:g}, n_i = {glass.n_i:g}")""",
+    ),
+    (
+        "md",
+        """## Two models
+
+`fit_ior` fits a real index (a dielectric); `fit_nk` a complex index n + ik. With `sigma` given,
+the residuals are weighted and the error bars are absolute; χ²/dof near 1 says the model and
+the noise level agree.""",
+    ),
+    (
+        "code",
+        """dielectric = ff.fit_ior(curve.theta_deg, curve.R, sigma=curve.sigma, n_i=glass.n_i)
+conductor = ff.fit_nk(curve.theta_deg, curve.R, sigma=curve.sigma, n_i=glass.n_i)
+for fit in (dielectric, conductor):
+    values = ", ".join(f"{name} = {fit[name]:.5f} ± {fit.error(name):.5f}" for name in fit.names)
+    print(f"{fit.model:10} {values}; chi2/dof = {fit.chi2_dof:.3f}; {fit.message}")
+dof = conductor.num_points - 1
+delta_chi2 = float(dielectric.chi2_dof * dof - conductor.chi2_dof * (dof - 1)) + 0.0
+delta_chi2 = max(delta_chi2, 0.0)  # the conductor fit contains the dielectric one (k = 0)
+print(f"fixing k = 0 raises chi-squared by {delta_chi2:.2f} (a real absorption would raise it by far more than 4)")""",
+    ),
+    ("md", "## Data, fit and residuals"),
+    (
+        "code",
+        """fine = np.linspace(0, 90, 361)
+fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), gridspec_kw={"height_ratios": [3, 1]})
+top.errorbar(curve.theta_deg, curve.R, yerr=curve.sigma, fmt="o", ms=3, label="measured")
+top.plot(fine, ff.dielectric(np.cos(np.radians(fine)), dielectric["n"]), label=f"dielectric n = {dielectric['n']:.4f}")
+top.set_ylabel("R"); top.legend()
+model = np.asarray(ff.dielectric(np.cos(np.radians(curve.theta_deg)), dielectric["n"]))
+bottom.errorbar(curve.theta_deg, curve.R - model, yerr=curve.sigma, fmt="o", ms=3)
+bottom.axhline(0, color="k", lw=0.8); bottom.set_xlabel("angle of incidence (degrees)"); bottom.set_ylabel("data - fit")
+plt.show()""",
+    ),
+    (
+        "md",
+        """## How honest are the error bars?
+
+The file was made by `data/synthetic/generate.py` from a known index (listed in `truth.csv`):
+the fitted value should be within a few standard errors of it.""",
+    ),
+    (
+        "code",
+        """truth = 1.5168
+pull = (dielectric["n"] - truth) / dielectric.error("n")
+print(f"n = {dielectric['n']:.5f} ± {dielectric.error('n'):.5f}: {pull:+.2f} standard errors from the truth {truth}")""",
+    ),
+    (
+        "md",
+        """## Near-normal angles only
+
+Below about 15° the reflectance of a metal depends on n and k almost only through F0, so n and
+k trade off. The fit says so instead of reporting a precise answer.""",
+    ),
+    (
+        "code",
+        """near = ff.read_measurements(DATA / "gold_near_normal_noisy.csv").curves[1]  # 550 nm
+full = ff.read_measurements(DATA / "gold_spectral_noisy.csv").curves[1]
+for label, c in (("angles to %g degrees" % near.theta_deg.max(), near), ("angles to %g degrees" % full.theta_deg.max(), full)):
+    fit = ff.fit_nk(c.theta_deg, c.R, sigma=c.sigma)
+    print(f"{label:22} n = {fit['n']:.3f} ± {fit.error('n'):.3f}, k = {fit['k']:.3f} ± {fit.error('k'):.3f}, "
+          f"correlation {fit.correlation[0, 1]:+.4f}, condition {fit.condition:.3g}, poorly determined: {fit.poorly_determined}")
+near_fit = ff.fit_nk(near.theta_deg, near.R, sigma=near.sigma)""",
+    ),
+    ("md", "## Conclusion"),
+    (
+        "code",
+        """print(f"The sample is a dielectric with n = {dielectric['n']:.4f} ± {dielectric.error('n'):.4f} "
+      f"({abs(pull):.1f} standard errors from the index it was made with); absorption is not needed "
+      f"(Δχ² = {delta_chi2:.2f}). With near-normal angles only, the gold fit's condition number is "
+      f"{near_fit.condition:.0f} and it is flagged poorly determined: {bool(near_fit.poorly_determined)}.")""",
+    ),
+]
+
+NOTEBOOKS["02_where_schlick_fails.ipynb"] = [
+    (
+        "md",
+        """# Where Schlick fails
+
+**Question:** for which materials and angles is Schlick's approximation wrong by more than a
+renderer can afford, how much of that does F82-tint repair, and what does each step of accuracy
+cost in time?""",
+    ),
+    (
+        "code",
+        """import time
+
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm
+
+import fresnel_fit as ff""",
+    ),
+    (
+        "md",
+        """## Dielectrics: error over angle
+
+Schlick is exact at normal incidence by construction and, for glass, wrong by about 0.036 near
+85° and by 23 % (relative) near 56°.""",
+    ),
+    (
+        "code",
+        """glass = ff.schlick_error(1.5)
+print(f"glass: max |error| {glass.max_abs_error:.4f} at {glass.max_abs_error_theta_deg:.2f} deg, "
+      f"max relative {glass.max_rel_error:.1%} at {glass.max_rel_error_theta_deg:.2f} deg")
+theta = np.linspace(0, 90, 361)
+n = np.linspace(1.01, 3.0, 200)
+c = np.cos(np.radians(theta))[:, None]
+error = np.asarray(ff.schlick(c, ff.f0_from_ior(n)[None, :])) - np.asarray(ff.dielectric(c, n[None, :]))
+plt.figure(figsize=(7, 4))
+plt.pcolormesh(n, theta, error, cmap="RdBu_r", vmin=-0.2, vmax=0.2, shading="auto")
+plt.colorbar(label="Schlick - exact")
+plt.xlabel("n (from air)"); plt.ylabel("angle (degrees)"); plt.title("Schlick's signed error, dielectrics")
+plt.show()""",
+    ),
+    ("md", """## Metals: the (n, k) plane, with the library's metals at 550 nm"""),
+    (
+        "code",
+        """nn, kk = np.meshgrid(np.linspace(0.05, 4.0, 80), np.linspace(0.5, 8.0, 76))
+grid = np.linspace(0, 90, 181)
+maps = {model: ff.schlick_error(nn, kk, model=model, theta_deg=grid).max_abs_error for model in ("schlick", "f82")}
+metals = [ff.materials.load(name) for name in ff.materials.names() if ff.materials.load(name).kind == "metal"]
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+for ax, (model, values) in zip(axes, maps.items()):
+    image = ax.pcolormesh(nn, kk, values, norm=LogNorm(1e-3, 0.5), shading="auto")
+    for m in metals:
+        n550, k550 = m.at(550)
+        ax.plot(n550, k550, "o", color="w", mec="k")
+        ax.annotate(m.name, (n550, k550), xytext=(3, 3), textcoords="offset points", color="w", fontsize=8)
+    ax.set(title=f"{model}: max |R - R_exact| over 0-90 deg", xlabel="n", ylabel="k")
+fig.colorbar(image, ax=axes, label="absolute error")
+plt.show()""",
+    ),
+    (
+        "code",
+        """rows = []
+for m in metals:
+    n550, k550 = m.at(550)
+    s = float(ff.schlick_error(n550, k550).max_abs_error)
+    f = float(ff.schlick_error(n550, k550, model="f82").max_abs_error)
+    rows.append((m.name, s, f))
+    print(f"{m.name:10} Schlick {s:.4f}   F82-tint {f:.4f}   repaired {1 - f / s:5.1%}")
+worst = max(rows, key=lambda r: r[1])""",
+    ),
+    (
+        "md",
+        """## What each step costs
+
+Each model, jitted, over 10⁶ angles in float32 (best of a few runs; `fresnel-fit bench` does
+this properly, with peers).""",
+    ),
+    (
+        "code",
+        """cos = jnp.asarray(np.random.default_rng(0).random(1_000_000), jnp.float32)
+gold = ff.materials.load("gold").at(550)
+f0 = float(ff.f0_from_ior(*gold)); tint = float(ff.f82_tint_from_nk(*gold))
+models = {
+    "Schlick": jax.jit(lambda c: ff.schlick(c, f0)),
+    "F82-tint": jax.jit(lambda c: ff.schlick_f82(c, f0, tint)),
+    "exact dielectric": jax.jit(lambda c: ff.dielectric(c, 1.5)),
+    "exact conductor": jax.jit(lambda c: ff.conductor(c, *gold)),
+}
+cost = {}
+for name, fn in models.items():
+    fn(cos).block_until_ready()  # compile
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter(); fn(cos).block_until_ready(); times.append(time.perf_counter() - t0)
+    cost[name] = min(times) / cos.size * 1e9
+    print(f"{name:17} {cost[name]:6.2f} ns/eval  ({cost[name] / cost['Schlick']:.1f}x Schlick)")""",
+    ),
+    ("md", "## Conclusion"),
+    (
+        "code",
+        """name, s, f = worst
+print(f"Schlick is worst on {name} (max error {s:.3f} at 550 nm); F82-tint brings it to {f:.3f} "
+      f"for {cost['F82-tint'] / cost['Schlick']:.1f}x Schlick's time, while the exact conductor costs "
+      f"{cost['exact conductor'] / cost['Schlick']:.1f}x.")""",
+    ),
+]
+
+NOTEBOOKS["03_material_design.ipynb"] = [
+    (
+        "md",
+        """# Gradient-based material design
+
+**Question:** can we design materials by differentiating through the exact Fresnel equations and
+the colour pipeline? Three designs: (a) a dielectric whose reflectance at 60° is 0.10; (b) the
+real-time material (base colour, metallic, F82 tint) that best matches measured gold at every
+angle; (c) a hypothetical metal with a chosen F0 colour and a neutral edge, checked for physical
+plausibility.""",
+    ),
+    (
+        "code",
+        """import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import optimistix as optx
+
+import fresnel_fit as ff
+
+jax.config.update("jax_enable_x64", True)  # this notebook's choice; the package never sets it""",
+    ),
+    (
+        "md",
+        """## (a) An index for a target reflectance
+
+Solve `dielectric(cos 60°, n) = 0.10` for n with Newton's method (optimistix), the derivative
+coming from `jax` through the exact model.""",
+    ),
+    (
+        "code",
+        """cos60 = jnp.cos(jnp.radians(60.0))
+target = 0.10
+solution = optx.root_find(lambda n, _: ff.dielectric(cos60, n) - target, optx.Newton(rtol=1e-12, atol=1e-12), jnp.array(1.5))
+n_design = float(solution.value)
+print(f"n = {n_design:.6f}: R(60 deg) = {float(ff.dielectric(cos60, n_design)):.10f}, "
+      f"dR/dn there = {float(jax.grad(ff.dielectric, argnums=1)(cos60, n_design)):.4f}")""",
+    ),
+    (
+        "md",
+        """## (b) A real-time gold
+
+Target: the spectrally exact angle-resolved reflectance of Johnson & Christy gold, in linear
+ACEScg (in linear sRGB gold's red is 1.037 at normal incidence, outside the gamut, and no base
+colour could reach it).
+Model: the metallic workflow with F82-tint, `schlick_f82(cos θ, metallic_f0(base_color, metallic), tint)`.
+Parameters stay in range through `sin²` (colours and metallic in [0, 1], both ends reached at
+finite values: gold's red wants exactly 1) and a square (tint ≥ 0).""",
+    ),
+    (
+        "code",
+        """gold = ff.materials.load("gold")
+theta = jnp.linspace(0.0, 89.0, 90)
+cos = jnp.cos(jnp.radians(theta))
+exact = ff.rgb_reflectance(gold.wavelength_nm, gold.n, gold.k, theta, colourspace="ACEScg")
+
+def unpack(z):
+    return jnp.sin(z[:3]) ** 2, jnp.sin(z[3]) ** 2, z[4:] ** 2
+
+def render(z):
+    base, metallic, tint = unpack(z)
+    return ff.schlick_f82(cos[:, None], ff.metallic_f0(base, metallic), tint)
+
+start_f0 = ff.rgb_f0(gold.wavelength_nm, gold.n, gold.k, colourspace="ACEScg")
+z0 = jnp.concatenate([jnp.arcsin(jnp.sqrt(start_f0)), jnp.array([jnp.pi / 2]), jnp.ones(3)])  # Schlick: tint 1
+fit = optx.least_squares(lambda z, _: (render(z) - exact).ravel(), optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), z0, max_steps=500)
+print("solver:", fit.result == optx.RESULTS.successful and "converged", "in", int(fit.stats["num_steps"]), "steps")
+base, metallic, tint = unpack(fit.value)
+def rms(z):
+    return float(jnp.sqrt(jnp.mean((render(z) - exact) ** 2)))
+
+before, after = rms(z0), rms(fit.value)
+worst = float(jnp.max(jnp.abs(render(fit.value) - exact)))
+print(f"base colour {np.round(base, 4)}, metallic {float(metallic):.4f}, F82 tint {np.round(tint, 4)}")
+start_worst = float(jnp.max(jnp.abs(render(z0) - exact)))
+print(f"rms error over angle: {before:.5f} (Schlick with F0 = rgb_f0) -> {after:.5f} fitted; "
+      f"largest single error {start_worst:.4f} -> {worst:.4f}")""",
+    ),
+    (
+        "code",
+        """fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+for ax, (label, z) in zip(axes, (("before: Schlick, F0 = rgb_f0", z0), ("after: fitted F82-tint", fit.value))):
+    for i, colour in enumerate("rgb"):
+        ax.plot(theta, exact[:, i], color=colour, lw=2, alpha=0.4)
+        ax.plot(theta, render(z)[:, i], "--", color=colour)
+    ax.set(title=label, xlabel="angle (degrees)")
+axes[0].set_ylabel("linear ACEScg reflectance (solid: exact gold)")
+plt.show()""",
+    ),
+    (
+        "md",
+        """## (c) A hypothetical metal
+
+Find n(λ), k(λ) (nine knots from 380 to 780 nm, softplus so both stay positive) whose F0 is
+the target colour (0.95, 0.64, 0.54) — the renderer table's copper — and whose edge is neutral:
+at 80° the three channels are equal. A small smoothness term keeps the spectra physical-looking.""",
+    ),
+    (
+        "code",
+        """knots = jnp.linspace(380.0, 780.0, 9)
+target_f0 = jnp.array([0.95, 0.64, 0.54])
+
+def spectra(z):
+    return jax.nn.softplus(z[:9]), jax.nn.softplus(z[9:])
+
+def residuals(z, _):
+    n, k = spectra(z)
+    f0 = ff.rgb_f0(knots, n, k)
+    edge = ff.rgb_reflectance(knots, n, k, 80.0)
+    smooth = 0.005 * jnp.concatenate([jnp.diff(jnp.log(n)), jnp.diff(jnp.log(k))])
+    return jnp.concatenate([f0 - target_f0, edge - edge.mean(), smooth])
+
+z0 = jnp.concatenate([jnp.full(9, 0.5), jnp.full(9, 3.0)])
+design = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), z0, max_steps=500)
+n, k = spectra(design.value)
+f0 = ff.rgb_f0(knots, n, k); edge = ff.rgb_reflectance(knots, n, k, 80.0)
+print("n:", np.round(n, 3)); print("k:", np.round(k, 3))
+print(f"F0 = {np.round(f0, 4)} (target {target_f0.tolist()}); edge at 80 deg = {np.round(edge, 4)}, spread {float(edge.max() - edge.min()):.2e}")""",
+    ),
+    (
+        "code",
+        """# physical plausibility: k >= 0 everywhere, and 0 <= R <= 1 at every angle and wavelength
+angles = jnp.linspace(0.0, 90.0, 181)
+spectral = ff.spectral_reflectance(knots, n, k, jnp.cos(jnp.radians(angles)))
+print(f"min k = {float(k.min()):.3f} >= 0: {bool(k.min() >= 0)}; R in [{float(spectral.min()):.4f}, {float(spectral.max()):.4f}]: "
+      f"within [0, 1]: {bool((spectral >= 0).all() and (spectral <= 1).all())}")
+plt.figure(figsize=(6, 3.5))
+plt.plot(knots, n, "o-", label="n"); plt.plot(knots, k, "s-", label="k")
+plt.xlabel("wavelength (nm)"); plt.legend(); plt.title("designed metal"); plt.show()""",
+    ),
+    ("md", "## Conclusion"),
+    (
+        "code",
+        """print(f"(a) n = {n_design:.4f} gives R(60 deg) = 0.10; (b) the fitted F82-tint gold has an rms colour error of "
+      f"{after:.4f} over angle, {before / after:.1f}x less than Schlick with F0 = rgb_f0 ({before:.4f}); "
+      f"(c) the designed metal reaches F0 ({', '.join(f'{x:.3f}' for x in f0)}) with an edge spread of "
+      f"{float(edge.max() - edge.min()):.1e}, k >= 0 and R <= 1 everywhere.")""",
+    ),
+]
+
+NOTEBOOKS["04_total_internal_reflection.ipynb"] = [
+    (
+        "md",
+        """# Total internal reflection and refraction
+
+**Question:** when light goes from glass or water into air, where does total internal
+reflection start, what does a diver see looking up (Snell's window), and do gradients stay
+usable near the critical angle?""",
+    ),
+    (
+        "code",
+        """import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+
+import fresnel_fit as ff
+
+jax.config.update("jax_enable_x64", True)  # this notebook's choice; the package never sets it""",
+    ),
+    ("md", "## Critical angles"),
+    (
+        "code",
+        """water = ff.materials.load("water").at(550)[0]
+glass = ff.materials.load("bk7").at(550)[0]
+for name, n_i in (("water", water), ("glass", glass)):
+    print(f"{name} -> air: critical angle {np.degrees(float(ff.critical_angle(n_i, 1.0))):.3f} degrees (n = {n_i:.4f})")
+print("air -> glass:", float(ff.critical_angle(1.0, glass)), "(NaN: there is none)")""",
+    ),
+    (
+        "md",
+        """## Refraction with `refract`
+
+GLSL's convention: `refract(I, N, eta)` with `eta = n_i / n_t`; beyond the critical angle it
+returns the zero vector.""",
+    ),
+    (
+        "code",
+        """# Light under water travelling up to the surface; the normal faces the incoming light.
+normal = jnp.array([0.0, 0.0, -1.0])
+for angle in (30.0, 48.0, 49.0, 70.0):
+    t = np.radians(angle)
+    up = jnp.array([np.sin(t), 0.0, np.cos(t)])
+    out = np.asarray(ff.refract(up, normal, water / 1.0))
+    note = "zero vector: total internal reflection" if not out.any() else f"leaves at {np.degrees(np.arcsin(out[0])):.1f} deg"
+    print(f"{angle:4.0f} deg under water -> {np.round(out, 4)}  {note}")""",
+    ),
+    (
+        "md",
+        """## Snell's window
+
+From below, the whole sky above the water is squeezed into a cone of half-angle equal to the
+critical angle; outside it the surface is a mirror.""",
+    ),
+    (
+        "code",
+        """theta = np.linspace(0, 90, 901)
+cos = jnp.cos(jnp.radians(theta))
+from_below = ff.dielectric(cos, 1.0, n_i=water)
+critical = np.degrees(float(ff.critical_angle(water, 1.0)))
+plt.figure(figsize=(7, 3.5))
+plt.plot(theta, from_below, label="water -> air (looking up)")
+plt.plot(theta, ff.dielectric(cos, water), label="air -> water")
+plt.axvline(critical, color="k", ls=":", label=f"critical {critical:.1f} deg")
+plt.xlabel("angle from the normal (degrees)"); plt.ylabel("R"); plt.legend(); plt.show()
+print(f"Snell's window: a cone {2 * critical:.1f} degrees across holds the whole 180-degree sky")""",
+    ),
+    ("md", "## Glass to air, s and p"),
+    (
+        "code",
+        """plt.figure(figsize=(7, 3.5))
+for pol in ("s", "p", "unpolarized"):
+    plt.plot(theta, ff.dielectric(cos, 1.0, n_i=glass, polarization=pol), label=pol)
+brewster = np.degrees(np.arctan(1.0 / glass))
+plt.axvline(brewster, color="0.5", ls="--", label=f"Brewster {brewster:.1f} deg")
+plt.xlabel("angle (degrees)"); plt.ylabel("R"); plt.legend(); plt.show()
+print(f"R_p at Brewster's angle: {float(ff.dielectric(jnp.cos(jnp.radians(brewster)), 1.0, n_i=glass, polarization='p')):.2e}")""",
+    ),
+    (
+        "md",
+        """## Gradients near the critical angle
+
+Approaching the critical angle from below, dR/dcosθ grows like 1/sqrt(distance) (R rises to 1
+with a vertical tangent); at and beyond it R = 1 and the gradient is exactly 0. No NaN anywhere.""",
+    ),
+    (
+        "code",
+        """c_crit = float(jnp.cos(ff.critical_angle(glass, 1.0)))
+grad = jax.grad(lambda c: ff.dielectric(c, 1.0, n_i=glass))
+for offset in (1e-2, 1e-4, 1e-6, 1e-9, 0.0, -1e-9, -1e-3):
+    g = float(grad(c_crit + offset))
+    print(f"cos = critical {offset:+.0e}: dR/dcos = {g: .4e}  finite: {np.isfinite(g)}")
+gradients = [float(grad(c_crit + o)) for o in (1e-2, 1e-4, 1e-6, 1e-9, 0.0, -1e-9, -1e-3)]""",
+    ),
+    ("md", "## Conclusion"),
+    (
+        "code",
+        """print(f"Total internal reflection starts at {critical:.2f} degrees from water and "
+      f"{np.degrees(float(ff.critical_angle(glass, 1.0))):.2f} from BK7; the diver's window is {2 * critical:.1f} degrees "
+      f"wide; every gradient near the critical angle is finite (largest {max(abs(g) for g in gradients):.3g}).")""",
+    ),
+]
+
+
+def build(folder: Path = HERE) -> list[Path]:
+    """Write every notebook into ``folder``; returns the paths."""
+    written = []
+    for name, cells in NOTEBOOKS.items():
+        notebook = new_notebook(
+            cells=[
+                new_markdown_cell(src) if kind == "md" else new_code_cell(src)
+                for kind, src in cells
+            ],
+            metadata={
+                "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
+                "language_info": {"name": "python"},
+            },
+        )
+        for i, cell in enumerate(notebook.cells):
+            cell["id"] = f"cell-{i:02d}"
+        nbformat.write(notebook, folder / name)
+        written.append(folder / name)
+    return written
+
+
+def main() -> None:
+    for path in build():
+        print(f"wrote {path.name}")
+
+
+if __name__ == "__main__":
+    main()
