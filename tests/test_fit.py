@@ -225,3 +225,10 @@ def test_error_bars_match_an_independent_jacobian(solver):
     np.testing.assert_allclose(fit.stderr, expected, rtol=2e-3)
     residual = (_numpy_conductor(COS, n, k) - r) / 1e-3
     np.testing.assert_allclose(fit.chi2_dof, residual @ residual / (THETA.size - 2), rtol=1e-8)
+
+
+def test_exact_data_without_sigma_are_exactly_determined_not_flagged():
+    r = np.asarray(ff.dielectric(COS, 1.5))
+    fit = ff.fit_ior(THETA, r)
+    assert fit.stderr[0] < 1e-12 and fit.condition == 1.0 and not fit.poorly_determined
+    np.testing.assert_array_equal(fit.correlation, [[1.0]])

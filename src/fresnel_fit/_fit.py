@@ -697,7 +697,12 @@ def _summarise(
     stderr = np.where(singular[..., None] | ~(variance >= 0), np.inf, np.sqrt(np.abs(variance)))
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = covariance / (stderr[..., :, None] * stderr[..., None, :])
-        condition = np.linalg.cond(np.where(np.isfinite(correlation), correlation, 0.0))
+    # A parameter with a zero error bar (data the model fits exactly, sigma not given) is
+    # exactly determined: correlation 1 with itself, 0 with the others, not 0 / 0.
+    exact = (stderr == 0)[..., :, None] | (stderr == 0)[..., None, :]
+    identity = np.broadcast_to(np.eye(stderr.shape[-1]), correlation.shape)
+    correlation = np.where(exact, identity, correlation)
+    condition = np.linalg.cond(np.where(np.isfinite(correlation), correlation, 0.0))
     dof = out["dof"]
     chi2_dof = np.where(has_sigma & (dof > 0), out["sse"] / np.maximum(dof, 1), np.nan)
     finite = np.all(np.isfinite(values), axis=-1)

@@ -273,21 +273,66 @@ def _curve_model(record: dict[str, Any]) -> Any:
     return evaluate
 
 
+def _finished_files(out: Path) -> list[dict[str, str]]:
+    """The rows of an existing results file, for ``--resume`` (one line on any problem)."""
+    import csv
+
+    if not out.exists():
+        return []
+    try:
+        with out.open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            rows = list(reader)
+            fields = reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise UsageError(f"--resume: cannot read {out} ({error})") from None
+    if "file" not in fields:
+        raise UsageError(f"--resume: {out} is not a fresnel-fit results file (no 'file' column)")
+    for stale in out.parent.glob(f".{out.name}.*.tmp"):  # left by an interrupted write
+        stale.unlink(missing_ok=True)
+    return rows
+
+
 def _fit_command(args: argparse.Namespace) -> int:
+    if args.resume and args.out is None:
+        raise UsageError("--resume needs --out CSV (the results to resume)")
+    if args.files_per_batch < 1:
+        raise UsageError(f"--files-per-batch: must be at least 1, got {args.files_per_batch}")
     try:
         data = _load(args)
     except MeasurementError as error:
         raise UsageError(str(error)) from None
     if args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
-    records = _fit_all(args.model, data, args.n_i, args.max_steps)
-    curves = [r.pop("_curve") for r in records]
+    kept = _finished_files(Path(args.out)) if args.resume else []
+    done = {row["file"] for row in kept}
+    todo = [d for d in data if d.path not in done]
+    if args.resume:
+        print(
+            f"fresnel-fit fit: resuming {args.out}: {len(data) - len(todo)} of {len(data)} "
+            "files already fitted",
+            file=sys.stderr,
+        )
+    # Fit in groups of files; after each group the results file is rewritten atomically
+    # with every row so far, so an interruption loses at most the group in progress.
+    rows: list[dict[str, Any]] = list(kept)
+    records: list[dict[str, Any]] = []
+    curves: list[Any] = []
+    progress = _Progress(len(todo), "fitting")
+    for start in range(0, len(todo), args.files_per_batch):
+        progress.update(start, todo[start].path)
+        group = _fit_all(args.model, todo[start : start + args.files_per_batch], args.n_i,
+                         args.max_steps)  # fmt: skip
+        curves += [r.pop("_curve") for r in group]
+        records += group
+        if args.out is not None:
+            rows += group
+            write_results(args.out, rows, inputs=args.files)
+    progress.done()
     if args.json:
         print(json.dumps(records, indent=2, allow_nan=False, default=_json_default))
     else:
         _print_table(records)
-    if args.out is not None:
-        write_results(args.out, records, inputs=args.files)
     if args.plot is not None:
         from ._plot import plot_fits
 
@@ -447,6 +492,18 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--json", action="store_true", help="print a JSON list, one object per fit")
     fit.add_argument("--plot", metavar="PNG", help="write data, fits and residuals to a PNG")
     fit.add_argument("--out", metavar="CSV", help="write the results to a CSV file (atomically)")
+    fit.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the results already in --out and fit only the files not in it",
+    )
+    fit.add_argument(
+        "--files-per-batch",
+        type=int,
+        default=256,
+        metavar="N",
+        help="files fitted per batch; --out is rewritten after each (default: %(default)s)",
+    )
     fit.set_defaults(run=_fit_command)
 
     from ._dielectric import POLARIZATIONS
