@@ -474,17 +474,46 @@ def _solve_batch(
     polarization: str,
     solver: Solver,
     max_steps: int,
-    cos: Array,
-    reflectance: Array,
-    weight: Array,
-    n_i: Array,
-    f90: Array,
-    resume: Array,
-    resume_damping: Array,
-    resuming: Array,
+    *arrays: Array,
 ) -> Array:
+    """Fit a chunk of curves (arrays: cos, R, weight, n_i, f90, resume, damping, resuming)."""
     one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
-    return jax.vmap(one)(cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
+    return jax.vmap(one)(*arrays)
+
+
+def _take(array: np.ndarray, index: Any) -> np.ndarray:
+    part: np.ndarray = array[index]
+    return part
+
+
+def _solve_sharded(
+    static: tuple[str, str, Solver, int], arrays: tuple[np.ndarray, ...]
+) -> np.ndarray:
+    """``_solve_batch`` over the devices of the batch mesh, one shard per device.
+
+    The chunk is laid out with :func:`batch_sharding`; each device runs the single-device
+    executable on its own shard (dispatched asynchronously, so the devices work at once),
+    with its own solver loop: results are bit-for-bit those of one device, and no device
+    waits for the slowest curve of another. Under ``jax.distributed`` each process solves
+    the shards it holds and the rows are gathered from every process.
+    """
+    sharding = batch_sharding(arrays[0].shape[0])
+    if sharding is None:
+        return np.asarray(_solve_batch(*static, *arrays))
+    inputs = [
+        jax.make_array_from_callback(a.shape, sharding, functools.partial(_take, a)) for a in arrays
+    ]
+    pieces = [
+        _solve_batch(*static, *(shard.data for shard in shards))
+        for shards in zip(*(x.addressable_shards for x in inputs), strict=True)
+    ]
+    rows = pieces[0].shape[-1]
+    whole = jax.make_array_from_single_device_arrays((arrays[0].shape[0], rows), sharding, pieces)
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return np.asarray(multihost_utils.process_allgather(whole, tiled=True))
+    return np.asarray(whole)
 
 
 #: Large batches are solved in chunks of this many curves: one compiled shape for any batch
@@ -500,6 +529,22 @@ _MAX_STEPS_CODES = (
 )
 
 
+def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
+    """How a chunk of ``size`` curves is laid out over the available JAX devices.
+
+    With more than one device (several GPUs, or ``--xla_force_host_platform_device_count``
+    on CPU, or every device of a ``jax.distributed`` job) the batch axis is split over a
+    one-dimensional mesh named ``"batch"``; each curve's fit is independent, so the results
+    are those of one device. None (no sharding) with a single device.
+    """
+    devices = jax.devices()
+    if len(devices) < 2 or size % len(devices):
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    spec = jax.sharding.PartitionSpec("batch")  # type: ignore[no-untyped-call]
+    return jax.sharding.NamedSharding(mesh, spec)
+
+
 def _solve_chunked(
     model_name: str,
     polarization: str,
@@ -512,6 +557,9 @@ def _solve_chunked(
     flat = cos.shape[0]
     p = len(MODELS[model_name].names)
     size = min(flat, CHUNK)
+    devices = jax.device_count()
+    size = -(-size // devices) * devices  # whole curves per device (padding repeats members)
+
     cap = min(max_steps, ROUND_STEPS) if flat > CHUNK else max_steps
     resume = np.zeros((flat, p))
     resume_damping = np.zeros(flat)
@@ -522,22 +570,11 @@ def _solve_chunked(
     while queue.size:
         batch, queue = queue[:size], queue[size:]
         index = np.resize(batch, size)  # pad a short last chunk by repeating members
-        packed = np.array(
-            _solve_batch(
-                model_name,
-                polarization,
-                solver,
-                cap,
-                cos[index],
-                reflectance[index],
-                weight[index],
-                n_i[index],
-                f90[index],
-                resume[index],
-                resume_damping[index],
-                resuming[index],
-            )
-        )[: batch.size]
+        static = (model_name, polarization, solver, cap)
+        chunk = tuple(
+            a[index] for a in (cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
+        )
+        packed = np.array(_solve_sharded(static, chunk))[: batch.size]
         if result is None:
             result = np.empty((flat, packed.shape[1]))
         out = _unpack(packed, p)
