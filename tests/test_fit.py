@@ -232,3 +232,24 @@ def test_exact_data_without_sigma_are_exactly_determined_not_flagged():
     fit = ff.fit_ior(THETA, r)
     assert fit.stderr[0] < 1e-12 and fit.condition == 1.0 and not fit.poorly_determined
     np.testing.assert_array_equal(fit.correlation, [[1.0]])
+
+
+def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
+    """Near-normal data: n and k trade off along a curved valley. The loose loss tolerance
+    for ill-conditioned J^T J stops the crawl sooner, at values indistinguishable within
+    their (large) error bars, still flagged as poorly determined."""
+    rng = np.random.default_rng(2)
+    near = THETA < 15
+    r = _curves(0.338, 2.549)[near] + rng.normal(0, 1e-3, (20, near.sum()))
+    default = ff.fit_nk(THETA[near], r, sigma=1e-3)
+    strict = ff.fit_nk(
+        THETA[near],
+        r,
+        sigma=1e-3,
+        solver=ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, ill_conditioned=np.inf),
+    )
+    assert default.num_steps.sum() < strict.num_steps.sum()
+    assert default.poorly_determined.all() and strict.poorly_determined.all()
+    both = default.converged & strict.converged
+    pulls = np.abs(default.values - strict.values)[both] / strict.stderr[both]
+    assert both.any() and np.all(pulls < 0.1)

@@ -231,7 +231,7 @@ def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str)
 
 
 #: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR.
-K_FLOOR = 1e-6
+K_FLOOR = 1e-8
 
 
 @jax.custom_jvp
@@ -254,10 +254,12 @@ def _conductor_kappa_jvp(
     c, n, kappa, n_i = primals
     dc, dn, dkappa, dn_i = tangents
     k = jnp.maximum(jnp.sqrt(jnp.maximum(kappa, 0)), K_FLOOR)
-    _, tangent = jax.jvp(
+    # One evaluation gives both: below K_FLOOR the value at k = K_FLOOR differs from the
+    # one at k by about dR/dkappa * K_FLOOR**2 = 1e-16, below float64's resolution of R.
+    primal, tangent = jax.jvp(
         lambda *a: jnp.stack(conductor_sp(*a)), (c, n, k, n_i), (dc, dn, dkappa / (2 * k), dn_i)
     )
-    return _conductor_kappa(c, n, kappa, n_i), tangent
+    return primal, tangent
 
 
 def _conductor_internal(c: Array, z: Array, n_i: Array, f90: Array, pol: str) -> Array:
@@ -523,6 +525,8 @@ CHUNK = 1024
 #: slowest member stops, so curves still going after ROUND_STEPS steps are set aside and
 #: resumed together in later chunks.
 ROUND_STEPS = 6
+#: Chunk size for the curves that need more than ROUND_STEPS steps.
+RESUME_CHUNK = 64
 _MAX_STEPS_CODES = (
     _RESULT_NAMES.index("max_steps_reached"),
     _RESULT_NAMES.index("nonlinear_max_steps_reached"),
@@ -560,34 +564,49 @@ def _solve_chunked(
     devices = jax.device_count()
     size = -(-size // devices) * devices  # whole curves per device (padding repeats members)
 
-    cap = min(max_steps, ROUND_STEPS) if flat > CHUNK else max_steps
     resume = np.zeros((flat, p))
     resume_damping = np.zeros(flat)
     resuming = np.zeros(flat, dtype=bool)
     taken = np.zeros(flat, dtype=np.int64)
-    result: np.ndarray | None = None
-    queue = np.arange(flat)
-    while queue.size:
-        batch, queue = queue[:size], queue[size:]
-        index = np.resize(batch, size)  # pad a short last chunk by repeating members
-        static = (model_name, polarization, solver, cap)
-        chunk = tuple(
-            a[index] for a in (cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
-        )
-        packed = np.array(_solve_sharded(static, chunk))[: batch.size]
-        if result is None:
-            result = np.empty((flat, packed.shape[1]))
-        out = _unpack(packed, p)
-        taken[batch] += out["num_steps"]
-        capped = np.isin(out["code"], _MAX_STEPS_CODES) & (taken[batch] < max_steps)
-        packed[:, p + p * p + _SCALARS.index("num_steps")] = taken[batch]
-        result[batch] = packed
-        again = batch[capped]
-        resume[again] = out["internal"][capped]
-        resume_damping[again] = out["damping"][capped]
-        resuming[again] = True
-        queue = np.concatenate([queue, again])
-    assert result is not None
+    result = np.empty((0, 0))
+
+    def run(queue: np.ndarray, size: int, cap: int) -> np.ndarray:
+        """Solve ``queue`` in chunks of ``size`` for at most ``cap`` steps; returns the
+        curves that stopped at the cap with steps left, to resume."""
+        nonlocal result
+        again_all = []
+        for start in range(0, queue.size, size):
+            batch = queue[start : start + size]
+            index = np.resize(batch, size)  # pad a short last chunk by repeating members
+            static = (model_name, polarization, solver, cap)
+            arrays = (cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
+            packed = np.array(_solve_sharded(static, tuple(a[index] for a in arrays)))
+            packed = packed[: batch.size]
+            if result.size == 0:
+                result = np.empty((flat, packed.shape[1]))
+            out = _unpack(packed, p)
+            taken[batch] += out["num_steps"]
+            capped = np.isin(out["code"], _MAX_STEPS_CODES) & (taken[batch] < max_steps)
+            packed[:, p + p * p + _SCALARS.index("num_steps")] = taken[batch]
+            result[batch] = packed
+            again = batch[capped]
+            resume[again] = out["internal"][capped]
+            resume_damping[again] = out["damping"][capped]
+            resuming[again] = True
+            again_all.append(again)
+        return np.concatenate(again_all)
+
+    if flat <= CHUNK:
+        run(np.arange(flat), size, max_steps)
+        return result
+    # Under vmap a chunk runs until its slowest member stops, so every curve first gets
+    # ROUND_STEPS steps in a full chunk; the few that need more (poorly conditioned data
+    # crawl along a valley) then finish together in small chunks, without holding up the
+    # rest or padding a full chunk around a handful of curves.
+    slow = run(np.arange(flat), size, min(max_steps, ROUND_STEPS))
+    if slow.size and max_steps > ROUND_STEPS:
+        small = -(-min(RESUME_CHUNK, slow.size) // devices) * devices
+        run(slow, small, max_steps - ROUND_STEPS)
     return result
 
 

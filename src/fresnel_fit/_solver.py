@@ -34,6 +34,7 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jax import Array
 
@@ -89,6 +90,20 @@ def _solve_small(a: Array, b: Array) -> Array:
     return jnp.where(jnp.all(jnp.isfinite(x)), x, 0)
 
 
+def _scaled_condition(a: Array) -> Array:
+    """Condition number of ``a`` scaled to unit diagonal (1 for p = 1, inf if singular)."""
+    p = a.shape[0]
+    if p == 1:
+        return jnp.ones((), a.dtype)
+    d = jnp.sqrt(jnp.maximum(jnp.diagonal(a), float(np.finfo(a.dtype).tiny)))
+    scaled = a / d[:, None] / d[None, :]
+    if p == 2:
+        r = jnp.abs(scaled[0, 1])
+        return jnp.where(r < 1, (1 + r) / jnp.where(r < 1, 1 - r, 1), jnp.inf)
+    eig = jnp.linalg.eigvalsh(scaled)
+    return jnp.where(eig[0] > 0, eig[-1] / jnp.where(eig[0] > 0, eig[0], 1), jnp.inf)
+
+
 def small_inverse(a: Array) -> Array:
     """Inverse of a small symmetric matrix, in closed form for p <= 2 (inf/NaN if singular)."""
     p = a.shape[0]
@@ -116,6 +131,12 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     initial_damping
         ``lambda`` at the start, relative to ``max diag(J^T J)``. Small, as fits here start
         from a scored grid: Gauss-Newton steps from the first step, damping only on failure.
+    ill_conditioned, ill_ftol
+        Where the scaled ``J^T J`` has a condition number above ``ill_conditioned`` (the
+        parameters trade off: correlation beyond 0.999998 for two), the loss tolerance is
+        ``ill_ftol`` instead of ``ftol``. Such fits crawl along a valley in which the loss
+        changes by far less than the data can resolve; they stop there, and are reported
+        as poorly determined by their covariance.
     """
 
     rtol: float
@@ -123,6 +144,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     norm: Callable[[Any], Array] = optx.max_norm
     ftol: float = 1e-10
     initial_damping: float = 1e-9
+    ill_conditioned: float = 1e6
+    ill_ftol: float = 1e-6
 
     def _state(
         self, fn: Any, y: Array, args: Any, damping: Array, growth: Array
@@ -192,7 +215,10 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
-        flat = accept & (actual <= self.ftol * state.loss) & (predicted <= self.ftol * state.loss)
+        ftol = jnp.where(
+            _scaled_condition(state.jtj) > self.ill_conditioned, self.ill_ftol, self.ftol
+        )
+        flat = accept & (actual <= ftol * state.loss) & (predicted <= ftol * state.loss)
         stationary = jnp.all(state.gradient == 0)
         done = small_step | flat | stationary | ~jnp.isfinite(damping)
         keep = jax.tree_util.tree_map(

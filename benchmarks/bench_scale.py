@@ -1,0 +1,157 @@
+"""Fitting at scale: heterogeneous batches against scipy, and the evaluation roofline.
+
+In one process, on the same inputs:
+
+* ``fit_nk`` over --curves heterogeneous curves (default 10**5): the library's metals and
+  dielectrics at 41 wavelengths (380-780 nm), 91 angles, Gaussian noise sigma = 1e-3, and
+  one curve in 20 measured only below 20 degrees (poorly conditioned: n and k trade off);
+* ``scipy.optimize.least_squares`` (method "lm", from (n, k) = (1, 1), numpy complex128
+  residuals) looped over the first --scipy-curves of them: the per-curve time ratio;
+* exact conductor float32 over 10**6 angles against Mitsuba 3's ``fresnel_conductor`` (Dr.Jit
+  LLVM; needs the ``bench`` extra, libllvm19 and DRJIT_LIBLLVM_PATH) and Schlick float32
+  against a plain jitted array negation (a copy through memory): the memory-bound floor;
+* with --million, the peak resident memory of fitting 10**6 curves of 91 angles.
+
+    python benchmarks/bench_scale.py [--curves 100000] [--scipy-curves 2000] [--million]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import resource
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import fresnel_fit as ff
+from fresnel_fit._bench import best_time, numpy_conductor
+
+THETA = np.linspace(0.0, 90.0, 91)
+
+
+def make_curves(count: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    wavelengths = np.linspace(380.0, 780.0, 41)
+    index = np.array(
+        [ff.materials.load(name).at(w) for name in ff.materials.names() for w in wavelengths]
+    )
+    truth = index[rng.integers(0, len(index), count)]
+    c = np.cos(np.radians(THETA))
+    with jax.enable_x64(True):
+        clean = np.asarray(ff.conductor(c[None, :], truth[:, :1], truth[:, 1:]))
+    data = np.clip(clean + rng.normal(0.0, 1e-3, clean.shape), 0.0, 1.0)
+    sigma = np.full(data.shape, 1e-3)
+    near_normal = np.arange(count) % 20 == 19
+    sigma[np.ix_(near_normal, THETA > 20)] = np.inf  # not measured
+    return data, sigma, truth, near_normal
+
+
+def scipy_lm(data: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    from scipy.optimize import least_squares
+
+    c = np.cos(np.radians(THETA))
+    out = []
+    for r, s in zip(data, sigma, strict=True):
+        used = np.isfinite(s)
+
+        def residual(p, r=r, used=used):
+            return (numpy_conductor(c[used], p[0], abs(p[1])) - r[used]) / 1e-3
+
+        out.append(least_squares(residual, np.array([1.0, 1.0]), method="lm").x)
+    return np.abs(np.array(out))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--curves", type=int, default=100_000)
+    parser.add_argument("--scipy-curves", type=int, default=2_000)
+    parser.add_argument("--million", action="store_true")
+    args = parser.parse_args()
+    rng = np.random.default_rng(0)
+    data, sigma, truth, near = make_curves(args.curves, rng)
+
+    ff.fit_nk(THETA, data[:1024], sigma=sigma[:1024])  # compile
+    start = time.perf_counter()
+    fit = ff.fit_nk(THETA, data, sigma=sigma)
+    ours = (time.perf_counter() - start) / args.curves
+    m = min(args.scipy_curves, args.curves)
+    start = time.perf_counter()
+    theirs_values = scipy_lm(data[:m], sigma[:m])
+    theirs = (time.perf_counter() - start) / m
+
+    def wrong(values: np.ndarray, true: np.ndarray) -> np.ndarray:
+        """Off by more than 10 % (plus 0.02 absolute, for k = 0) in n or k."""
+        return np.any(np.abs(values - true) > 0.1 * np.abs(true) + 0.02, axis=-1)
+
+    good = ~near
+    print(f"fitting {args.curves:,} heterogeneous curves x 91 angles (1 in 20 near-normal only)")
+    print(
+        f"  fresnel-fit fit_nk      {ours * 1e6:9.1f} us/curve   "
+        f"converged {fit.converged.mean():.2%}"
+    )
+    print(f"  scipy lm looped ({m:,})  {theirs * 1e6:9.1f} us/curve")
+    print(f"  ratio scipy / fresnel-fit  {theirs / ours:6.1f}x   (target >= 100x)")
+    print(
+        f"  near-normal curves flagged poorly determined: {fit.poorly_determined[near].mean():.1%};"
+        f" others flagged: {fit.poorly_determined[good].mean():.2%}"
+    )
+    print(
+        "  well-measured curves wrong by > 10 %: fresnel-fit "
+        f"{wrong(fit.values[good], truth[good]).mean():.2%}, scipy lm "
+        f"{wrong(theirs_values[good[:m]], truth[:m][good[:m]]).mean():.2%}"
+    )
+
+    cos = jnp.asarray(rng.random(1_000_000), jnp.float32)
+    gold = ff.materials.load("gold").at(550)
+    n, k = np.float32(gold[0]), np.float32(gold[1])
+    conductor = jax.jit(lambda c, n, k: ff.conductor(c, n, k))
+    schlick = jax.jit(lambda c, f0: ff.schlick(c, f0))
+    negate = jax.jit(lambda c: -c)
+    t_cond = best_time(lambda: conductor(cos, n, k).block_until_ready(), 20) / cos.size * 1e9
+    t_schlick = best_time(lambda: schlick(cos, np.float32(0.04)).block_until_ready(), 20)
+    t_copy = best_time(lambda: negate(cos).block_until_ready(), 20)
+    print("evaluation, 10^6 angles, float32")
+    print(f"  exact conductor       {t_cond:6.2f} ns/eval")
+    try:
+        dr = importlib.import_module("drjit")
+        mi = importlib.import_module("mitsuba")
+        mi.set_variant("llvm_ad_rgb")
+        c_mi, eta = mi.Float(np.asarray(cos)), mi.Complex2f(float(n), float(k))
+
+        def run():
+            out = mi.fresnel_conductor(c_mi, eta)
+            dr.eval(out)
+            dr.sync_thread()
+
+        t_mi = best_time(run, 20) / cos.size * 1e9
+        print(
+            f"  Mitsuba conductor     {t_mi:6.2f} ns/eval   "
+            f"ratio {t_mi / t_cond:.2f}x (target >= 1.0)"
+        )
+    except Exception as error:  # the optional peer
+        print(
+            "  Mitsuba not run "
+            f"({str(error).splitlines()[0][:80] if str(error) else type(error).__name__})"
+        )
+    print(f"  Schlick               {t_schlick / cos.size * 1e9:6.2f} ns/eval")
+    print(
+        f"  array copy (negate)   {t_copy / cos.size * 1e9:6.2f} ns/eval   "
+        f"Schlick / copy {t_schlick / t_copy:.2f}x (target <= 1.3x)"
+    )
+
+    if args.million:
+        big, big_sigma, _, _ = make_curves(1_000_000, rng)
+        start = time.perf_counter()
+        result = ff.fit_nk(THETA, big, sigma=big_sigma)
+        elapsed = time.perf_counter() - start
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+        print(
+            f"10^6 curves x 91 angles: {elapsed:.0f} s ({elapsed:.1e} us/curve x 1e6), "
+            f"converged {result.converged.mean():.2%}, peak resident memory {peak:.1f} GiB"
+        )
+
+
+if __name__ == "__main__":
+    main()
