@@ -520,7 +520,7 @@ def _solve_sharded(
 
 #: Large batches are solved in chunks of this many curves: one compiled shape for any batch
 #: size, bounded memory, and arrays that stay in cache.
-CHUNK = 1024
+CHUNK = 512
 #: Steps per round, for batches of more than one chunk. Under vmap a chunk runs until its
 #: slowest member stops, so curves still going after ROUND_STEPS steps are set aside and
 #: resumed together in later chunks.
@@ -547,6 +547,15 @@ def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     spec = jax.sharding.PartitionSpec("batch")  # type: ignore[no-untyped-call]
     return jax.sharding.NamedSharding(mesh, spec)
+
+
+def _trade_off(inverse: np.ndarray) -> np.ndarray:
+    """|correlation| of the first two parameters from ``(J^T J)^-1`` (0 for one)."""
+    if inverse.shape[-1] < 2:
+        return np.zeros(inverse.shape[:-2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.abs(inverse[..., 0, 1]) / np.sqrt(inverse[..., 0, 0] * inverse[..., 1, 1])
+    return np.where(np.isfinite(r), r, 1.0)
 
 
 def _solve_chunked(
@@ -605,6 +614,9 @@ def _solve_chunked(
     # rest or padding a full chunk around a handful of curves.
     slow = run(np.arange(flat), size, min(max_steps, ROUND_STEPS))
     if slow.size and max_steps > ROUND_STEPS:
+        # Group like with like: curves whose parameters trade off (they crawl) apart from
+        # those a few steps from done, so that a chunk's loop ends with its own members.
+        slow = slow[np.argsort(_trade_off(_unpack(result[slow], p)["inverse"]), kind="stable")]
         small = -(-min(RESUME_CHUNK, slow.size) // devices) * devices
         run(slow, small, max_steps - ROUND_STEPS)
     return result
