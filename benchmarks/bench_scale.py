@@ -148,7 +148,7 @@ def main() -> None:
         elapsed = time.perf_counter() - start
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
         print(
-            f"10^6 curves x 91 angles: {elapsed:.0f} s ({elapsed:.1e} us/curve x 1e6), "
+            f"10^6 curves x 91 angles: {elapsed:.0f} s ({elapsed:.0f} us/curve), "
             f"converged {result.converged.mean():.2%}, peak resident memory {peak:.1f} GiB"
         )
 
