@@ -770,6 +770,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, MeasurementError) as error:
         print(f"fresnel-fit {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`fresnel-fit materials | head`)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     return status
 
 
