@@ -185,8 +185,11 @@ def read_measurements(path: str | os.PathLike[str]) -> Measurements:
     return _group(path, columns, values, lines, n_i, n_i_line)
 
 
-def _check_header(path: Path, line: int, header: list[str]) -> dict[str, str]:
-    where = f"{path}, line {line}"
+def _check_names(
+    where: str, header: list[str], allowed: Iterable[str], expected: Sequence[str]
+) -> None:
+    """Every header cell a known, unrepeated column name (not a number: a missing header)."""
+    allowed = set(allowed)
     for position, name in enumerate(header, start=1):
         try:
             float(name)
@@ -195,15 +198,20 @@ def _check_header(path: Path, line: int, header: list[str]) -> dict[str, str]:
         else:
             raise MeasurementError(
                 f"{where}: missing header row (column {position} is the number {name!r}; "
-                "expected names such as theta_deg,R)"
+                f"expected names such as {','.join(expected[:3])})"
             )
-        if name not in KNOWN_COLUMNS:
+        if name not in allowed:
             raise MeasurementError(
                 f"{where}, column {position} ({name!r}): unknown column; expected "
-                f"{', '.join(KNOWN_COLUMNS)}"
+                f"{', '.join(expected)}"
             )
         if header.count(name) > 1:
             raise MeasurementError(f"{where}: column {name!r} appears more than once")
+
+
+def _check_header(path: Path, line: int, header: list[str]) -> dict[str, str]:
+    where = f"{path}, line {line}"
+    _check_names(where, header, KNOWN_COLUMNS, KNOWN_COLUMNS)
     present = set(header)
     if "theta_deg" not in present:
         raise MeasurementError(f"{where}: missing column 'theta_deg'")
@@ -340,24 +348,9 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
     where = f"{path}, line {header_line}"
     fit_file = "model" in header
-    for position, name in enumerate(header, start=1):
-        try:
-            float(name)
-        except ValueError:
-            pass
-        else:
-            raise MeasurementError(
-                f"{where}: missing header row (column {position} is the number {name!r}; "
-                "expected wavelength_nm,n,k)"
-            )
-        allowed = name in ("wavelength_nm", "n", "k") or (fit_file and name in FIT_RESULT_COLUMNS)
-        if not allowed:
-            raise MeasurementError(
-                f"{where}, column {position} ({name!r}): unknown column; expected "
-                "wavelength_nm, n, k"
-            )
-        if header.count(name) > 1:
-            raise MeasurementError(f"{where}: column {name!r} appears more than once")
+    nk_columns = ("wavelength_nm", "n", "k")
+    allowed = (*nk_columns, *FIT_RESULT_COLUMNS) if fit_file else nk_columns
+    _check_names(where, header, allowed, nk_columns)
     for required in ("wavelength_nm", "n"):
         if required not in header:
             raise MeasurementError(f"{where}: missing column {required!r}")
