@@ -128,8 +128,7 @@ def rgb_reflectance(
     n_grid = _on_grid(wavelength_nm, jnp.asarray(n))
     k_grid = _on_grid(wavelength_nm, jnp.asarray(k, n_grid.dtype))
     cos = jnp.cos(jnp.radians(jnp.asarray(theta_deg, n_grid.dtype)))
-    r_s, r_p = conductor_sp(cos[..., None], n_grid, k_grid, jnp.asarray(n_i, n_grid.dtype))
-    return _rgb(0.5 * (r_s + r_p), matrix)
+    return _rgb(spectral_reflectance(GRID_NM, n_grid, k_grid, cos, n_i=n_i), matrix)
 
 
 def rgb_f0(

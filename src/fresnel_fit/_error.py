@@ -22,7 +22,8 @@ from jax import Array
 from ._approx import f82_tint_from_nk, schlick_f82
 from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, select_polarization
-from ._schlick import schlick_weight
+from ._pbr import f0_from_ior
+from ._schlick import best_f0, schlick_weight
 
 __all__ = ["APPROXIMATIONS", "ErrorReport", "schlick_error"]
 
@@ -128,15 +129,13 @@ def _report_one(
 ) -> Array:
     n, k, n_i = material[0], material[1], material[2]
     exact = _exact(cos, n, k, n_i, polarization)
-    f0 = ((n - n_i) ** 2 + k * k) / ((n + n_i) ** 2 + k * k)
+    f0 = f0_from_ior(n, k, n_i=n_i)
     weight = schlick_weight(cos)
     tint = jnp.asarray(jnp.nan, cos.dtype)
     if model == "schlick":
         approx = f0 + (1 - f0) * weight
     elif model == "schlick_fit":  # linear least squares in F0, clipped to [0, 1]
-        basis = 1 - weight
-        target = _exact(cos, n, k, n_i, polarization) - weight
-        f0 = jnp.clip(jnp.sum(basis * target) / jnp.sum(basis * basis), 0.0, 1.0)
+        f0 = best_f0(cos, exact)
         approx = f0 + (1 - f0) * weight
     elif model == "f82":
         tint = f82_tint_from_nk(n, k, n_i=n_i)

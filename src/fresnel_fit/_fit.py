@@ -36,7 +36,7 @@ from jax import Array
 
 from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
-from ._schlick import schlick_weight
+from ._schlick import best_f0, schlick_weight
 from ._solver import SmallLevenbergMarquardt, small_inverse
 from ._solver import _State as _SmallState
 
@@ -377,10 +377,7 @@ def _solve_one(
         return (model_r - reflectance) * weight
 
     if model.name == "schlick":  # Schlick is linear in F0: start at the weighted LSQ optimum
-        w = 1 - schlick_weight(cos)
-        target = reflectance - f90 * schlick_weight(cos)
-        f0 = jnp.sum(weight**2 * w * target) / jnp.sum(weight**2 * w * w)
-        start = jnp.clip(f0, 0.0, 1.0)[None]
+        start = best_f0(cos, reflectance, f90=f90, weight=weight, axis=None)[None]
     else:
         # Score the grid of starts on at most GRID_ANGLES of the angles: enough to find the
         # basin, at a fraction of the cost of the full curve.
@@ -533,6 +530,7 @@ _MAX_STEPS_CODES = (
 )
 
 
+@functools.cache
 def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
     """How a chunk of ``size`` curves is laid out over the available JAX devices.
 

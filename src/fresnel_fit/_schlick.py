@@ -29,6 +29,28 @@ def schlick_weight(cos_theta: Array) -> Array:
     return m2 * m2 * m
 
 
+def best_f0(
+    cos_theta: ArrayLike,
+    reflectance: ArrayLike,
+    *,
+    f90: ArrayLike = 1.0,
+    weight: ArrayLike = 1.0,
+    axis: int | None = -1,
+) -> Array:
+    """The F0 whose Schlick curve fits ``reflectance`` best in weighted least squares.
+
+    Schlick is linear in F0, ``R = f0 (1 - w) + f90 w`` with ``w = (1 - cos)**5``, so the
+    optimum is closed-form, ``sum(W b (R - f90 w)) / sum(W b**2)`` with ``b = 1 - w`` and
+    ``W = weight**2``, summed along ``axis``; clipped to ``[0, 1]``.
+    """
+    w = schlick_weight(jnp.asarray(cos_theta))
+    basis = 1 - w
+    w2 = jnp.asarray(weight) ** 2
+    target = jnp.asarray(reflectance) - f90 * w
+    f0 = jnp.sum(w2 * basis * target, axis=axis) / jnp.sum(w2 * basis * basis, axis=axis)
+    return jnp.clip(f0, 0.0, 1.0)
+
+
 @jax.jit
 def schlick(cos_theta: ArrayLike, f0: ArrayLike, f90: ArrayLike = 1.0) -> Array:
     """Schlick's approximation ``f0 + (f90 - f0)(1 - cos theta)**5``.

@@ -49,11 +49,11 @@ from jax import Array
 
 from . import materials
 from ._approx import f82_tint_from_nk, schlick_f82
-from ._colour import COLOURSPACES, GRID_NM, colour_matrix
+from ._colour import COLOURSPACES, GRID_NM, colour_matrix, rgb_f0, rgb_f82_tint
 from ._conductor import conductor_sp
 from ._dielectric import dielectric_sp
 from ._pbr import f0_from_ior, ior_from_f0, metallic_f0
-from ._schlick import schlick_weight
+from ._schlick import best_f0, schlick_weight
 
 __all__ = ["MODEL_COST_NS", "Plan", "Scene", "SceneError", "Surface"]
 
@@ -453,13 +453,11 @@ def _plan(scene: Scene, surface: Surface) -> Plan:
     if matrix is None:
         f0 = np.asarray(f0_from_ior(n, k, n_i=n_i))
         tint = np.asarray(f82_tint_from_nk(n, k, n_i=n_i))
-    else:  # the renderer's RGB parameters
-        f0 = np.clip(_channels(np.asarray(f0_from_ior(n, k, n_i=n_i)), matrix), 0, 1)
-        mu = np.array([1 / 7])
-        at_bar = _channels(_exact(mu, n, k, n_i).mean(axis=0), matrix)[0]
-        tint = at_bar / (f0 + (1 - f0) * (6 / 7) ** 5)
-    basis = 1 - weight
-    f0_fit = np.clip(np.sum(basis * (exact - weight), axis=0) / np.sum(basis * basis, axis=0), 0, 1)
+    else:  # the renderer's RGB parameters (the scene's wavelengths are the colour grid)
+        space = scene.colourspace
+        f0 = np.clip(np.asarray(rgb_f0(GRID_NM, n, k, n_i=n_i, colourspace=space)), 0, 1)
+        tint = np.asarray(rgb_f82_tint(GRID_NM, n, k, n_i=n_i, colourspace=space))
+    f0_fit = np.asarray(best_f0(c[:, None], exact, axis=0))
     candidates: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {
         "schlick": (f0 + (1 - f0) * weight, {"f0": f0}),
         "schlick_fit": (f0_fit + (1 - f0_fit) * weight, {"f0": f0_fit}),
