@@ -134,6 +134,67 @@ def test_single_bad_curve_raises_naming_the_problem():
         ff.fit_nk(THETA[:1], _curves(1.5, 0.0)[:1])
 
 
+def test_parameters_that_do_not_match_the_data_are_named():
+    r = np.stack([_curves(1.5, 0.0)] * 3)
+    with pytest.raises(ValueError, match=r"^n_i: shape \(2,\) does not match"):
+        ff.fit_ior(THETA, r, n_i=[1.0, 1.33])
+    with pytest.raises(ValueError, match=r"^sigma: shape \(3,\) does not match"):
+        ff.fit_ior(THETA, r, sigma=[1e-3, 1e-3, 1e-3])
+    with pytest.raises(ValueError, match="do not match"):
+        ff.fit_ior(THETA[:-1], r)
+    fit = ff.fit_ior(THETA, r, n_i=[1.0, 1.0, 1.33])  # one per curve is fine
+    np.testing.assert_allclose(fit["n"][:2], 1.5, rtol=1e-8)
+
+
+def test_a_single_curve_fits_as_it_does_inside_a_batch():
+    """One curve runs its own (unvmapped) program; it agrees with the batched one."""
+    rng = np.random.default_rng(8)
+    r = np.stack([_curves(*metal) for metal in METALS.values()])
+    r = r + rng.normal(0, 1e-3, r.shape)
+    batch = ff.fit_nk(THETA, r, sigma=1e-3)
+    for i in range(len(r)):
+        alone = ff.fit_nk(THETA, r[i], sigma=1e-3)
+        np.testing.assert_allclose(alone.values, batch.values[i], rtol=1e-9)
+        np.testing.assert_allclose(alone.stderr, batch.stderr[i], rtol=1e-6)
+        assert alone.num_steps == batch.num_steps[i] and alone.converged
+
+
+def test_the_fit_programs_xla_options_do_not_change_the_answers():
+    """The fit programs are compiled with non-default XLA options on CPU (faster to
+    compile); the same program compiled with XLA's defaults gives the same fits."""
+    import functools
+
+    from fresnel_fit import _fit
+
+    rng = np.random.default_rng(9)
+    curve = _curves(0.338, 2.549) + rng.normal(0, 1e-3, THETA.size)
+    data = np.stack([THETA, curve, np.full(THETA.size, 1e3)])
+    scalars = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    solver = _fit._DEFAULT_SOLVER
+    rows = {}
+    with jax.enable_x64(True):
+        for single in (True, False):
+            fn = _fit._solve_single_impl if single else _fit._solve_batch_impl
+            args = (data, scalars) if single else (data[None], scalars[None])
+            lowered = jax.jit(functools.partial(fn, "conductor", "unpolarized", solver, 256)).lower(
+                *args
+            )
+            for options in ({}, _fit._compiler_options(single)):
+                rows[single, bool(options)] = np.asarray(lowered.compile(options)(*args))
+    assert _fit._compiler_options(True) or jax.default_backend() != "cpu"
+    p, columns = 2, _fit._columns(2)
+    for single in (True, False):
+        ours, default = rows[single, True], rows[single, False]
+        # The same minimum, to the solver's tolerance (rounding differs, so the last step
+        # does): far inside the 1e-8 of the noise-free recovery tests.
+        for name, rtol in (("values", 1e-8), ("stderr", 1e-6), ("covariance", 1e-6)):
+            start, stop, _ = columns[name]
+            np.testing.assert_allclose(
+                ours[..., start:stop], default[..., start:stop], rtol=rtol, err_msg=name
+            )
+    assert p == len(_fit.MODELS["conductor"].names)
+
+
 def test_near_normal_angles_are_flagged_not_reported_as_precise():
     rng = np.random.default_rng(3)
     near = THETA < 15

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -251,6 +252,14 @@ def _conductor_kappa(c: Array, n: Array, kappa: Array, n_i: Array) -> Array:
 def _conductor_kappa_jvp(
     primals: tuple[Array, ...], tangents: tuple[Array, ...]
 ) -> tuple[Array, Array]:
+    result: tuple[Array, Array] = _conductor_kappa_tangent(primals, tangents)
+    return result
+
+
+@jax.jit  # traced once per shape: a fit's first Jacobian and its steps' share the trace
+def _conductor_kappa_tangent(
+    primals: tuple[Array, ...], tangents: tuple[Array, ...]
+) -> tuple[Array, Array]:
     c, n, kappa, n_i = primals
     dc, dn, dkappa, dn_i = tangents
     k = jnp.maximum(jnp.sqrt(jnp.maximum(kappa, 0)), K_FLOOR)
@@ -348,28 +357,45 @@ MODELS = {
 }
 
 
-# --- the batched solve ---------------------------------------------------------------------
+# --- the solve, one curve at a time under vmap ----------------------------------------------
+#: Per-curve scalars packed after the curve data (one input array each, see _pack_inputs):
+#: the incident index, f90, whether sigma is absolute, whether the curve resumes an earlier
+#: round, the damping it ended with, then the internal parameters it ended at.
+_INPUT_SCALARS = ("n_i", "f90", "absolute", "resuming", "damping")
+
+
 def _solve_one(
     model: _Model,
     polarization: str,
     solver: Solver,
     max_steps: int,
-    cos: Array,
-    reflectance: Array,
-    weight: Array,
-    n_i: Array,
-    f90: Array,
-    resume: Array,
-    resume_damping: Array,
-    resuming: Array,
+    data: Array,
+    scalars: Array,
 ) -> Array:
-    """Fit one curve. ``weight`` is 1/sigma (0 drops a point); shapes as ``reflectance``.
+    """Fit one curve and summarise it; returns the packed row described by :func:`_layout`.
 
-    ``resuming`` curves start from ``resume`` (internal parameters, from an earlier round
-    that hit the step cap) with the solver's damping ``resume_damping``; the others from
-    the grid or closed-form start.
+    ``data`` stacks ``theta_deg``, ``R`` and ``weight = 1/sigma`` (0 drops a point) along
+    its first axis. Curves with ``resuming`` set start from the internal parameters and damping
+    of an earlier round that hit the step cap; the others from the grid or closed-form start.
     """
     p = len(model.names)
+    theta, reflectance, weight = data[0], data[1], data[2]
+    n_i, f90, absolute, resuming, resume_damping = (scalars[i] for i in range(5))
+    resume = scalars[5 : 5 + p]
+    # Data problems mark this curve only (see _PROBLEMS); it is then replaced by a harmless
+    # curve, so that it costs one step of the batch, not max_steps.
+    used = weight > 0
+    finite = jnp.isfinite(theta) & jnp.isfinite(reflectance)
+    outside = used & finite & ((theta < 0) | (theta > 90))
+    problem = jnp.where(
+        ~jnp.all(finite | ~used),
+        1,
+        jnp.where(jnp.any(outside), 2, jnp.where(jnp.sum(used) < p, 3, 0)),
+    )
+    bad = problem > 0
+    cos = jnp.where(bad | ~used, 1.0, jnp.cos(jnp.deg2rad(jnp.where(used, theta, 0.0))))
+    reflectance = jnp.where(bad, 0.5, jnp.where(used, reflectance, 0.0))
+    weight = jnp.where(bad, 1.0, weight)
     m = jnp.sum(weight > 0)
 
     def internal_residuals(z: Array, _: Any) -> Array:
@@ -394,6 +420,7 @@ def _solve_one(
         sse = jax.vmap(coarse_sse)(candidates)
         start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
 
+    resuming = resuming > 0
     options = {"damping": jnp.where(resuming, resume_damping, 0.0)}
     if model.lower_bound is not None:
         options["lower_bound"] = jnp.asarray(model.lower_bound, dtype=cos.dtype)
@@ -407,9 +434,9 @@ def _solve_one(
     )
     z = sol.value
     damping = jnp.asarray(getattr(sol.state, "damping", 0.0), dtype=cos.dtype)
-    matches = jnp.stack([sol.result == getattr(optx.RESULTS, n) for n in _RESULT_NAMES[:-1]])
-    code = jnp.where(jnp.any(matches), jnp.argmax(matches), len(_RESULT_NAMES) - 1)
-    steps = sol.stats["num_steps"]
+    code = jnp.asarray(len(_RESULT_NAMES) - 1)  # "unknown" unless one of ours
+    for i, name in enumerate(_RESULT_NAMES[:-1]):
+        code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)
     values = model.to_physical(z)
     # The covariance is computed in the parameters the residuals are regular in: the
     # physical ones, but kappa = k**2 instead of k (see _kappa_to_k).
@@ -435,8 +462,7 @@ def _solve_one(
         normal = jac.T @ jac
         weighted = internal_residuals(z, None)
     diff = jnp.where(weight > 0, weighted / jnp.where(weight > 0, weight, 1.0), 0.0)
-    sse_final = jnp.sum(weighted**2)
-    rms = jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1))
+    sse = jnp.sum(weighted**2)
     dof = m - p
     # A parameter with no first-order effect on the residuals is undetermined: its variance
     # is infinite, and the others come from the problem without it.
@@ -446,38 +472,216 @@ def _solve_one(
     reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
     inverse = jnp.where(both, small_inverse(reduced), 0.0)
     inverse = inverse + jnp.diag(jnp.where(free, 0.0, jnp.inf))
-    scale = jnp.where(dof > 0, sse_final / jnp.maximum(dof, 1), jnp.nan)
+    summary = _summary(model, values, inverse, sse, dof, absolute > 0)
+    summary.update(
+        rms=jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1)),
+        num_points=m,
+        num_steps=sol.stats["num_steps"],
+        code=code,
+        problem=problem,
+        converged=(code == 0) & jnp.all(jnp.isfinite(values)),
+        internal=z,
+        damping=damping,
+    )
     # One packed row per curve: a single device-to-host transfer (see _unpack).
-    scalars = jnp.stack([scale, sse_final, rms, dof, m, steps, code]).astype(values.dtype)
-    return jnp.concatenate([values, inverse.ravel(), scalars, z, damping[None]])
+    return jnp.concatenate([jnp.ravel(summary[name]).astype(cos.dtype) for name, _ in _layout(p)])
 
 
-_SCALARS = ("scale", "sse", "rms", "dof", "num_points", "num_steps", "code")
+def _summary(
+    model: _Model, values: Array, inverse: Array, sse: Array, dof: Array, absolute: Array
+) -> dict[str, Array]:
+    """Covariance, error bars and diagnostics of one fit from ``(J^T J)^-1``.
+
+    ``inverse`` is in the covariance parameters (``kappa = k**2`` for the conductor) with
+    ``inf`` on the diagonal of an undetermined parameter. With ``absolute`` sigma the
+    covariance is ``inverse``; otherwise it is scaled by the residual variance.
+    """
+    p = len(model.names)
+    residual_variance = jnp.where(dof > 0, sse / jnp.maximum(dof, 1), jnp.nan)
+    covariance = inverse * jnp.where(absolute, 1.0, residual_variance)
+    # inf * 0 (an undetermined parameter of exact data) is still an infinite variance.
+    covariance = jnp.where(jnp.isinf(inverse), jnp.inf, covariance)
+    if model.name == "conductor":
+        covariance = _kappa_to_k(values[1], covariance)
+    variance = jnp.diagonal(covariance)
+    # A parameter the data do not determine to first order gets an infinite error bar
+    # (never a zero one); so does every parameter of a fit whose J^T J is singular (NaN).
+    singular = jnp.any(jnp.isnan(covariance))
+    stderr = jnp.where(singular | ~(variance >= 0), jnp.inf, jnp.sqrt(jnp.abs(variance)))
+    correlation = covariance / (stderr[:, None] * stderr[None, :])
+    # A parameter with a zero error bar (data the model fits exactly, sigma not given) is
+    # exactly determined: correlation 1 with itself, 0 with the others, not 0 / 0.
+    exact = (stderr == 0)[:, None] | (stderr == 0)[None, :]
+    correlation = jnp.where(exact, jnp.eye(p, dtype=correlation.dtype), correlation)
+    condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
+    condition = jnp.where(jnp.isfinite(condition), condition, jnp.inf)
+    # Poorly determined: parameters that trade off, or one whose error bar exceeds its value
+    # (a parameter sitting exactly on its bound, k = 0, is an answer, not a failure).
+    vague = jnp.any((stderr > jnp.abs(values)) & (values != 0))
+    poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | jnp.any(jnp.isinf(stderr)) | vague
+    return {
+        "values": values,
+        "stderr": stderr,
+        "covariance": covariance,
+        "correlation": correlation,
+        "chi2_dof": jnp.where(absolute & (dof > 0), sse / jnp.maximum(dof, 1), jnp.nan),
+        "condition": condition,
+        "poorly_determined": poorly,
+    }
+
+
+def _kappa_to_k(k: Array, covariance: Array) -> Array:
+    """Map a covariance in ``(n, kappa = k**2)`` to one in ``(n, k)``.
+
+    The standard error of k is the change of k for a one-sigma rise of kappa,
+    ``sqrt(k**2 + sigma_kappa) - k = sigma_kappa / (sqrt(k**2 + sigma_kappa) + k)``: the
+    delta-method ``sigma_kappa / (2k)`` for well absorbing media, and ``sqrt(sigma_kappa)``
+    at ``k = 0``, where the delta method (and any error bar linear in k) would give
+    infinity or zero. Correlations are unchanged.
+    """
+    var_kappa = covariance[1, 1]
+    sigma_kappa = jnp.sqrt(var_kappa)
+    positive = sigma_kappa > 0
+    factor = jnp.where(positive, 1 / (jnp.sqrt(k * k + jnp.where(positive, sigma_kappa, 1)) + k), 0)
+    factor = jnp.where(jnp.isinf(var_kappa), 1.0, factor)  # undetermined stays infinite
+    scale = jnp.stack([jnp.ones_like(factor), factor])
+    return covariance * scale[:, None] * scale[None, :]
+
+
+def _condition(a: Array) -> Array:
+    """2-norm condition number of a small symmetric matrix (inf when singular)."""
+    p = a.shape[0]
+    if p == 1:
+        return jnp.where(a[0, 0] != 0, 1.0, jnp.inf)
+    if p == 2:  # eigenvalues mid +- radius
+        mid = 0.5 * (a[0, 0] + a[1, 1])
+        radius = jnp.hypot(0.5 * (a[0, 0] - a[1, 1]), a[0, 1])
+        big, small = jnp.abs(mid) + radius, jnp.abs(jnp.abs(mid) - radius)
+        return jnp.where(small > 0, big / jnp.where(small > 0, small, 1), jnp.inf)
+    general: Array = jnp.linalg.cond(a)
+    return general
+
+
+def _layout(p: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """Fields of a packed row, in order, with their per-curve shapes."""
+    return (
+        ("values", (p,)),
+        ("stderr", (p,)),
+        ("covariance", (p, p)),
+        ("correlation", (p, p)),
+        ("rms", ()),
+        ("chi2_dof", ()),
+        ("condition", ()),
+        ("num_points", ()),
+        ("num_steps", ()),
+        ("code", ()),
+        ("problem", ()),
+        ("converged", ()),
+        ("poorly_determined", ()),
+        ("internal", (p,)),
+        ("damping", ()),
+    )
+
+
+_INT_FIELDS = ("num_points", "num_steps", "code", "problem")
+_BOOL_FIELDS = ("converged", "poorly_determined")
+
+
+@functools.cache
+def _columns(p: int) -> dict[str, tuple[int, int, tuple[int, ...]]]:
+    """Per field of a packed row: its first column, one past its last, and its shape."""
+    columns, offset = {}, 0
+    for name, shape in _layout(p):
+        size = math.prod(shape)
+        columns[name] = (offset, offset + size, shape)
+        offset += size
+    return columns
 
 
 def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
-    out = {"values": packed[..., :p], "inverse": packed[..., p : p + p * p]}
-    out["inverse"] = out["inverse"].reshape((*packed.shape[:-1], p, p))
-    for i, name in enumerate(_SCALARS):
-        out[name] = packed[..., p + p * p + i]
-    for name in ("dof", "num_points", "num_steps", "code"):
-        out[name] = out[name].astype(np.int64)
-    out["internal"] = packed[..., p + p * p + len(_SCALARS) : -1]
-    out["damping"] = packed[..., -1]
+    """Split packed rows, shape ``batch + (row,)``, into named fields."""
+    batch = packed.shape[:-1]
+    out: dict[str, np.ndarray] = {}
+    for name, (start, stop, shape) in _columns(p).items():
+        part = packed[..., start:stop].reshape((*batch, *shape))
+        if name in _INT_FIELDS:
+            part = part.astype(np.int64)
+        elif name in _BOOL_FIELDS:
+            part = part != 0
+        out[name] = part
     return out
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _solve_batch(
-    model_name: str,
-    polarization: str,
-    solver: Solver,
-    max_steps: int,
-    *arrays: Array,
+def _solve_batch_impl(
+    model_name: str, polarization: str, solver: Solver, max_steps: int, data: Array, scalars: Array
 ) -> Array:
-    """Fit a chunk of curves (arrays: cos, R, weight, n_i, f90, resume, damping, resuming)."""
     one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
-    return jax.vmap(one)(*arrays)
+    return jax.vmap(one)(data, scalars)
+
+
+def _solve_single_impl(
+    model_name: str, polarization: str, solver: Solver, max_steps: int, data: Array, scalars: Array
+) -> Array:
+    return _solve_one(MODELS[model_name], polarization, solver, max_steps, data, scalars)
+
+
+@functools.cache
+def _compiler_options(single: bool) -> dict[str, Any]:
+    """XLA options for the fit programs (``single``: the one-curve program).
+
+    On CPU the classic elemental emitter compiles a fit (a while loop of many small fused
+    kernels) in about half the time of the MLIR fusion emitters, and runs it as fast. The
+    one-curve program, whose run time is kernel launches rather than arithmetic, is also
+    optimised less by LLVM (level 1 of 3): a fifth less compile time, the same run time;
+    batches keep full optimisation, which is worth 30 % of their throughput
+    (``benchmarks/bench_fit.py`` prints both). Where an option is unknown (another XLA
+    version or backend) the defaults are kept.
+    """
+    if jax.default_backend() != "cpu":
+        return {}
+    options: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+    if single:
+        options["xla_backend_optimization_level"] = 1
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=options).lower(0.0).compile()
+    except Exception:  # any refusal means: keep XLA's defaults
+        return {}
+    return options
+
+
+#: Compiled fit programs by (single, model, polarization, id(solver), max_steps), each with
+#: the solver it was built for (held, so that its id cannot be reused while cached).
+_PROGRAMS: dict[tuple[Any, ...], tuple[Solver, Callable[[Array, Array], Array]]] = {}
+_MAX_PROGRAMS = 64
+
+
+def _program(
+    single: bool, model_name: str, polarization: str, solver: Solver, max_steps: int
+) -> Callable[[Array, Array], Array]:
+    """The jitted fit of ``(data, scalars)`` for one curve (``single``) or a vmapped chunk.
+
+    The static configuration is bound into the function rather than passed as static
+    arguments, so that a warm call hashes only its two arrays (hashing an optimistix solver
+    on every call costs more than a small fit).
+    """
+    key = (single, model_name, polarization, id(solver), max_steps)
+    cached = _PROGRAMS.get(key)
+    if cached is not None and cached[0] is solver:
+        return cached[1]
+    if len(_PROGRAMS) >= _MAX_PROGRAMS:
+        _PROGRAMS.pop(next(iter(_PROGRAMS)))
+    impl = _solve_single_impl if single else _solve_batch_impl
+    bound = functools.partial(impl, model_name, polarization, solver, max_steps)
+    program = jax.jit(bound, compiler_options=_compiler_options(single))
+    _PROGRAMS[key] = (solver, program)
+    return program
+
+
+def _solve_batch(
+    model_name: str, polarization: str, solver: Solver, max_steps: int, data: Any, scalars: Any
+) -> Array:
+    """Fit a chunk of curves: ``data`` (chunk, 3, ...) and ``scalars`` (chunk, 5 + p)."""
+    return _program(False, model_name, polarization, solver, max_steps)(data, scalars)
 
 
 def _take(array: np.ndarray, index: Any) -> np.ndarray:
@@ -547,12 +751,11 @@ def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
     return jax.sharding.NamedSharding(mesh, spec)
 
 
-def _trade_off(inverse: np.ndarray) -> np.ndarray:
-    """|correlation| of the first two parameters from ``(J^T J)^-1`` (0 for one)."""
-    if inverse.shape[-1] < 2:
-        return np.zeros(inverse.shape[:-2])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = np.abs(inverse[..., 0, 1]) / np.sqrt(inverse[..., 0, 0] * inverse[..., 1, 1])
+def _trade_off(correlation: np.ndarray) -> np.ndarray:
+    """|correlation| of the first two parameters (0 for one, 1 where undefined)."""
+    if correlation.shape[-1] < 2:
+        return np.zeros(correlation.shape[:-2])
+    r = np.abs(correlation[..., 0, 1])
     return np.where(np.isfinite(r), r, 1.0)
 
 
@@ -561,21 +764,24 @@ def _solve_chunked(
     polarization: str,
     solver: Solver,
     max_steps: int,
-    arrays: tuple[np.ndarray, ...],
+    data: np.ndarray,
+    scalars: np.ndarray,
 ) -> np.ndarray:
     """Solve ``flat`` curves in chunks and rounds; returns the packed rows, shape (flat, -)."""
-    cos, reflectance, weight, n_i, f90 = arrays
-    flat = cos.shape[0]
+    flat = data.shape[0]
     p = len(MODELS[model_name].names)
+    if flat == 1:  # one curve: no vmap, no chunking (a smaller program, compiled faster)
+        single = _program(True, model_name, polarization, solver, max_steps)
+        return np.asarray(single(data[0], scalars[0]))[None]
     size = min(flat, CHUNK)
     devices = jax.device_count()
     size = -(-size // devices) * devices  # whole curves per device (padding repeats members)
-
-    resume = np.zeros((flat, p))
-    resume_damping = np.zeros(flat)
-    resuming = np.zeros(flat, dtype=bool)
+    scalars = scalars.copy()  # resumed curves get their restart state written in
     taken = np.zeros(flat, dtype=np.int64)
     result = np.empty((0, 0))
+    columns = _columns(p)
+    steps_at, code_at = columns["num_steps"][0], columns["code"][0]
+    internal_at, damping_at = columns["internal"][0], columns["damping"][0]
 
     def run(queue: np.ndarray, size: int, cap: int) -> np.ndarray:
         """Solve ``queue`` in chunks of ``size`` for at most ``cap`` steps; returns the
@@ -586,20 +792,19 @@ def _solve_chunked(
             batch = queue[start : start + size]
             index = np.resize(batch, size)  # pad a short last chunk by repeating members
             static = (model_name, polarization, solver, cap)
-            arrays = (cos, reflectance, weight, n_i, f90, resume, resume_damping, resuming)
-            packed = np.array(_solve_sharded(static, tuple(a[index] for a in arrays)))
+            packed = np.array(_solve_sharded(static, (data[index], scalars[index])))
             packed = packed[: batch.size]
             if result.size == 0:
                 result = np.empty((flat, packed.shape[1]))
-            out = _unpack(packed, p)
-            taken[batch] += out["num_steps"]
-            capped = np.isin(out["code"], _MAX_STEPS_CODES) & (taken[batch] < max_steps)
-            packed[:, p + p * p + _SCALARS.index("num_steps")] = taken[batch]
+            taken[batch] += packed[:, steps_at].astype(np.int64)
+            code = packed[:, code_at].astype(np.int64)
+            capped = np.isin(code, _MAX_STEPS_CODES) & (taken[batch] < max_steps)
+            packed[:, steps_at] = taken[batch]
             result[batch] = packed
             again = batch[capped]
-            resume[again] = out["internal"][capped]
-            resume_damping[again] = out["damping"][capped]
-            resuming[again] = True
+            scalars[again, 5 : 5 + p] = packed[capped, internal_at : internal_at + p]
+            scalars[again, 4] = packed[capped, damping_at]
+            scalars[again, 3] = 1.0
             again_all.append(again)
         return np.concatenate(again_all)
 
@@ -614,7 +819,8 @@ def _solve_chunked(
     if slow.size and max_steps > ROUND_STEPS:
         # Group like with like: curves whose parameters trade off (they crawl) apart from
         # those a few steps from done, so that a chunk's loop ends with its own members.
-        slow = slow[np.argsort(_trade_off(_unpack(result[slow], p)["inverse"]), kind="stable")]
+        order = np.argsort(_trade_off(_unpack(result[slow], p)["correlation"]), kind="stable")
+        slow = slow[order]
         small = -(-min(RESUME_CHUNK, slow.size) // devices) * devices
         run(slow, small, max_steps - ROUND_STEPS)
     return result
@@ -655,153 +861,115 @@ def _fit(
                 f"and R[..., 1, :] = R_p, got shape {r.shape}"
             )
         theta = theta[..., None, :]
-    batch = np.broadcast_shapes(r.shape[: r.ndim - curve_ndim], theta.shape[: theta.ndim - 1])
     curve_shape = r.shape[r.ndim - curve_ndim :]
     try:
-        theta = np.broadcast_to(theta, (*batch, *curve_shape))
+        batch = np.broadcast_shapes(r.shape[: r.ndim - curve_ndim], theta.shape[:-1])
+        # Everything a curve needs goes into two arrays (one transfer each): data holds
+        # theta_deg, R and 1/sigma; scalars the per-curve numbers of _INPUT_SCALARS.
+        data = np.empty((*batch, 3, *curve_shape))
+        data[_part(0, curve_ndim)] = theta
+        data[_part(1, curve_ndim)] = r
     except ValueError:
         raise ValueError(
             f"theta_deg (shape {np.shape(theta_deg)}) and R (shape {r.shape}) do not match"
         ) from None
-    r = np.broadcast_to(r, theta.shape)
+    scalars = np.zeros((*batch, len(_INPUT_SCALARS) + p))
     if sigma is None:
-        weight = np.ones(theta.shape)
+        data[_part(2, curve_ndim)] = 1.0
     else:
-        s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), theta.shape)
-        if np.any(~(s > 0)):
+        s = np.asarray(sigma, dtype=np.float64)
+        if not np.all(s > 0):
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
-        weight = 1 / s
-    n_i_ = np.broadcast_to(np.asarray(n_i, dtype=np.float64), batch)
-    f90_ = np.broadcast_to(np.asarray(f90, dtype=np.float64), batch)
-    if np.any(~(n_i_ > 0)):
+        _fill(data, _part(2, curve_ndim), 1 / s, "sigma")
+    n_i_ = np.asarray(n_i, dtype=np.float64)
+    if not np.all(n_i_ > 0):
         raise ValueError("n_i: the incident index must be > 0")
-    if np.any(~((f90_ >= 0) & (f90_ <= 1))):
+    _fill(scalars, (Ellipsis, 0), n_i_, "n_i")
+    f90_ = np.asarray(f90, dtype=np.float64)
+    if not np.all((f90_ >= 0) & (f90_ <= 1)):
         raise ValueError("f90: must lie in [0, 1]")
-
-    # Per-curve data problems mark that curve only; the rest of the batch is fitted.
-    used = weight > 0
-    finite = np.isfinite(theta) & np.isfinite(r)
-    problems = np.full(batch, "", dtype=object)
-    axes = tuple(range(len(batch), theta.ndim))
-    checks = [
-        (~np.all(finite | ~used, axis=axes), "non-finite theta_deg or R"),
-        (
-            np.any(used & finite & ((theta < 0) | (theta > 90)), axis=axes),
-            "theta_deg outside [0, 90]",
-        ),
-        (np.sum(used, axis=axes) < p, f"fewer points than the {p} parameter(s)"),
-    ]
-    for bad, why in checks:
-        problems[bad & (problems == "")] = why
-    bad_curve = problems != ""
-    if batch == () and bad_curve:
-        raise ValueError(f"cannot fit: {problems[()]}")
-    # Replace bad curves by a harmless one so that they cost one step, not max_steps.
-    safe_theta = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 0.0, theta)
-    safe_r = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 0.5, r)
-    safe_w = np.where(bad_curve[(...,) + (None,) * len(curve_shape)], 1.0, weight)
-    safe_theta = np.where(used, safe_theta, 0.0)
-    safe_r = np.where(used, safe_r, 0.0)
-
-    flat = int(np.prod(batch, dtype=np.int64))
-    cos = np.cos(np.radians(safe_theta)).reshape(flat, *curve_shape)
-    arrays = (
-        cos,
-        safe_r.reshape(flat, *curve_shape),
-        safe_w.reshape(flat, *curve_shape),
-        np.ascontiguousarray(n_i_).reshape(flat),
-        np.ascontiguousarray(f90_).reshape(flat),
-    )
+    _fill(scalars, (Ellipsis, 1), f90_, "f90")
+    absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
+    _fill(scalars, (Ellipsis, 2), absolute, "absolute_sigma")
+    flat = math.prod(batch)
+    data = data.reshape(flat, 3, *curve_shape)
+    scalars = scalars.reshape(flat, -1)
     with jax.enable_x64(True):  # numpy float64 inputs stay float64 inside
         packed = _solve_chunked(
             model_name,
             polarization,
             solver if solver is not None else _DEFAULT_SOLVER,
             int(max_steps),
-            arrays,
+            data,
+            scalars,
         ).reshape((*batch, -1))
     out = _unpack(packed, p)
-    absolute = np.broadcast_to(
-        (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool), batch
-    )
-    return _summarise(model, out, absolute, problems)
+    if batch == () and out["problem"] != 0:
+        raise ValueError(f"cannot fit: {_problems(out['problem'], p)}")
+    return _summarise(model, out)
 
 
-def _kappa_to_k(k: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    """Map a covariance in ``(n, kappa = k**2)`` to one in ``(n, k)``.
-
-    The standard error of k is the change of k for a one-sigma rise of kappa,
-    ``sqrt(k**2 + sigma_kappa) - k``: the delta-method ``sigma_kappa / (2k)`` for well
-    absorbing media, and ``sqrt(sigma_kappa)`` at ``k = 0``, where the delta method (and
-    any error bar linear in k) would give infinity or zero. Correlations are unchanged.
-    """
-    var_kappa = covariance[..., 1, 1]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sigma_kappa = np.sqrt(var_kappa)
-        sigma_k = np.sqrt(k * k + sigma_kappa) - k
-        factor = np.where(sigma_kappa > 0, sigma_k / sigma_kappa, 0.0)
-        factor = np.where(np.isinf(var_kappa), 1.0, factor)  # undetermined stays infinite
-    scale = np.stack([np.ones_like(factor), factor], axis=-1)
-    mapped: np.ndarray = covariance * scale[..., :, None] * scale[..., None, :]
-    return mapped
+def _part(i: int, curve_ndim: int) -> tuple[Any, ...]:
+    """Index of part ``i`` of a ``data`` array of shape ``batch + (3,) + curve``."""
+    return (Ellipsis, i) + (slice(None),) * curve_ndim
 
 
-def _summarise(
-    model: _Model, out: dict[str, np.ndarray], has_sigma: np.ndarray, problems: np.ndarray
-) -> FitResult:
-    values = out["values"]
-    scale = np.where(has_sigma, 1.0, out["scale"])
-    with np.errstate(invalid="ignore"):  # inf * 0 for an undetermined parameter of exact data
-        covariance = out["inverse"] * scale[..., None, None]
-    covariance = np.where(np.isinf(out["inverse"]), np.inf, covariance)
-    if model.name == "conductor":
-        covariance = _kappa_to_k(values[..., 1], covariance)
-    variance = np.diagonal(covariance, axis1=-2, axis2=-1)
-    # A parameter the data do not determine to first order gets an infinite error bar
-    # (never a zero one); so does every parameter of a fit whose J^T J is singular (NaN).
-    singular = np.any(np.isnan(covariance), axis=(-2, -1))
-    stderr = np.where(singular[..., None] | ~(variance >= 0), np.inf, np.sqrt(np.abs(variance)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        correlation = covariance / (stderr[..., :, None] * stderr[..., None, :])
-    # A parameter with a zero error bar (data the model fits exactly, sigma not given) is
-    # exactly determined: correlation 1 with itself, 0 with the others, not 0 / 0.
-    exact = (stderr == 0)[..., :, None] | (stderr == 0)[..., None, :]
-    identity = np.broadcast_to(np.eye(stderr.shape[-1]), correlation.shape)
-    correlation = np.where(exact, identity, correlation)
-    condition = np.linalg.cond(np.where(np.isfinite(correlation), correlation, 0.0))
-    dof = out["dof"]
-    chi2_dof = np.where(has_sigma & (dof > 0), out["sse"] / np.maximum(dof, 1), np.nan)
-    finite = np.all(np.isfinite(values), axis=-1)
-    solver_ok = out["code"] == 0
-    bad_data = problems != ""
-    converged = solver_ok & finite & ~bad_data
-    condition = np.where(np.isfinite(condition), condition, np.inf)
-    # Poorly determined: parameters that trade off, or one whose error bar exceeds its value
-    # (a parameter sitting exactly on its bound, k = 0, is an answer, not a failure).
-    vague = np.any((stderr > np.abs(values)) & (values != 0), axis=-1)
-    poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | np.any(np.isinf(stderr), axis=-1)
-    poorly = poorly | vague
-    solver_text = np.array([name.replace("_", " ") for name in _RESULT_NAMES], dtype=object)
-    message = np.where(finite, "converged", "non-finite result").astype(object)
-    message = np.where(solver_ok, message, solver_text[out["code"]])
-    message = np.where(bad_data, "not fitted: " + problems.astype(str).astype(object), message)
-    nan = np.where(bad_data[..., None], np.nan, 1.0)
-    return FitResult(
-        model=model.name,
-        names=model.names,
-        values=values * nan,
-        stderr=stderr * nan,
-        covariance=covariance * nan[..., None],
-        correlation=correlation * nan[..., None],
-        rms=np.where(bad_data, np.nan, out["rms"]),
-        chi2_dof=np.where(bad_data, np.nan, chi2_dof),
-        condition=np.where(bad_data, np.nan, condition),
-        num_points=np.where(bad_data, 0, out["num_points"]),
-        num_steps=np.where(bad_data, 0, out["num_steps"]),
-        converged=converged,
-        poorly_determined=poorly | bad_data,
-        message=message,
-    )
+def _fill(target: np.ndarray, index: tuple[Any, ...], value: Any, name: str) -> None:
+    """``target[index] = value``, broadcasting, with an error that names the parameter."""
+    try:
+        target[index] = value
+    except ValueError:
+        raise ValueError(
+            f"{name}: shape {np.shape(value)} does not match the data, shape {target[index].shape}"
+        ) from None
+
+
+def _problems(code: np.ndarray, p: int) -> np.ndarray:
+    """Per curve, in words, what makes its data unfit to fit ("" for nothing)."""
+    text = ("", *_PROBLEMS[1:-1], _PROBLEMS[-1].format(p=p))
+    words: np.ndarray = np.array(text, dtype=object)[code]
+    return words
+
+
+#: Data problems by the code a packed row carries (0: none).
+_PROBLEMS = (
+    "",
+    "non-finite theta_deg or R",
+    "theta_deg outside [0, 90]",
+    "fewer points than the {p} parameter(s)",
+)
+
+
+_SOLVER_TEXT = np.array([name.replace("_", " ") for name in _RESULT_NAMES], dtype=object)
+
+
+def _summarise(model: _Model, out: dict[str, np.ndarray]) -> FitResult:
+    """The :class:`FitResult` of unpacked rows; curves with bad data become NaN rows."""
+    p = len(model.names)
+    fields = {name: out[name] for name, _ in _layout(p)}
+    code, problem = fields.pop("code"), fields.pop("problem")
+    for name in ("internal", "damping"):
+        del fields[name]
+    converged = fields["converged"]
+    if converged.all():
+        message = np.full(converged.shape, "converged", dtype=object)
+    else:
+        message = np.where(converged, "converged", "non-finite result").astype(object)
+        message = np.where(code == 0, message, _SOLVER_TEXT[code])
+    bad = problem != 0
+    if bad.any():
+        message = np.where(bad, "not fitted: " + _problems(problem, p), message)
+        for name, value in fields.items():
+            mask = bad.reshape(bad.shape + (1,) * (value.ndim - bad.ndim))
+            if name in _INT_FIELDS:
+                fields[name] = np.where(mask, 0, value)
+            elif name == "converged":
+                fields[name] = value & ~bad
+            elif name == "poorly_determined":
+                fields[name] = value | bad
+            else:
+                fields[name] = np.where(mask, np.nan, value)
+    return FitResult(model=model.name, names=model.names, message=message, **fields)
 
 
 # --- public entry points -------------------------------------------------------------------
