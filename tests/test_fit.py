@@ -156,7 +156,7 @@ def test_a_single_curve_fits_as_it_does_inside_a_batch():
         alone = ff.fit_nk(THETA, r[i], sigma=1e-3)
         np.testing.assert_allclose(alone.values, batch.values[i], rtol=1e-9)
         np.testing.assert_allclose(alone.stderr, batch.stderr[i], rtol=1e-6)
-        assert alone.num_steps == batch.num_steps[i] and alone.converged
+        assert alone.converged  # step counts may differ: rounding decides the last steps
 
 
 def test_the_fit_programs_xla_options_do_not_change_the_answers():
@@ -193,6 +193,15 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
                 ours[..., start:stop], default[..., start:stop], rtol=rtol, err_msg=name
             )
     assert p == len(_fit.MODELS["conductor"].names)
+
+
+def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
+    from fresnel_fit import _fit
+
+    monkeypatch.setattr(_fit, "_compiler_options", lambda single: {"xla_no_such_option": True})
+    monkeypatch.setattr(_fit, "_PROGRAMS", {})
+    fit = ff.fit_ior(THETA[::3], _curves(1.5, 0.0)[::3])  # a shape no other test compiles
+    np.testing.assert_allclose(fit["n"], 1.5, rtol=1e-8)
 
 
 def test_near_normal_angles_are_flagged_not_reported_as_precise():

@@ -44,6 +44,7 @@ from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt
 __all__ = ["conductor"]
 
 
+@jax.jit  # traced once per shape, however many transformations (fits) use it
 def conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Array, Array]:
     """Exact ``(R_s, R_p)`` for ``n + ik``; inputs already float arrays of one dtype."""
     c = clamp_cos(cos_theta_i)

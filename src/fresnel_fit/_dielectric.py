@@ -71,6 +71,7 @@ def stable_difference(c2: Array, one_minus_eta2: Array, eta2: Array, s2: Array) 
     return jnp.where(c2 + jnp.abs(one_minus_eta2) <= jnp.abs(eta2) + s2, form_a, form_b)
 
 
+@functools.partial(jax.jit, static_argnames="tir")  # traced once per shape (see conductor_sp)
 def dielectric_sp(
     cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
 ) -> tuple[Array, Array]:

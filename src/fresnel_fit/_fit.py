@@ -286,21 +286,34 @@ def _via_physical(
 
 
 def _f0_grid(n_i: Array) -> Array:
-    return jnp.linspace(0.005, 0.995, 12)[:, None]
+    return jnp.asarray(np.linspace(0.005, 0.995, 12)[:, None])
 
 
 def _n_grid(n_i: Array) -> Array:
-    return (n_i * jnp.geomspace(0.05, 20.0, 24))[:, None]
+    return n_i * np.geomspace(0.05, 20.0, 24)[:, None]
+
+
+#: Relative (n, k) starts of the conductor: the dielectric grid on the boundary k = 0, and a
+#: coarser one with k > 0 (numpy constants: nothing to trace or compute per fit).
+_NK_GRID = np.concatenate(
+    [
+        np.stack([np.geomspace(0.05, 20.0, 24), np.zeros(24)], axis=-1),
+        np.stack(
+            [
+                g.ravel()
+                for g in np.meshgrid(
+                    np.geomspace(0.05, 10.0, 8), np.geomspace(0.03, 12.0, 7), indexing="ij"
+                )
+            ],
+            axis=-1,
+        ),
+    ]
+)
 
 
 def _nk_grid(n_i: Array) -> Array:
-    """The dielectric grid on the boundary ``k = 0``, and a coarser one with ``k > 0``."""
-    n_boundary = _n_grid(n_i)
-    boundary = jnp.concatenate([n_boundary, jnp.zeros_like(n_boundary)], axis=-1)
-    n = n_i * jnp.geomspace(0.05, 10.0, 8)
-    k = n_i * jnp.geomspace(0.03, 12.0, 7)
-    nn, kk = jnp.meshgrid(n, k, indexing="ij")
-    return jnp.concatenate([boundary, jnp.stack([nn.ravel(), kk.ravel()], axis=-1)])
+    """Starts ``(n, k)`` for the conductor, scaled by the incident index (see _NK_GRID)."""
+    return n_i * _NK_GRID
 
 
 def _f0_physical(z: Array) -> Array:
@@ -625,7 +638,6 @@ def _solve_single_impl(
     return _solve_one(MODELS[model_name], polarization, solver, max_steps, data, scalars)
 
 
-@functools.cache
 def _compiler_options(single: bool) -> dict[str, Any]:
     """XLA options for the fit programs (``single``: the one-curve program).
 
@@ -634,30 +646,52 @@ def _compiler_options(single: bool) -> dict[str, Any]:
     one-curve program, whose run time is kernel launches rather than arithmetic, is also
     optimised less by LLVM (level 1 of 3): a fifth less compile time, the same run time;
     batches keep full optimisation, which is worth 30 % of their throughput
-    (``benchmarks/bench_fit.py`` prints both). Where an option is unknown (another XLA
-    version or backend) the defaults are kept.
+    (``benchmarks/bench_fit.py`` prints both). An XLA that does not know an option refuses
+    it at the first compile, and :class:`_Program` then keeps XLA's defaults.
     """
     if jax.default_backend() != "cpu":
         return {}
     options: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
     if single:
         options["xla_backend_optimization_level"] = 1
-    try:
-        jax.jit(lambda x: x + 1, compiler_options=options).lower(0.0).compile()
-    except Exception:  # any refusal means: keep XLA's defaults
-        return {}
     return options
+
+
+class _Program:
+    """A jitted fit program compiled with :func:`_compiler_options`, or with XLA's
+    defaults where this XLA refuses them (checked once, at the first call)."""
+
+    def __init__(self, fn: Callable[[Array, Array], Array], options: dict[str, Any]) -> None:
+        self._fn = fn
+        self._jitted = jax.jit(fn, compiler_options=options)
+        self._checked = not options
+
+    def __call__(self, data: Any, scalars: Any) -> Array:
+        if self._checked:
+            return self._jitted(data, scalars)  # type: ignore[no-any-return]
+        try:
+            out = self._jitted(data, scalars)
+        except Exception as error:  # XlaRuntimeError: "No such compile option: ..."
+            if "compile option" not in str(error):
+                raise
+            self._jitted = jax.jit(self._fn)
+            out = self._jitted(data, scalars)
+        self._checked = True
+        return out  # type: ignore[no-any-return]
+
+    def lower(self, data: Any, scalars: Any) -> Any:
+        return self._jitted.lower(data, scalars)
 
 
 #: Compiled fit programs by (single, model, polarization, id(solver), max_steps), each with
 #: the solver it was built for (held, so that its id cannot be reused while cached).
-_PROGRAMS: dict[tuple[Any, ...], tuple[Solver, Callable[[Array, Array], Array]]] = {}
+_PROGRAMS: dict[tuple[Any, ...], tuple[Solver, _Program]] = {}
 _MAX_PROGRAMS = 64
 
 
 def _program(
     single: bool, model_name: str, polarization: str, solver: Solver, max_steps: int
-) -> Callable[[Array, Array], Array]:
+) -> _Program:
     """The jitted fit of ``(data, scalars)`` for one curve (``single``) or a vmapped chunk.
 
     The static configuration is bound into the function rather than passed as static
@@ -672,7 +706,7 @@ def _program(
         _PROGRAMS.pop(next(iter(_PROGRAMS)))
     impl = _solve_single_impl if single else _solve_batch_impl
     bound = functools.partial(impl, model_name, polarization, solver, max_steps)
-    program = jax.jit(bound, compiler_options=_compiler_options(single))
+    program = _Program(bound, _compiler_options(single))
     _PROGRAMS[key] = (solver, program)
     return program
 

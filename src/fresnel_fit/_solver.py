@@ -53,13 +53,24 @@ class _State(eqx.Module):
 
 
 def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Array, Any]:
-    def evaluate(z: Array) -> tuple[Array, tuple[Array, Any]]:
-        out, aux = fn(z, args)
-        return out, (out, aux)
+    """Residuals ``r``, ``J^T J``, ``J^T r`` and the aux output of ``fn`` at ``y``.
 
-    jac, (out, aux) = jax.jacfwd(evaluate, has_aux=True)(y)
+    One forward-mode pass per parameter (there are a handful): each column of ``J`` is then
+    an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
+    own; ``jacfwd``'s batched tangents would split it into twice the kernels, each costing
+    compile and launch time. The products are matrix products, exact in any batch layout.
+    """
+
+    def evaluate(z: Array) -> tuple[Array, Any]:
+        out, aux = fn(z, args)
+        return out, aux
+
+    columns = []
+    for e in jnp.eye(y.size, dtype=y.dtype):
+        out, tangent, aux = jax.jvp(evaluate, (y,), (e.reshape(y.shape),), has_aux=True)
+        columns.append(tangent.reshape(-1))
     r = out.reshape(-1)
-    j = jac.reshape(r.shape[0], -1)
+    j = jnp.stack(columns, axis=1)
     return r, j.T @ j, j.T @ r, aux
 
 
