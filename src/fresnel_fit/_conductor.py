@@ -44,9 +44,18 @@ from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt
 __all__ = ["conductor"]
 
 
-@jax.jit  # traced once per shape, however many transformations (fits) use it
 def conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Array, Array]:
-    """Exact ``(R_s, R_p)`` for ``n + ik``; inputs already float arrays of one dtype."""
+    """Exact ``(R_s, R_p)`` for ``n + ik``; inputs already float arrays of one dtype.
+
+    Jitted, so that it is traced once per shape however many transformations (a fit's
+    grid, Jacobian and steps) use it.
+    """
+    result: tuple[Array, Array] = _conductor_sp(cos_theta_i, n, k, n_i)
+    return result
+
+
+@jax.jit
+def _conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Array, Array]:
     c = clamp_cos(cos_theta_i)
     n_i2 = n_i * n_i
     d = ((n_i - n) * (n_i + n) + k * k) / n_i2  # Re(1 - eta**2)

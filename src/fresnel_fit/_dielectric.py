@@ -71,7 +71,6 @@ def stable_difference(c2: Array, one_minus_eta2: Array, eta2: Array, s2: Array) 
     return jnp.where(c2 + jnp.abs(one_minus_eta2) <= jnp.abs(eta2) + s2, form_a, form_b)
 
 
-@functools.partial(jax.jit, static_argnames="tir")  # traced once per shape (see conductor_sp)
 def dielectric_sp(
     cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
 ) -> tuple[Array, Array]:
@@ -79,7 +78,16 @@ def dielectric_sp(
 
     ``tir=False`` leaves out the total-internal-reflection branch, for callers that know it
     cannot occur (``n >= n_i``, or a critical angle beyond every angle they evaluate).
+    Jitted, so that it is traced once per shape (see ``conductor_sp``).
     """
+    result: tuple[Array, Array] = _dielectric_sp(cos_theta_i, n, n_i, tir=tir)
+    return result
+
+
+@functools.partial(jax.jit, static_argnames="tir")
+def _dielectric_sp(
+    cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
+) -> tuple[Array, Array]:
     c = clamp_cos(cos_theta_i)
     one_minus_eta2 = (n_i - n) * (n_i + n) / (n_i * n_i)  # exact near index matching
     eta2 = (n / n_i) ** 2
