@@ -305,9 +305,10 @@ def test_exact_data_without_sigma_are_exactly_determined_not_flagged():
 
 
 def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
-    """Near-normal data: n and k trade off along a curved valley. The loose loss tolerance
-    for ill-conditioned J^T J stops the crawl sooner, at values indistinguishable within
-    their (large) error bars, still flagged as poorly determined."""
+    """Near-normal data: n and k trade off along a long, flat valley. The loose loss
+    tolerance for ill-conditioned J^T J stops the crawl far sooner, at chi-squared values
+    that a solver left to crawl (1000 steps, no loose tolerance) lowers by a statistically
+    meaningless amount, and the fits stay flagged as poorly determined."""
     rng = np.random.default_rng(2)
     near = THETA < 15
     r = _curves(0.338, 2.549)[near] + rng.normal(0, 1e-3, (20, near.sum()))
@@ -316,10 +317,11 @@ def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
         THETA[near],
         r,
         sigma=1e-3,
+        max_steps=1000,
         solver=ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, ill_conditioned=np.inf),
     )
-    assert default.num_steps.sum() < strict.num_steps.sum()
+    assert 3 * default.num_steps.sum() < strict.num_steps.sum()
     assert default.poorly_determined.all() and strict.poorly_determined.all()
-    both = default.converged & strict.converged
-    pulls = np.abs(default.values - strict.values)[both] / strict.stderr[both]
-    assert both.any() and np.all(pulls < 0.1)
+    assert default.converged.mean() > 0.9  # the crawl would reach 256 steps for half of them
+    excess = (default.chi2_dof - strict.chi2_dof) * (default.num_points - 2)
+    assert np.median(excess) < 0.1  # Delta chi2 = 1 is a one-sigma change

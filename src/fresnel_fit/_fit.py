@@ -51,6 +51,9 @@ Solver = Any
 CONDITION_LIMIT = 1e3
 #: How many of a curve's angles are used to score the grid of starting points.
 GRID_ANGLES = 8
+#: A batch scores this many starting points at a time: scoring all of a chunk's curves
+#: against all candidates at once would stream every intermediate through memory.
+GRID_GROUP = 16
 #: A conductor fit skips the boundary (k = 0) phase only when the grid's best start with
 #: k > 0 has less than this fraction of the sum of squares of its best with k = 0.
 ABSORBING_RATIO = 1e-3
@@ -384,12 +387,14 @@ def _solve_one(
     max_steps: int,
     data: Array,
     scalars: Array,
+    grid_group: int | None = None,
 ) -> Array:
     """Fit one curve and summarise it; returns the packed row described by :func:`_layout`.
 
     ``data`` stacks ``theta_deg``, ``R`` and ``weight = 1/sigma`` (0 drops a point) along
     its first axis. Curves with ``resuming`` set start from the internal parameters and damping
     of an earlier round that hit the step cap; the others from the grid or closed-form start.
+    ``grid_group`` candidates are scored at a time (all at once for None).
     """
     p = len(model.names)
     theta, reflectance, weight = data[0], data[1], data[2]
@@ -423,14 +428,23 @@ def _solve_one(
         stride = max(1, -(-cos.shape[-1] // GRID_ANGLES))
         sub = (Ellipsis, slice(None, None, stride))
 
+        # Scored in float32: choosing a basin needs no more, and the grid is most of the
+        # fixed cost of a fit.
+        low = jnp.float32
+        c_low, r_low, w_low = (x[sub].astype(low) for x in (cos, reflectance, weight))
+        scalars_low = (n_i.astype(low), f90.astype(low))
+
         def coarse_sse(q: Array) -> Array:
-            model_r = model.reflectance(cos[sub], q, n_i, f90, polarization)
-            return jnp.sum(((model_r - reflectance[sub]) * weight[sub]) ** 2)
+            model_r = model.reflectance(c_low, q.astype(low), *scalars_low, polarization)
+            return jnp.sum(((model_r - r_low) * w_low) ** 2)
 
         candidates = model.grid(n_i)
         if model.name == "conductor":
             candidates = jnp.concatenate([candidates, _f0_family(cos, reflectance, weight, n_i)])
-        sse = jax.vmap(coarse_sse)(candidates)
+        if grid_group is None:
+            sse = jax.vmap(coarse_sse)(candidates)
+        else:  # a few candidates at a time: a chunk's intermediates then stay in cache
+            sse = jax.lax.map(coarse_sse, candidates, batch_size=grid_group)
         start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
 
     resuming = resuming > 0
@@ -628,7 +642,9 @@ def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
 def _solve_batch_impl(
     model_name: str, polarization: str, solver: Solver, max_steps: int, data: Array, scalars: Array
 ) -> Array:
-    one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
+    one = functools.partial(
+        _solve_one, MODELS[model_name], polarization, solver, max_steps, grid_group=GRID_GROUP
+    )
     return jax.vmap(one)(data, scalars)
 
 

@@ -147,7 +147,9 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         parameters trade off: correlation beyond 0.999998 for two), the loss tolerance is
         ``ill_ftol`` instead of ``ftol``. Such fits crawl along a valley in which the loss
         changes by far less than the data can resolve; they stop there, and are reported
-        as poorly determined by their covariance.
+        as poorly determined by their covariance. With ``sigma`` given (loss = chi2 / 2,
+        about the degrees of freedom), ``ill_ftol = 1e-4`` stops where a step gains a few
+        thousandths in chi2, against the 1 of a one-sigma change.
     """
 
     rtol: float
@@ -156,7 +158,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ftol: float = 1e-10
     initial_damping: float = 1e-9
     ill_conditioned: float = 1e6
-    ill_ftol: float = 1e-6
+    ill_ftol: float = 1e-4
 
     def _state(
         self, fn: Any, y: Array, args: Any, damping: Array, growth: Array
