@@ -253,7 +253,7 @@ def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
     monkeypatch.setattr(_fit, "ROUND_STEPS", 2)
     chunked = ff.fit_nk(THETA, r, sigma=1e-3)
     assert whole.converged.all() and chunked.converged.all()
-    assert (chunked.num_steps > 2).any()  # some curves needed a second round
+    assert (chunked.num_steps > 2 + 4).any()  # some needed a third round (caps 2, 4, 8, ...)
     np.testing.assert_allclose(chunked.values, whole.values, rtol=1e-7, atol=1e-7)
     np.testing.assert_allclose(chunked.stderr, whole.stderr, rtol=1e-5, atol=1e-9)
 

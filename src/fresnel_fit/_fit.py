@@ -374,10 +374,11 @@ MODELS = {
 
 
 # --- the solve, one curve at a time under vmap ----------------------------------------------
-#: Per-curve scalars packed after the curve data (one input array each, see _pack_inputs):
-#: the incident index, f90, whether sigma is absolute, whether the curve resumes an earlier
-#: round, the damping it ended with, then the internal parameters it ended at.
-_INPUT_SCALARS = ("n_i", "f90", "absolute", "resuming", "damping")
+#: Per-curve scalars, the second input array of a fit program: the incident index, f90,
+#: whether sigma is absolute, whether the curve resumes an earlier round, the damping it
+#: ended with, the steps this round may take; then the internal parameters it ended at.
+_INPUT_SCALARS = ("n_i", "f90", "absolute", "resuming", "damping", "step_cap")
+_IN = {name: i for i, name in enumerate(_INPUT_SCALARS)}
 
 
 def _solve_one(
@@ -398,8 +399,10 @@ def _solve_one(
     """
     p = len(model.names)
     theta, reflectance, weight = data[0], data[1], data[2]
-    n_i, f90, absolute, resuming, resume_damping = (scalars[i] for i in range(5))
-    resume = scalars[5 : 5 + p]
+    n_i, f90, absolute, resuming, resume_damping, step_cap = (
+        scalars[_IN[name]] for name in _INPUT_SCALARS
+    )
+    resume = scalars[len(_INPUT_SCALARS) : len(_INPUT_SCALARS) + p]
     # Data problems mark this curve only (see _PROBLEMS); it is then replaced by a harmless
     # curve, so that it costs one step of the batch, not max_steps.
     used = weight > 0
@@ -448,7 +451,7 @@ def _solve_one(
         start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
 
     resuming = resuming > 0
-    options = {"damping": jnp.where(resuming, resume_damping, 0.0)}
+    options = {"damping": jnp.where(resuming, resume_damping, 0.0), "step_cap": step_cap}
     if model.lower_bound is not None:
         options["lower_bound"] = jnp.asarray(model.lower_bound, dtype=cos.dtype)
     sol: Any = optx.least_squares(
@@ -772,9 +775,9 @@ def _solve_sharded(
 #: Large batches are solved in chunks of this many curves: one compiled shape for any batch
 #: size, bounded memory, and arrays that stay in cache.
 CHUNK = 512
-#: Steps per round, for batches of more than one chunk. Under vmap a chunk runs until its
-#: slowest member stops, so curves still going after ROUND_STEPS steps are set aside and
-#: resumed together in later chunks.
+#: Steps of the first round, for batches of more than one chunk. Under vmap a chunk runs
+#: until its slowest member stops, so curves still going after ROUND_STEPS steps are set
+#: aside and resumed together in later rounds, of twice as many steps each time.
 ROUND_STEPS = 6
 #: Chunk size for the curves that need more than ROUND_STEPS steps.
 RESUME_CHUNK = 64
@@ -834,14 +837,15 @@ def _solve_chunked(
     internal_at, damping_at = columns["internal"][0], columns["damping"][0]
 
     def run(queue: np.ndarray, size: int, cap: int) -> np.ndarray:
-        """Solve ``queue`` in chunks of ``size`` for at most ``cap`` steps; returns the
+        """Solve ``queue`` in chunks of ``size`` for at most ``cap`` more steps; returns the
         curves that stopped at the cap with steps left, to resume."""
         nonlocal result
         again_all = []
+        scalars[queue, _IN["step_cap"]] = cap
         for start in range(0, queue.size, size):
             batch = queue[start : start + size]
             index = np.resize(batch, size)  # pad a short last chunk by repeating members
-            static = (model_name, polarization, solver, cap)
+            static = (model_name, polarization, solver, max_steps)
             packed = np.array(_solve_sharded(static, (data[index], scalars[index])))
             packed = packed[: batch.size]
             if result.size == 0:
@@ -852,9 +856,12 @@ def _solve_chunked(
             packed[:, steps_at] = taken[batch]
             result[batch] = packed
             again = batch[capped]
-            scalars[again, 5 : 5 + p] = packed[capped, internal_at : internal_at + p]
-            scalars[again, 4] = packed[capped, damping_at]
-            scalars[again, 3] = 1.0
+            resume_at = len(_INPUT_SCALARS)
+            scalars[again, resume_at : resume_at + p] = packed[
+                capped, internal_at : internal_at + p
+            ]
+            scalars[again, _IN["damping"]] = packed[capped, damping_at]
+            scalars[again, _IN["resuming"]] = 1.0
             again_all.append(again)
         return np.concatenate(again_all)
 
@@ -863,16 +870,19 @@ def _solve_chunked(
         return result
     # Under vmap a chunk runs until its slowest member stops, so every curve first gets
     # ROUND_STEPS steps in a full chunk; the few that need more (poorly conditioned data
-    # crawl along a valley) then finish together in small chunks, without holding up the
-    # rest or padding a full chunk around a handful of curves.
-    slow = run(np.arange(flat), size, min(max_steps, ROUND_STEPS))
-    if slow.size and max_steps > ROUND_STEPS:
+    # crawl along a valley) go on in rounds of small chunks with twice the steps each time,
+    # so that a chunk is never held for long by one curve while the others wait.
+    queue, done_steps, cap = np.arange(flat), 0, ROUND_STEPS
+    while queue.size and done_steps < max_steps:
+        cap = min(cap, max_steps - done_steps)
+        queue = run(queue, size, cap)
+        done_steps += cap
         # Group like with like: curves whose parameters trade off (they crawl) apart from
         # those a few steps from done, so that a chunk's loop ends with its own members.
-        order = np.argsort(_trade_off(_unpack(result[slow], p)["correlation"]), kind="stable")
-        slow = slow[order]
-        small = -(-min(RESUME_CHUNK, slow.size) // devices) * devices
-        run(slow, small, max_steps - ROUND_STEPS)
+        order = np.argsort(_trade_off(_unpack(result[queue], p)["correlation"]), kind="stable")
+        queue = queue[order]
+        size = -(-RESUME_CHUNK // devices) * devices  # one compiled shape for every round
+        cap *= 2
     return result
 
 
@@ -941,6 +951,7 @@ def _fit(
     _fill(scalars, (Ellipsis, 1), f90_, "f90")
     absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
     _fill(scalars, (Ellipsis, 2), absolute, "absolute_sigma")
+    scalars[..., _IN["step_cap"]] = max_steps
     flat = math.prod(batch)
     data = data.reshape(flat, 3, *curve_shape)
     scalars = scalars.reshape(flat, -1)

@@ -22,8 +22,10 @@ Box constraints: ``options={"lower_bound": lower}`` (an array like ``y``, ``-inf
 unbounded) projects every trial point onto ``y >= lower`` (projected Levenberg-Marquardt),
 with the parameters that sit on their bound and whose gradient points outwards held fixed
 for the step; the predicted reduction uses the projected step. ``options={"damping": lam}``
-starts from the damping ``lam`` (where > 0) that an earlier solve ended with, to resume it.
-Other optimistix solvers ignore both options.
+starts from the damping ``lam`` (where > 0) that an earlier solve ended with, to resume it;
+``options={"step_cap": n}`` (an array, so one compiled solve serves every cap) stops after
+``n`` steps with ``nonlinear_max_steps_reached``, a round of a solve to be resumed. Other
+optimistix solvers ignore these options.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class _State(eqx.Module):
     growth: Array  # nu
     done: Array
     result: Any  # an optx.RESULTS item
+    steps: Array  # steps taken by this solve
 
 
 def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Array, Any]:
@@ -173,6 +176,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             growth=growth,
             done=jnp.array(False),
             result=optx.RESULTS.successful,
+            steps=jnp.array(0),
         )
         return state, aux
 
@@ -252,6 +256,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             growth=growth,
             done=done,
             result=result,
+            steps=state.steps + 1,
         )
         return y_out, new_state, aux
 
@@ -264,7 +269,14 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         state: _State,
         tags: frozenset[object],
     ) -> tuple[Array, optx.RESULTS]:
-        return state.done, state.result
+        cap = options.get("step_cap")
+        if cap is None:
+            return state.done, state.result
+        # A round of a longer solve: stop at the cap, reported as a step limit (the caller
+        # resumes from y and the damping, see options["damping"]).
+        capped = ~state.done & (state.steps >= cap)
+        result = optx.RESULTS.where(capped, optx.RESULTS.nonlinear_max_steps_reached, state.result)
+        return state.done | capped, result
 
     def postprocess(
         self,
