@@ -325,3 +325,38 @@ def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
     assert default.converged.mean() > 0.9  # the crawl would reach 256 steps for half of them
     excess = (default.chi2_dof - strict.chi2_dof) * (default.num_points - 2)
     assert np.median(excess) < 0.1  # Delta chi2 = 1 is a one-sigma change
+
+
+def test_a_capped_solve_resumes_to_the_uncapped_answer():
+    """The solver's step_cap option stops a solve as a step limit; resuming from where it
+    stopped, with the damping it ended with, reaches the uncapped solve's answer."""
+    import jax.numpy as jnp
+    import optimistix as optx
+
+    curve = jnp.asarray(_curves(0.958, 6.69))  # aluminium: a few steps from the grid
+    cos = jnp.asarray(COS)
+
+    def residuals(z, _):
+        return ff.conductor(cos, jnp.exp(z[0]), jnp.sqrt(jnp.maximum(z[1], 0.0))) - curve
+
+    solver = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
+    start = jnp.array([0.0, 4.0])  # (log n, k**2) = (1, 2)
+    lower = {"lower_bound": jnp.array([-jnp.inf, 0.0])}
+    with jax.enable_x64(True):
+        start, lower["lower_bound"] = start.astype(float), lower["lower_bound"].astype(float)
+        whole = optx.least_squares(residuals, solver, start, options=lower, throw=False)
+        capped = optx.least_squares(
+            residuals, solver, start, options={**lower, "step_cap": 2}, throw=False
+        )
+        resumed = optx.least_squares(
+            residuals,
+            solver,
+            capped.value,
+            options={**lower, "damping": capped.state.damping},
+            throw=False,
+        )
+    assert capped.result == optx.RESULTS.nonlinear_max_steps_reached
+    assert capped.stats["num_steps"] == 2 and whole.stats["num_steps"] > 2
+    assert whole.result == optx.RESULTS.successful == resumed.result
+    np.testing.assert_allclose(resumed.value, whole.value, rtol=1e-9)
+    np.testing.assert_allclose(np.exp(whole.value[0]), 0.958, rtol=1e-8)
