@@ -182,7 +182,7 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
             for options in ({}, _fit._compiler_options(single)):
                 rows[single, bool(options)] = np.asarray(lowered.compile(options)(*args))
     assert _fit._compiler_options(True) or jax.default_backend() != "cpu"
-    p, columns = 2, _fit._columns(2)
+    columns = _fit._columns(2)
     for single in (True, False):
         ours, default = rows[single, True], rows[single, False]
         # The same minimum, to the solver's tolerance (rounding differs, so the last step
@@ -192,7 +192,6 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
             np.testing.assert_allclose(
                 ours[..., start:stop], default[..., start:stop], rtol=rtol, err_msg=name
             )
-    assert p == len(_fit.MODELS["conductor"].names)
 
 
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):

@@ -255,14 +255,6 @@ def _conductor_kappa(c: Array, n: Array, kappa: Array, n_i: Array) -> Array:
 def _conductor_kappa_jvp(
     primals: tuple[Array, ...], tangents: tuple[Array, ...]
 ) -> tuple[Array, Array]:
-    result: tuple[Array, Array] = _conductor_kappa_tangent(primals, tangents)
-    return result
-
-
-@jax.jit  # traced once per shape: a fit's first Jacobian and its steps' share the trace
-def _conductor_kappa_tangent(
-    primals: tuple[Array, ...], tangents: tuple[Array, ...]
-) -> tuple[Array, Array]:
     c, n, kappa, n_i = primals
     dc, dn, dkappa, dn_i = tangents
     k = jnp.maximum(jnp.sqrt(jnp.maximum(kappa, 0)), K_FLOOR)
@@ -664,9 +656,10 @@ def _compiler_options(single: bool) -> dict[str, Any]:
     kernels) in about half the time of the MLIR fusion emitters, and runs it as fast. The
     one-curve program, whose run time is kernel launches rather than arithmetic, is also
     optimised less by LLVM (level 1 of 3): a fifth less compile time, the same run time;
-    batches keep full optimisation, which is worth 30 % of their throughput
-    (``benchmarks/bench_fit.py`` prints both). An XLA that does not know an option refuses
-    it at the first compile, and :class:`_Program` then keeps XLA's defaults.
+    batches keep full optimisation, which is worth 30 % of their throughput (measured on
+    the development machine when these were chosen; ``test_fit.py`` checks that the fits do
+    not change). An XLA that does not know an option refuses it at the first compile, and
+    :class:`_Program` then keeps XLA's defaults.
     """
     if jax.default_backend() != "cpu":
         return {}
@@ -697,9 +690,6 @@ class _Program:
             out = self._jitted(data, scalars)
         self._checked = True
         return out  # type: ignore[no-any-return]
-
-    def lower(self, data: Any, scalars: Any) -> Any:
-        return self._jitted.lower(data, scalars)
 
 
 #: Compiled fit programs by (single, model, polarization, id(solver), max_steps), each with
@@ -733,7 +723,7 @@ def _program(
 def _solve_batch(
     model_name: str, polarization: str, solver: Solver, max_steps: int, data: Any, scalars: Any
 ) -> Array:
-    """Fit a chunk of curves: ``data`` (chunk, 3, ...) and ``scalars`` (chunk, 5 + p)."""
+    """Fit a chunk of curves: ``data`` (chunk, 3, ...), ``scalars`` (chunk, 6 + p)."""
     return _program(False, model_name, polarization, solver, max_steps)(data, scalars)
 
 
@@ -835,6 +825,8 @@ def _solve_chunked(
     columns = _columns(p)
     steps_at, code_at = columns["num_steps"][0], columns["code"][0]
     internal_at, damping_at = columns["internal"][0], columns["damping"][0]
+    resume_at = len(_INPUT_SCALARS)  # where a curve's internal parameters to resume go
+    static = (model_name, polarization, solver, max_steps)
 
     def run(queue: np.ndarray, size: int, cap: int) -> np.ndarray:
         """Solve ``queue`` in chunks of ``size`` for at most ``cap`` more steps; returns the
@@ -845,7 +837,6 @@ def _solve_chunked(
         for start in range(0, queue.size, size):
             batch = queue[start : start + size]
             index = np.resize(batch, size)  # pad a short last chunk by repeating members
-            static = (model_name, polarization, solver, max_steps)
             packed = np.array(_solve_sharded(static, (data[index], scalars[index])))
             packed = packed[: batch.size]
             if result.size == 0:
@@ -856,7 +847,6 @@ def _solve_chunked(
             packed[:, steps_at] = taken[batch]
             result[batch] = packed
             again = batch[capped]
-            resume_at = len(_INPUT_SCALARS)
             scalars[again, resume_at : resume_at + p] = packed[
                 capped, internal_at : internal_at + p
             ]
