@@ -9,7 +9,8 @@ In one process, on the same inputs:
   residuals) looped over the first --scipy-curves of them: the per-curve time ratio;
 * exact conductor float32 over 10**6 angles against Mitsuba 3's ``fresnel_conductor`` (Dr.Jit
   LLVM; needs the ``bench`` extra, libllvm19 and DRJIT_LIBLLVM_PATH) and Schlick float32
-  against a plain jitted array negation (a copy through memory): the memory-bound floor;
+  against a plain jitted array negation (a copy through memory) at 10**6 angles (in cache)
+  and 10**7 (from memory): the memory-bound floor;
 * with --million, the peak resident memory of fitting 10**6 curves of 91 angles.
 
     python benchmarks/bench_scale.py [--curves 100000] [--scipy-curves 2000] [--million]
@@ -63,6 +64,31 @@ def scipy_lm(data: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return np.abs(np.array(out))
 
 
+def schlick_against_copy(rng: np.random.Generator) -> None:
+    """Schlick float32 against a jitted negation (a copy through memory), in rounds.
+
+    At 10**6 angles the 4 MB input and output sit in this machine's 8 MB last-level cache,
+    so the "copy" is a cache copy and Schlick's dozen vector instructions show; from 10**7
+    (40 MB each way) both stream from memory, which is the bound the target is about. The
+    two run alternately, best of each over the rounds, so that a slow spell of the shared
+    machine hits both.
+    """
+    schlick = jax.jit(lambda c, f0: ff.schlick(c, f0))
+    negate = jax.jit(lambda c: -c)
+    f0 = np.float32(0.04)
+    for size, label in ((1_000_000, "10^6, in cache"), (10_000_000, "10^7, from memory")):
+        cos = jnp.asarray(rng.random(size), jnp.float32)
+        t_schlick = t_copy = np.inf
+        for _ in range(5):
+            t_schlick = min(t_schlick, best_time(lambda: schlick(cos, f0).block_until_ready(), 4))
+            t_copy = min(t_copy, best_time(lambda: negate(cos).block_until_ready(), 4))
+        target = "   (target <= 1.3x)" if size > 1_000_000 else ""
+        print(
+            f"  Schlick {label:18s} {t_schlick / size * 1e9:5.2f} ns/eval, copy "
+            f"{t_copy / size * 1e9:5.2f}: Schlick / copy {t_schlick / t_copy:.2f}x{target}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--curves", type=int, default=100_000)
@@ -107,11 +133,7 @@ def main() -> None:
     gold = ff.materials.load("gold").at(550)
     n, k = np.float32(gold[0]), np.float32(gold[1])
     conductor = jax.jit(lambda c, n, k: ff.conductor(c, n, k))
-    schlick = jax.jit(lambda c, f0: ff.schlick(c, f0))
-    negate = jax.jit(lambda c: -c)
     t_cond = best_time(lambda: conductor(cos, n, k).block_until_ready(), 20) / cos.size * 1e9
-    t_schlick = best_time(lambda: schlick(cos, np.float32(0.04)).block_until_ready(), 20)
-    t_copy = best_time(lambda: negate(cos).block_until_ready(), 20)
     print("evaluation, 10^6 angles, float32")
     print(f"  exact conductor       {t_cond:6.2f} ns/eval")
     try:
@@ -135,12 +157,7 @@ def main() -> None:
             "  Mitsuba not run "
             f"({str(error).splitlines()[0][:80] if str(error) else type(error).__name__})"
         )
-    print(f"  Schlick               {t_schlick / cos.size * 1e9:6.2f} ns/eval")
-    print(
-        f"  array copy (negate)   {t_copy / cos.size * 1e9:6.2f} ns/eval   "
-        f"Schlick / copy {t_schlick / t_copy:.2f}x (target <= 1.3x)"
-    )
-
+    schlick_against_copy(rng)
     if args.million:
         big, big_sigma, _, _ = make_curves(1_000_000, rng)
         start = time.perf_counter()

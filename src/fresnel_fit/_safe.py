@@ -58,11 +58,12 @@ def clamp_cos(cos_theta: Array) -> Array:
     """Clamp a cosine to ``[0, 1]``, as a shader clamps ``dot(N, L)``.
 
     Inside ``[0, 1]`` (ends included) the value and its unit gradient pass through
-    unchanged; outside, the clamped value has zero gradient. NaN stays NaN. ``jnp.clip``
-    would halve the gradient at the ends.
+    unchanged; outside, the clamped value has zero gradient. NaN stays NaN (both
+    comparisons are false for it). ``jnp.clip`` would halve the gradient at the ends, and
+    costs twice the vector instructions: XLA's NaN-propagating min and max are three each.
     """
-    inside = (cos_theta >= 0) & (cos_theta <= 1)
-    return jnp.where(inside, cos_theta, jnp.clip(cos_theta, 0, 1))
+    c = jnp.where(cos_theta < 0, 0, cos_theta)
+    return jnp.where(c > 1, 1, c)
 
 
 def clamp_unit(r: Array) -> Array:
