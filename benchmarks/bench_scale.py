@@ -79,9 +79,15 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
     for size, label in ((1_000_000, "10^6, in cache"), (10_000_000, "10^7, from memory")):
         cos = jnp.asarray(rng.random(size), jnp.float32)
         t_schlick = t_copy = np.inf
+        def run_schlick(c: jax.Array = cos) -> None:
+            schlick(c, f0).block_until_ready()
+
+        def run_copy(c: jax.Array = cos) -> None:
+            negate(c).block_until_ready()
+
         for _ in range(5):
-            t_schlick = min(t_schlick, best_time(lambda c=cos: schlick(c, f0).block_until_ready(), 4))
-            t_copy = min(t_copy, best_time(lambda c=cos: negate(c).block_until_ready(), 4))
+            t_schlick = min(t_schlick, best_time(run_schlick, 4))
+            t_copy = min(t_copy, best_time(run_copy, 4))
         target = "   (target <= 1.3x)" if size > 1_000_000 else ""
         print(
             f"  Schlick {label:18s} {t_schlick / size * 1e9:5.2f} ns/eval, copy "
