@@ -79,6 +79,7 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
     for size, label in ((1_000_000, "10^6, in cache"), (10_000_000, "10^7, from memory")):
         cos = jnp.asarray(rng.random(size), jnp.float32)
         t_schlick = t_copy = np.inf
+
         def run_schlick(c: jax.Array = cos) -> None:
             schlick(c, f0).block_until_ready()
 
