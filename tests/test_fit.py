@@ -359,3 +359,28 @@ def test_a_capped_solve_resumes_to_the_uncapped_answer():
     assert whole.result == optx.RESULTS.successful == resumed.result
     np.testing.assert_allclose(resumed.value, whole.value, rtol=1e-9)
     np.testing.assert_allclose(np.exp(whole.value[0]), 0.958, rtol=1e-8)
+
+
+@pytest.mark.parametrize("polarization", ["unpolarized", "s", "p", "sp"])
+def test_the_coarse_conductor_that_scores_starts_agrees_with_the_exact_one(polarization):
+    from fresnel_fit._fit import _NK_GRID, _coarse_conductor_reflectance
+
+    theta = np.linspace(0.0, 90.0, 31)
+    c = np.cos(np.radians(theta))
+    c = np.stack([c, c]) if polarization == "sp" else c
+    with jax.enable_x64(True):
+        for n_i in (1.0, 1.33, 1.5):
+            q = (n_i * _NK_GRID).T[:, None, :]  # (2, 1, candidates), as the grid scores them
+            coarse = np.asarray(
+                _coarse_conductor_reflectance(c[..., None], q, n_i, 1.0, polarization)
+            )
+            exact = ff.conductor(c[..., None], q[0], q[1], n_i=n_i, polarization="s")
+            exact_p = ff.conductor(c[..., None], q[0], q[1], n_i=n_i, polarization="p")
+            want = {
+                "s": exact,
+                "p": exact_p,
+                "unpolarized": 0.5 * (exact + exact_p),
+                "sp": np.stack([np.asarray(exact)[0], np.asarray(exact_p)[1]]),
+            }[polarization]
+            assert coarse.shape == np.shape(want)
+            assert np.max(np.abs(coarse - want)) < 1e-9

@@ -51,12 +51,6 @@ Solver = Any
 CONDITION_LIMIT = 1e3
 #: How many of a curve's angles are used to score the grid of starting points.
 GRID_ANGLES = 8
-#: A batch scores this many starting points at a time: scoring all of a chunk's curves
-#: against all candidates at once would stream every intermediate through memory.
-GRID_GROUP = 16
-#: A conductor fit skips the boundary (k = 0) phase only when the grid's best start with
-#: k > 0 has less than this fraction of the sum of squares of its best with k = 0.
-ABSORBING_RATIO = 1e-3
 #: The optimistix outcomes a fit can report, by name; anything else is reported as
 #: "unknown solver outcome" (the last entry), never as success.
 _RESULT_NAMES = (
@@ -209,6 +203,8 @@ class _Model:
     # respect to the covariance parameters q; None where it can vanish (F0 = sin(z)**2 at
     # F0 = 0 or 1), and the covariance is then computed from a fresh Jacobian in q.
     internal_scale: Callable[[Array], Array] | None = None
+    # a cheaper reflectance for scoring the grid of starts (None: ``reflectance``)
+    coarse_reflectance: Callable[[Array, Array, Array, Array, str], Array] | None = None
 
 
 def _pick(r_s: Array, r_p: Array, polarization: str) -> Array:
@@ -232,6 +228,33 @@ def _dielectric_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str
 
 def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
     return _pick(*conductor_sp(c, p[0], p[1], n_i), pol)
+
+
+def _coarse_conductor_reflectance(
+    c: Array, p: Array, n_i: Array, f90: Array, pol: str
+) -> Array:
+    """The conductor for scoring starts: the renderers' short form, with no guards.
+
+    Pharr, Jakob & Humphreys, *Physically Based Rendering*, 3rd ed., sec. 8.2.1
+    (``FrConductor``), as in Mitsuba 3's ``fresnel_conductor``: two square roots and two
+    divisions. It loses relative accuracy near index matching and its gradient is not
+    guarded, neither of which matters for choosing a basin; what does is that XLA fuses it
+    into far fewer kernels than the exact form (scoring a 512-curve chunk's 104 candidates
+    at 8 angles took 3.0 us a curve instead of 6.8). A non-finite score is never chosen.
+    """
+    eta, kappa = p[0] / n_i, p[1] / n_i
+    c2 = c * c
+    s2 = 1 - c2
+    t0 = (eta - kappa) * (eta + kappa) - s2
+    a2_plus_b2 = jnp.sqrt(t0 * t0 + 4 * (eta * kappa) ** 2)
+    a = jnp.sqrt(jnp.maximum(0.5 * (a2_plus_b2 + t0), 0))
+    t1 = a2_plus_b2 + c2
+    t2 = 2 * c * a
+    r_s = (t1 - t2) / (t1 + t2)
+    t3 = a2_plus_b2 * c2 + s2 * s2
+    t4 = t2 * s2
+    r_p = r_s * (t3 - t4) / (t3 + t4)
+    return _pick(r_s, r_p, pol)
 
 
 #: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR.
@@ -361,6 +384,7 @@ MODELS = {
         internal_reflectance=_conductor_internal,
         lower_bound=(-np.inf, 0.0),
         internal_scale=lambda p: jnp.stack([1 / p[0], jnp.ones_like(p[0])]),  # (log n, kappa)
+        coarse_reflectance=_coarse_conductor_reflectance,
     ),
 }
 
@@ -380,14 +404,12 @@ def _solve_one(
     max_steps: int,
     data: Array,
     scalars: Array,
-    grid_group: int | None = None,
 ) -> Array:
     """Fit one curve and summarise it; returns the packed row described by :func:`_layout`.
 
     ``data`` stacks ``theta_deg``, ``R`` and ``weight = 1/sigma`` (0 drops a point) along
     its first axis. Curves with ``resuming`` set start from the internal parameters and damping
     of an earlier round that hit the step cap; the others from the grid or closed-form start.
-    ``grid_group`` candidates are scored at a time (all at once for None).
     """
     p = len(model.names)
     theta, reflectance, weight = data[0], data[1], data[2]
@@ -429,17 +451,17 @@ def _solve_one(
         c_low, r_low, w_low = (x[sub].astype(low) for x in (cos, reflectance, weight))
         scalars_low = (n_i.astype(low), f90.astype(low))
 
-        def coarse_sse(q: Array) -> Array:
-            model_r = model.reflectance(c_low, q.astype(low), *scalars_low, polarization)
-            return jnp.sum(((model_r - r_low) * w_low) ** 2)
-
         candidates = model.grid(n_i)
         if model.name == "conductor":
             candidates = jnp.concatenate([candidates, _f0_family(cos, reflectance, weight, n_i)])
-        if grid_group is None:
-            sse = jax.vmap(coarse_sse)(candidates)
-        else:  # a few candidates at a time: a chunk's intermediates then stay in cache
-            sse = jax.lax.map(coarse_sse, candidates, batch_size=grid_group)
+        # Every candidate at every angle in one (angle, candidate) array, the candidates on
+        # the minor axis, summed over the angles: XLA then vectorises across candidates.
+        # (Summing over a minor axis of 8 angles, candidate by candidate, ran 2.2x slower.)
+        q = candidates.T.astype(low)[:, None, :]
+        coarse = model.coarse_reflectance or model.reflectance
+        model_r = coarse(c_low[..., None], q, *scalars_low, polarization)
+        misfit = ((model_r - r_low[..., None]) * w_low[..., None]) ** 2
+        sse = jnp.sum(misfit.reshape(-1, misfit.shape[-1]), axis=0)
         start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
 
     resuming = resuming > 0
@@ -637,9 +659,7 @@ def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
 def _solve_batch_impl(
     model_name: str, polarization: str, solver: Solver, max_steps: int, data: Array, scalars: Array
 ) -> Array:
-    one = functools.partial(
-        _solve_one, MODELS[model_name], polarization, solver, max_steps, grid_group=GRID_GROUP
-    )
+    one = functools.partial(_solve_one, MODELS[model_name], polarization, solver, max_steps)
     return jax.vmap(one)(data, scalars)
 
 
