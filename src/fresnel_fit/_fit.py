@@ -230,9 +230,7 @@ def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str)
     return _pick(*conductor_sp(c, p[0], p[1], n_i), pol)
 
 
-def _coarse_conductor_reflectance(
-    c: Array, p: Array, n_i: Array, f90: Array, pol: str
-) -> Array:
+def _coarse_conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
     """The conductor for scoring starts: the renderers' short form, with no guards.
 
     Pharr, Jakob & Humphreys, *Physically Based Rendering*, 3rd ed., sec. 8.2.1
