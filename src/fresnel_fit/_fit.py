@@ -336,17 +336,19 @@ def _f0_physical(z: Array) -> Array:
     return jnp.sin(z) ** 2
 
 
-def _f0_family(cos: Array, reflectance: Array, weight: Array, n_i: Array) -> Array:
+def _f0_family(theta: Array, reflectance: Array, weight: Array, n_i: Array) -> Array:
     """Starts ``(n, k)`` that reproduce the reflectance measured closest to the normal.
 
     Taking that reflectance as F0, each n has one k with ``f0_from_ior(n, k) = F0``:
     ``k**2 = (F0 (n + n_i)**2 - (n - n_i)**2) / (1 - F0)`` (0 where negative). Scoring these
     finds the right basin for metals far better than a coarse (n, k) grid of the same size.
+    The angle closest to the normal is found from ``theta`` (degrees, in [0, 90] where
+    used), not from its cosine, which XLA would compute a second time for the search.
     """
-    c = cos.reshape(-1, cos.shape[-1])[0]
+    t = theta.reshape(-1, theta.shape[-1])[0]
     r = reflectance.reshape(-1, reflectance.shape[-1]).mean(axis=0)
     used = weight.reshape(-1, weight.shape[-1])[0] > 0
-    f0 = jnp.clip(r[jnp.argmax(jnp.where(used, c, -1.0))], 0.0, 0.999)
+    f0 = jnp.clip(r[jnp.argmin(jnp.where(used, t, jnp.inf))], 0.0, 0.999)
     n = n_i * jnp.geomspace(0.03, 10.0, 24)
     k2 = (f0 * (n + n_i) ** 2 - (n - n_i) ** 2) / (1 - f0)
     return jnp.stack([n, jnp.sqrt(jnp.maximum(k2, 0.0))], axis=-1)
@@ -451,7 +453,7 @@ def _solve_one(
 
         candidates = model.grid(n_i)
         if model.name == "conductor":
-            candidates = jnp.concatenate([candidates, _f0_family(cos, reflectance, weight, n_i)])
+            candidates = jnp.concatenate([candidates, _f0_family(theta, reflectance, weight, n_i)])
         # Every candidate at every angle in one (angle, candidate) array, the candidates on
         # the minor axis, summed over the angles: XLA then vectorises across candidates.
         # (Summing over a minor axis of 8 angles, candidate by candidate, ran 2.2x slower.)
