@@ -384,3 +384,19 @@ def test_the_coarse_conductor_that_scores_starts_agrees_with_the_exact_one(polar
             }[polarization]
             assert coarse.shape == np.shape(want)
             assert np.max(np.abs(coarse - want)) < 1e-9
+
+
+def test_a_fit_stops_at_its_minimum_instead_of_doubling_the_damping():
+    """At the minimum a step changes the loss by rounding only and is often rejected; the
+    ftol test (MINPACK's, accepted or not) ends the fit there, at the same answer as a solve
+    that damps its way down to a step below rtol (ftol = 0)."""
+    theta = np.linspace(0.0, 90.0, 91)
+    with jax.enable_x64(True):
+        clean = np.asarray(ff.conductor(np.cos(np.radians(theta)), 0.18, 3.4))
+    r = clean + np.random.default_rng(0).normal(0.0, 1e-3, clean.shape)
+    fit = ff.fit_nk(theta, r, sigma=1e-3)
+    strict = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, ftol=0.0)
+    slow = ff.fit_nk(theta, r, sigma=1e-3, solver=strict)
+    assert fit.converged and slow.converged
+    assert np.allclose(fit.values, slow.values, rtol=1e-9, atol=0)
+    assert int(fit.num_steps) + 3 <= int(slow.num_steps)

@@ -13,10 +13,11 @@ Algorithm: Marquardt's scaling ``D = diag(J^T J)`` (Marquardt 1963, SIAM J. Appl
 *Methods for Non-Linear Least Squares Problems*, 2004, algorithm 3.16): after an accepted
 step with gain ratio ``rho``, ``lambda *= max(1/3, 1 - (2 rho - 1)**3)``; after a rejected
 one, ``lambda *= nu`` and ``nu *= 2``. It stops, as MINPACK's ``lmder`` does, when the
-trial step is small (``max|delta| <= atol + rtol max|y|``), when an accepted step and the
-predicted reduction both change the loss by at most ``ftol`` relative (this ends the slow
-approach to a minimum where the residuals are flat to first order, such as ``k = 0``), or
-when the gradient ``J^T r`` vanishes.
+trial step is small (``max|delta| <= atol + rtol max|y|``), when a step's actual and
+predicted reductions both change the loss by at most ``ftol`` relative, accepted or not
+(MINPACK's ``ftol`` test: it ends the slow approach to a minimum where the residuals are flat
+to first order, such as ``k = 0``, and the rejected steps of rounding-level size at the
+minimum), or when the gradient ``J^T r`` vanishes.
 
 Box constraints: ``options={"lower_bound": lower}`` (an array like ``y``, ``-inf`` where
 unbounded) projects every trial point onto ``y >= lower`` (projected Levenberg-Marquardt),
@@ -140,8 +141,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     rtol, atol
         Stop when the trial step satisfies ``max|delta| <= atol + rtol max|y|``.
     ftol
-        Stop when an accepted step lowers the loss by at most ``ftol`` of it, and the model
-        predicted no more.
+        Stop when a step, accepted or not, changes the loss by at most ``ftol`` of it and the
+        model predicted no more.
     initial_damping
         ``lambda`` at the start, relative to ``max diag(J^T J)``. Small, as fits here start
         from a scored grid: Gauss-Newton steps from the first step, damping only on failure.
@@ -235,7 +236,14 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         ftol = jnp.where(
             _scaled_condition(state.jtj) > self.ill_conditioned, self.ill_ftol, self.ftol
         )
-        flat = accept & (actual <= ftol * state.loss) & (predicted <= ftol * state.loss)
+        # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
+        # the minimum a step's actual change is rounding (often slightly negative, so the
+        # step is rejected) and the damping would otherwise double until the step is small.
+        flat = (
+            (jnp.abs(actual) <= ftol * state.loss)
+            & (predicted <= ftol * state.loss)
+            & (rho <= 2)
+        )
         stationary = jnp.all(state.gradient == 0)
         done = small_step | flat | stationary | ~jnp.isfinite(damping)
         keep = jax.tree_util.tree_map(
