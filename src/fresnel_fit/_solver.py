@@ -240,9 +240,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         # the minimum a step's actual change is rounding (often slightly negative, so the
         # step is rejected) and the damping would otherwise double until the step is small.
         flat = (
-            (jnp.abs(actual) <= ftol * state.loss)
-            & (predicted <= ftol * state.loss)
-            & (rho <= 2)
+            (jnp.abs(actual) <= ftol * state.loss) & (predicted <= ftol * state.loss) & (rho <= 2)
         )
         stationary = jnp.all(state.gradient == 0)
         done = small_step | flat | stationary | ~jnp.isfinite(damping)
