@@ -642,15 +642,25 @@ def _columns(p: int) -> dict[str, tuple[int, int, tuple[int, ...]]]:
     return columns
 
 
+@functools.cache
+def _unpacking(p: int) -> tuple[tuple[str, slice, tuple[int, ...], str], ...]:
+    """Per field of a packed row: name, columns, per-curve shape, and kind (f, i or b)."""
+    kinds = {**dict.fromkeys(_INT_FIELDS, "i"), **dict.fromkeys(_BOOL_FIELDS, "b")}
+    return tuple(
+        (name, slice(start, stop), shape, kinds.get(name, "f"))
+        for name, (start, stop, shape) in _columns(p).items()
+    )
+
+
 def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
     """Split packed rows, shape ``batch + (row,)``, into named fields."""
     batch = packed.shape[:-1]
     out: dict[str, np.ndarray] = {}
-    for name, (start, stop, shape) in _columns(p).items():
-        part = packed[..., start:stop].reshape((*batch, *shape))
-        if name in _INT_FIELDS:
+    for name, columns, shape, kind in _unpacking(p):
+        part = packed[..., columns].reshape(batch + shape)
+        if kind == "i":
             part = part.astype(np.int64)
-        elif name in _BOOL_FIELDS:
+        elif kind == "b":
             part = part != 0
         out[name] = part
     return out
@@ -933,7 +943,9 @@ def _fit(
         theta = theta[..., None, :]
     curve_shape = r.shape[r.ndim - curve_ndim :]
     try:
-        batch = np.broadcast_shapes(r.shape[: r.ndim - curve_ndim], theta.shape[:-1])
+        batch = r.shape[: r.ndim - curve_ndim]
+        if batch != theta.shape[:-1]:
+            batch = np.broadcast_shapes(batch, theta.shape[:-1])
         # Everything a curve needs goes into two arrays (one transfer each): data holds
         # theta_deg, R and 1/sigma; scalars the per-curve numbers of _INPUT_SCALARS.
         data = np.empty((*batch, 3, *curve_shape))
@@ -948,15 +960,15 @@ def _fit(
         data[_part(2, curve_ndim)] = 1.0
     else:
         s = np.asarray(sigma, dtype=np.float64)
-        if not np.all(s > 0):
+        if not (s > 0).all():
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
         _fill(data, _part(2, curve_ndim), 1 / s, "sigma")
     n_i_ = np.asarray(n_i, dtype=np.float64)
-    if not np.all(n_i_ > 0):
+    if not (n_i_ > 0).all():
         raise ValueError("n_i: the incident index must be > 0")
     _fill(scalars, (Ellipsis, 0), n_i_, "n_i")
     f90_ = np.asarray(f90, dtype=np.float64)
-    if not np.all((f90_ >= 0) & (f90_ <= 1)):
+    if not ((f90_ >= 0) & (f90_ <= 1)).all():
         raise ValueError("f90: must lie in [0, 1]")
     _fill(scalars, (Ellipsis, 1), f90_, "f90")
     absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
