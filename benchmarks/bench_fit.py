@@ -4,7 +4,8 @@ On the same curves (91 angles, 0-90 degrees, real metal and glass parameters wit
 noise sigma = 1e-3) it measures, in one process:
 
 * the compile time of the first fit_nk call (this script makes it first);
-* warm single-fit latency of fit_nk on one curve;
+* warm single-fit latency of fit_nk, the median over --repeat fits (default 300) of one
+  curve each, after ten untimed ones;
 * throughput of one batched fit_nk call over --curves curves;
 * scipy.optimize.least_squares looped over the same curves, method "lm" (unbounded) and
   "trf" with bounds n > 0, k >= 0, both from the start (n, k) = (1, 1), with a numpy
@@ -73,7 +74,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--curves", type=int, default=10_000)
     parser.add_argument("--scipy-curves", type=int, default=10_000)
-    parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--repeat", type=int, default=300)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     theta, curves, truth = make_curves(args.curves, rng)
@@ -81,12 +82,15 @@ def main() -> None:
     start = time.perf_counter()
     ff.fit_nk(theta, curves[0], sigma=1e-3)
     compile_single = time.perf_counter() - start
+    for i in range(10):  # warm: the first calls after a compile still fault in memory
+        ff.fit_nk(theta, curves[i % len(curves)], sigma=1e-3)
     times = []
-    for i in range(args.repeat):
+    for i in range(args.repeat):  # the median over many curves: single fits are ~0.5 ms
         start = time.perf_counter()
         ff.fit_nk(theta, curves[i % len(curves)], sigma=1e-3)
         times.append(time.perf_counter() - start)
     single = float(np.median(times))
+    single_spread = np.percentile(times, [10, 90])
 
     start = time.perf_counter()
     ff.fit_nk(theta, curves[:2], sigma=1e-3)  # a new batch shape: compile once more
@@ -115,7 +119,11 @@ def main() -> None:
     )
     print(f"first-call compile (single curve)  {compile_single:8.2f} s   (target <= 2 s)")
     print(f"first-call compile (new batch)     {compile_batch:8.2f} s")
-    print(f"warm single fit latency (median)   {single * 1e6:8.0f} us  (target <= 300 us)")
+    print(
+        f"warm single fit latency (median)   {single * 1e6:8.0f} us  (target <= 300 us; "
+        f"10-90 % {single_spread[0] * 1e6:.0f}-{single_spread[1] * 1e6:.0f} us "
+        f"over {args.repeat} fits)"
+    )
     print(
         f"{'method':36} {'us/curve':>10} {'curves/s':>10} {'vs scipy lm':>12} {'max rel err':>12}"
     )
