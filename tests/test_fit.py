@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -147,14 +148,20 @@ def test_parameters_that_do_not_match_the_data_are_named():
 
 
 def test_a_single_curve_fits_as_it_does_inside_a_batch():
-    """One curve runs its own (unvmapped) program; it agrees with the batched one."""
+    """One curve runs its own (unvmapped) program; it agrees with the batched one.
+
+    The two programs round differently, so the solver's ftol test (1e-10 of the loss) can
+    end them a step apart: the same minimum to a small fraction of the error bar, and the
+    same loss to far better than ftol.
+    """
     rng = np.random.default_rng(8)
     r = np.stack([_curves(*metal) for metal in METALS.values()])
     r = r + rng.normal(0, 1e-3, r.shape)
     batch = ff.fit_nk(THETA, r, sigma=1e-3)
     for i in range(len(r)):
         alone = ff.fit_nk(THETA, r[i], sigma=1e-3)
-        np.testing.assert_allclose(alone.values, batch.values[i], rtol=1e-9)
+        assert np.all(np.abs(alone.values - batch.values[i]) <= 1e-4 * batch.stderr[i])
+        np.testing.assert_allclose(alone.chi2_dof, batch.chi2_dof[i], rtol=1e-10)
         np.testing.assert_allclose(alone.stderr, batch.stderr[i], rtol=1e-6)
         assert alone.converged  # step counts may differ: rounding decides the last steps
 
@@ -387,16 +394,25 @@ def test_the_coarse_conductor_that_scores_starts_agrees_with_the_exact_one(polar
 
 
 def test_a_fit_stops_at_its_minimum_instead_of_doubling_the_damping():
-    """At the minimum a step changes the loss by rounding only and is often rejected; the
-    ftol test (MINPACK's, accepted or not) ends the fit there, at the same answer as a solve
-    that damps its way down to a step below rtol (ftol = 0)."""
-    theta = np.linspace(0.0, 90.0, 91)
+    """At the minimum a trial step changes the loss by rounding only, and is often rejected
+    (the loss comes out a hair larger). MINPACK's ftol test, taken whether or not the step
+    was accepted, ends the solve there; requiring an accepted step instead doubles the
+    damping, step after step, until the step falls below rtol."""
+    import optimistix as optx
+
+    a = np.linspace(1.0, 2.0, 50)
+    b = (-1.0) ** np.arange(50)
+    b = b - a * (a @ b) / (a @ a)  # residuals at the minimum y = 1, orthogonal to J = a
+    start = 1.0 + 1e-8  # a Gauss-Newton step of 1e-8: far above rtol, far below the noise
+
+    def residuals(y, _):
+        # Anywhere but the start the residuals read 1e-13 larger: rounding, modelled.
+        bump = jnp.where(y[0] == start, 1.0, 1.0 + 1e-13)
+        return a * (y[0] - 1.0) + b * bump
+
     with jax.enable_x64(True):
-        clean = np.asarray(ff.conductor(np.cos(np.radians(theta)), 0.18, 3.4))
-    r = clean + np.random.default_rng(0).normal(0.0, 1e-3, clean.shape)
-    fit = ff.fit_nk(theta, r, sigma=1e-3)
-    strict = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, ftol=0.0)
-    slow = ff.fit_nk(theta, r, sigma=1e-3, solver=strict)
-    assert fit.converged and slow.converged
-    assert np.allclose(fit.values, slow.values, rtol=1e-9, atol=0)
-    assert int(fit.num_steps) + 3 <= int(slow.num_steps)
+        solver = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
+        sol = optx.least_squares(residuals, solver, jnp.array([start]), max_steps=50, throw=False)
+        assert sol.result == optx.RESULTS.successful
+        assert int(sol.state.steps) == 1
+        assert float(sol.value[0]) == start  # the rejected step is not taken

@@ -57,10 +57,12 @@ def conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Ar
 @jax.jit
 def _conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Array, Array]:
     c = clamp_cos(cos_theta_i)
-    n_i2 = n_i * n_i
-    d = ((n_i - n) * (n_i + n) + k * k) / n_i2  # Re(1 - eta**2)
-    a_eta = (n - k) * (n + k) / n_i2  # Re(eta**2)
-    b_eta = 2 * n * k / n_i2  # Im(eta**2)
+    # One division by n_i**2, the rest multiplications: in a fit the divisions of these
+    # per-curve scalars (and of their tangents) each became a kernel of their own.
+    inv_n_i2 = 1 / (n_i * n_i)
+    d = ((n_i - n) * (n_i + n) + k * k) * inv_n_i2  # Re(1 - eta**2)
+    a_eta = (n - k) * (n + k) * inv_n_i2  # Re(eta**2)
+    b_eta = 2 * n * k * inv_n_i2  # Im(eta**2)
     c2, s2 = c * c, (1 - c) * (1 + c)
     g2_re = stable_difference(c2, d, a_eta, s2)  # Re(g**2); Im(g**2) = b_eta
     # Stable principal square root of g**2 = g2_re + i b_eta (b_eta >= 0 so Im g >= 0).

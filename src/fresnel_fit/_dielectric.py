@@ -89,8 +89,9 @@ def _dielectric_sp(
     cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
 ) -> tuple[Array, Array]:
     c = clamp_cos(cos_theta_i)
-    one_minus_eta2 = (n_i - n) * (n_i + n) / (n_i * n_i)  # exact near index matching
-    eta2 = (n / n_i) ** 2
+    inv_n_i2 = 1 / (n_i * n_i)  # one division (see _conductor_sp)
+    one_minus_eta2 = (n_i - n) * (n_i + n) * inv_n_i2  # exact near index matching
+    eta2 = n * n * inv_n_i2
     c2, s2 = c * c, (1 - c) * (1 + c)  # cos**2, sin**2 without cancellation
     g2 = stable_difference(c2, one_minus_eta2, eta2, s2)  # (eta cos theta_t)**2
     total = (g2 <= 0) & (one_minus_eta2 > 0) if tir else None  # only possible for n < n_i
