@@ -416,3 +416,20 @@ def test_a_fit_stops_at_its_minimum_instead_of_doubling_the_damping():
         assert sol.result == optx.RESULTS.successful
         assert int(sol.state.steps) == 1
         assert float(sol.value[0]) == start  # the rejected step is not taken
+
+
+def test_the_solvers_cheap_ill_conditioning_test_agrees_with_the_condition_number():
+    from fresnel_fit._solver import _ill_conditioned, _scaled_condition, diagonal
+
+    rng = np.random.default_rng(3)
+    with jax.enable_x64(True):
+        for _ in range(300):
+            scale = np.exp(rng.uniform(-10, 10, 2))
+            corr = 1 - 10.0 ** rng.uniform(-9, 0)  # up to 1 - 1e-9, either side of 1e6
+            a = np.array([[1, corr], [corr, 1]]) * np.sqrt(np.outer(scale, scale))
+            a = jnp.asarray(a)
+            assert bool(_ill_conditioned(a, 1e6)) == bool(_scaled_condition(a) > 1e6)
+            assert np.array_equal(diagonal(a), np.diagonal(a))
+        for a in ([[0.0, 0.0], [0.0, 1.0]], [[0.0, 1e-3], [1e-3, 1.0]], [[4.0, 2.0], [2.0, 1.0]]):
+            a = jnp.asarray(a)
+            assert bool(_ill_conditioned(a, 1e6)) == bool(_scaled_condition(a) > 1e6)

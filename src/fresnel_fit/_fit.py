@@ -38,7 +38,7 @@ from jax import Array
 from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
 from ._schlick import best_f0, schlick_weight
-from ._solver import SmallLevenbergMarquardt, small_inverse
+from ._solver import SmallLevenbergMarquardt, diagonal, small_inverse
 from ._solver import _State as _SmallState
 
 __all__ = ["FitResult", "fit_f0", "fit_ior", "fit_nk"]
@@ -510,7 +510,7 @@ def _solve_one(
     dof = m - p
     # A parameter with no first-order effect on the residuals is undetermined: its variance
     # is infinite, and the others come from the problem without it.
-    diag = jnp.diagonal(normal)
+    diag = diagonal(normal)
     free = diag > 1e-20 * jnp.max(diag)
     both = free[:, None] & free[None, :]
     reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
@@ -547,7 +547,7 @@ def _summary(
     covariance = jnp.where(jnp.isinf(inverse), jnp.inf, covariance)
     if model.name == "conductor":
         covariance = _kappa_to_k(values[1], covariance)
-    variance = jnp.diagonal(covariance)
+    variance = diagonal(covariance)
     # A parameter the data do not determine to first order gets an infinite error bar
     # (never a zero one); so does every parameter of a fit whose J^T J is singular (NaN).
     singular = jnp.any(jnp.isnan(covariance))

@@ -105,12 +105,34 @@ def _solve_small(a: Array, b: Array) -> Array:
     return jnp.where(jnp.all(jnp.isfinite(x)), x, 0)
 
 
+def diagonal(a: Array) -> Array:
+    """The diagonal of a small square matrix, from slices (``jnp.diagonal`` is a gather,
+    under jit on the CPU a kernel of its own)."""
+    return jnp.stack([a[i, i] for i in range(a.shape[0])])
+
+
+def _ill_conditioned(a: Array, limit: float) -> Array:
+    """Whether ``_scaled_condition(a) > limit``, without its roots and divisions for p <= 2.
+
+    For p = 2 the scaled condition number is ``(1 + r)/(1 - r)`` with ``r = |a01| /
+    sqrt(a00 a11)``, above ``limit`` exactly where ``a01**2 > rho**2 a00 a11`` with ``rho =
+    (limit - 1)/(limit + 1)``: also where a diagonal element is 0 and ``a01`` is not.
+    """
+    p = a.shape[0]
+    if p == 1:
+        return jnp.zeros((), bool)
+    if p == 2:
+        rho = (limit - 1) / (limit + 1)
+        return a[0, 1] * a[1, 0] > rho * rho * a[0, 0] * a[1, 1]
+    return _scaled_condition(a) > limit
+
+
 def _scaled_condition(a: Array) -> Array:
     """Condition number of ``a`` scaled to unit diagonal (1 for p = 1, inf if singular)."""
     p = a.shape[0]
     if p == 1:
         return jnp.ones((), a.dtype)
-    d = jnp.sqrt(jnp.maximum(jnp.diagonal(a), float(np.finfo(a.dtype).tiny)))
+    d = jnp.sqrt(jnp.maximum(diagonal(a), float(np.finfo(a.dtype).tiny)))
     scaled = a / d[:, None] / d[None, :]
     if p == 2:
         r = jnp.abs(scaled[0, 1])
@@ -192,7 +214,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         tags: frozenset[object],
     ) -> _State:
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), jnp.full((), 2.0, y.dtype))
-        damping = self.initial_damping * jnp.max(jnp.diagonal(state.jtj))
+        damping = self.initial_damping * jnp.max(diagonal(state.jtj))
         resumed = options.get("damping")  # the damping a previous solve ended with
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
@@ -208,7 +230,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         state: _State,
         tags: frozenset[object],
     ) -> tuple[Array, _State, Any]:
-        diag = jnp.diagonal(state.jtj)
+        diag = diagonal(state.jtj)
         scale = jnp.maximum(diag, 1e-12 * jnp.max(diag))  # a dead parameter stays put
         a = state.jtj + state.damping * jnp.diag(scale)
         # Parameters held at their lower bound by a gradient pushing outwards are fixed for
@@ -233,9 +255,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
-        ftol = jnp.where(
-            _scaled_condition(state.jtj) > self.ill_conditioned, self.ill_ftol, self.ftol
-        )
+        ill = _ill_conditioned(state.jtj, self.ill_conditioned)
+        ftol = jnp.where(ill, self.ill_ftol, self.ftol)
         # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
         # the minimum a step's actual change is rounding (often slightly negative, so the
         # step is rejected) and the damping would otherwise double until the step is small.
