@@ -960,15 +960,15 @@ def _fit(
         data[_part(2, curve_ndim)] = 1.0
     else:
         s = np.asarray(sigma, dtype=np.float64)
-        if not (s > 0).all():
+        if not _all(s > 0):
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
         _fill(data, _part(2, curve_ndim), 1 / s, "sigma")
     n_i_ = np.asarray(n_i, dtype=np.float64)
-    if not (n_i_ > 0).all():
+    if not _all(n_i_ > 0):
         raise ValueError("n_i: the incident index must be > 0")
     _fill(scalars, (Ellipsis, 0), n_i_, "n_i")
     f90_ = np.asarray(f90, dtype=np.float64)
-    if not ((f90_ >= 0) & (f90_ <= 1)).all():
+    if not _all((f90_ >= 0) & (f90_ <= 1)):
         raise ValueError("f90: must lie in [0, 1]")
     _fill(scalars, (Ellipsis, 1), f90_, "f90")
     absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
@@ -990,6 +990,12 @@ def _fit(
     if batch == () and out["problem"] != 0:
         raise ValueError(f"cannot fit: {_problems(out['problem'], p)}")
     return _summarise(model, out)
+
+
+def _all(mask: Any) -> bool:
+    """``mask.all()``, without numpy's reduction machinery for a single value (a warm fit of
+    one curve spends more time in such checks than some of its kernels take)."""
+    return bool(mask) if np.ndim(mask) == 0 else bool(mask.all())
 
 
 def _part(i: int, curve_ndim: int) -> tuple[Any, ...]:
@@ -1034,13 +1040,13 @@ def _summarise(model: _Model, out: dict[str, np.ndarray]) -> FitResult:
     for name in ("internal", "damping"):
         del fields[name]
     converged = fields["converged"]
-    if converged.all():
+    if _all(converged):
         message = np.full(converged.shape, "converged", dtype=object)
     else:
         message = np.where(converged, "converged", "non-finite result").astype(object)
         message = np.where(code == 0, message, _SOLVER_TEXT[code])
     bad = problem != 0
-    if bad.any():
+    if not _all(~bad):
         message = np.where(bad, "not fitted: " + _problems(problem, p), message)
         for name, value in fields.items():
             mask = bad.reshape(bad.shape + (1,) * (value.ndim - bad.ndim))
