@@ -422,16 +422,17 @@ def _solve_one(
     used = weight > 0
     finite = jnp.isfinite(theta) & jnp.isfinite(reflectance)
     outside = used & finite & ((theta < 0) | (theta > 90))
+    # The three counts in one reduction (each reduction of a short curve is a kernel or two).
+    flags = jnp.stack([used & ~finite, outside, used]).astype(jnp.int32)
+    counts = jnp.sum(flags.reshape(3, -1), axis=1)
     problem = jnp.where(
-        ~jnp.all(finite | ~used),
-        1,
-        jnp.where(jnp.any(outside), 2, jnp.where(jnp.sum(used) < p, 3, 0)),
+        counts[0] > 0, 1, jnp.where(counts[1] > 0, 2, jnp.where(counts[2] < p, 3, 0))
     )
     bad = problem > 0
     cos = jnp.where(bad | ~used, 1.0, jnp.cos(jnp.deg2rad(jnp.where(used, theta, 0.0))))
     reflectance = jnp.where(bad, 0.5, jnp.where(used, reflectance, 0.0))
     weight = jnp.where(bad, 1.0, weight)
-    m = jnp.sum(weight > 0)
+    m = jnp.where(bad, weight.size, counts[2])  # the points fitted
 
     def internal_residuals(z: Array, _: Any) -> Array:
         model_r = model.internal_reflectance(cos, z, n_i, f90, polarization)
