@@ -336,7 +336,6 @@ def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
 def test_a_capped_solve_resumes_to_the_uncapped_answer():
     """The solver's step_cap option stops a solve as a step limit; resuming from where it
     stopped, with the damping it ended with, reaches the uncapped solve's answer."""
-    import jax.numpy as jnp
     import optimistix as optx
 
     curve = jnp.asarray(_curves(0.958, 6.69))  # aluminium: a few steps from the grid

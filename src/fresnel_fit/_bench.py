@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._approx import f82_tint_from_nk, schlick_f82
-from ._conductor import conductor, conductor_sp
+from ._conductor import conductor, conductor_sp, short_form_sp
 from ._dielectric import dielectric
 from ._error import schlick_error
 from ._named import NAMED_550
@@ -89,20 +89,12 @@ def numpy_conductor_sp(c: np.ndarray, n: float, k: float, n_i: float = 1.0) -> n
 
 
 def moeller_conductor(c: Any, n: Any, k: Any) -> Any:
-    """Mitsuba 3's ``fresnel_conductor`` formula (after Moeller, *Optics*, 1988), in jnp.
+    """Mitsuba 3's ``fresnel_conductor`` formula (:func:`short_form_sp`), unpolarised, in jnp.
 
     Run through XLA beside Mitsuba's own Dr.Jit build of it, it separates the cost of the
     formula from the cost of the compiler.
     """
-    c2 = c * c
-    s2 = 1 - c2
-    t1 = n * n - k * k - s2
-    a2b2 = jnp.sqrt(jnp.maximum(t1 * t1 + 4 * k * k * n * n, 0))
-    a = jnp.sqrt(jnp.maximum(0.5 * (a2b2 + t1), 0))
-    term1, term2 = a2b2 + c2, 2 * c * a
-    r_s = (term1 - term2) / (term1 + term2)
-    term3, term4 = a2b2 * c2 + s2 * s2, term2 * s2
-    r_p = r_s * (term3 - term4) / (term3 + term4)
+    r_s, r_p = short_form_sp(c, n, k)
     return 0.5 * (r_s + r_p)
 
 

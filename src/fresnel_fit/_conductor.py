@@ -93,6 +93,28 @@ def _conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[A
     return finish(r_s), finish(r_p)
 
 
+def short_form_sp(c: Array, eta: Array, kappa: Array) -> tuple[Array, Array]:
+    """``(R_s, R_p)`` by the renderers' short form, for a relative index ``eta + i kappa``.
+
+    Pharr, Jakob & Humphreys, *Physically Based Rendering*, 3rd ed., sec. 8.2.1
+    (``FrConductor``), as in Mitsuba 3's ``fresnel_conductor`` (after Moeller, *Optics*,
+    1988): two square roots and two divisions, no clamp of ``c`` and no guards. It loses
+    relative accuracy near index matching (``1 - R_s`` of two nearly equal terms), so it is
+    not :func:`conductor`; fits score their starting points with it, and the benchmark runs
+    it through XLA to separate Mitsuba's formula from Mitsuba's compiler.
+    """
+    c2 = c * c
+    s2 = 1 - c2
+    t0 = (eta - kappa) * (eta + kappa) - s2
+    a2_plus_b2 = jnp.sqrt(jnp.maximum(t0 * t0 + 4 * (eta * kappa) ** 2, 0))
+    a = jnp.sqrt(jnp.maximum(0.5 * (a2_plus_b2 + t0), 0))
+    t1, t2 = a2_plus_b2 + c2, 2 * c * a
+    r_s = (t1 - t2) / (t1 + t2)
+    t3, t4 = a2_plus_b2 * c2 + s2 * s2, t2 * s2
+    r_p = r_s * (t3 - t4) / (t3 + t4)
+    return r_s, r_p
+
+
 @functools.partial(jax.jit, static_argnames="polarization")
 def conductor(
     cos_theta_i: ArrayLike,

@@ -35,7 +35,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
-from ._conductor import conductor_sp
+from ._conductor import conductor_sp, short_form_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
 from ._schlick import best_f0, schlick_weight
 from ._solver import SmallLevenbergMarquardt, diagonal, small_inverse
@@ -231,28 +231,14 @@ def _conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str)
 
 
 def _coarse_conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, pol: str) -> Array:
-    """The conductor for scoring starts: the renderers' short form, with no guards.
+    """The conductor for scoring starts: :func:`short_form_sp`, unguarded.
 
-    Pharr, Jakob & Humphreys, *Physically Based Rendering*, 3rd ed., sec. 8.2.1
-    (``FrConductor``), as in Mitsuba 3's ``fresnel_conductor``: two square roots and two
-    divisions. It loses relative accuracy near index matching and its gradient is not
-    guarded, neither of which matters for choosing a basin; what does is that XLA fuses it
-    into far fewer kernels than the exact form (scoring a 512-curve chunk's 104 candidates
-    at 8 angles took 3.0 us a curve instead of 6.8). A non-finite score is never chosen.
+    Its loss of relative accuracy near index matching does not matter for choosing a basin;
+    what does is that XLA fuses it into far fewer kernels than the exact form (scoring a
+    512-curve chunk's 104 candidates at 8 angles took 3.0 us a curve instead of 6.8). A
+    non-finite score is never chosen.
     """
-    eta, kappa = p[0] / n_i, p[1] / n_i
-    c2 = c * c
-    s2 = 1 - c2
-    t0 = (eta - kappa) * (eta + kappa) - s2
-    a2_plus_b2 = jnp.sqrt(t0 * t0 + 4 * (eta * kappa) ** 2)
-    a = jnp.sqrt(jnp.maximum(0.5 * (a2_plus_b2 + t0), 0))
-    t1 = a2_plus_b2 + c2
-    t2 = 2 * c * a
-    r_s = (t1 - t2) / (t1 + t2)
-    t3 = a2_plus_b2 * c2 + s2 * s2
-    t4 = t2 * s2
-    r_p = r_s * (t3 - t4) / (t3 + t4)
-    return _pick(r_s, r_p, pol)
+    return _pick(*short_form_sp(c, p[0] / n_i, p[1] / n_i), pol)
 
 
 #: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR.
@@ -645,7 +631,10 @@ def _columns(p: int) -> dict[str, tuple[int, int, tuple[int, ...]]]:
 
 @functools.cache
 def _unpacking(p: int) -> tuple[tuple[str, slice, tuple[int, ...], str], ...]:
-    """Per field of a packed row: name, columns, per-curve shape, and kind (f, i or b)."""
+    """:func:`_columns` as :func:`_unpack` reads it: name, columns, shape, kind (f, i, b).
+
+    Precomputed because a warm fit of one curve is short enough for building these slices
+    and looking up the kinds at every call to show (6 us of about 100 in Python)."""
     kinds = {**dict.fromkeys(_INT_FIELDS, "i"), **dict.fromkeys(_BOOL_FIELDS, "b")}
     return tuple(
         (name, slice(start, stop), shape, kinds.get(name, "f"))
