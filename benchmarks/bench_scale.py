@@ -68,7 +68,7 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
     """Schlick float32 against a jitted negation (a copy through memory), in rounds.
 
     At 10**6 angles the 4 MB input and output sit in this machine's 8 MB last-level cache,
-    so the "copy" is a cache copy and Schlick's dozen vector instructions show; from 10**7
+    so the "copy" is a cache copy and Schlick's arithmetic shows; from 10**7
     (40 MB each way) both stream from memory, which is the bound the target is about. The
     two run alternately, best of each over the rounds, so that a slow spell of the shared
     machine hits both.
