@@ -68,7 +68,7 @@ def test_unit_ratio_clips_pins_and_keeps_the_formula_gradient():
     # about 1 at x = 1 (a clip or pin that dropped the numerator's tangent would give 0)
     eps = 2.0**-40
     for at in (False, True):
-        g = jax.grad(lambda x, at=at: ratio(x * x, x * (1 - eps), at=at, value=x * (1 - eps)))
+        g = jax.grad(lambda x, at=at: ratio(x * x, x * (1 - eps), at=at, value=1.0))
         assert float(g(1.0)) == pytest.approx(1 / (1 - eps), rel=1e-12)
     assert float(jax.grad(lambda x: ratio(3 * x, 4.0))(1.0)) == 0.75
     # where den**2 underflows in float32 the quotient rule gives 0 / 0; this does not

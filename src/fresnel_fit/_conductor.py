@@ -116,7 +116,12 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     # it, so R stays within its inputs' rounding ((1 - c)(1 + c) costs two more operations).
     c2 = c * c
     s2 = 1 - c2
-    g2_re = stable_difference(c2, d, a_eta, s2)  # Re(g**2); Im(g**2) = b_eta
+    # Re(g**2) (Im(g**2) = b_eta) in the form stable_difference chooses for the material,
+    # c2 - d or a_eta - s2, as (c2 - h) + low: with s2 = 1 - c2, c2 - 1 is -s2 exactly, so
+    # (h, low) = (d, 0) and (1, a_eta) give the two forms to the bit, two operations an angle
+    # (a per-material choice between two expressions compiled to a branch in the loop).
+    first = jnp.abs(d) <= jnp.abs(a_eta)
+    g2_re = (c2 - jnp.where(first, d, 1)) + jnp.where(first, 0, a_eta)
     modulus = safe_sqrt(g2_re * g2_re + b_eta * b_eta)  # |g|**2
     w = modulus + jnp.abs(g2_re)  # 2 max(Re g, Im g)**2
     n_num = d * d + b_eta * b_eta  # |1 - eta**2|**2
@@ -136,9 +141,12 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     big_w = jnp.sqrt(w2)
     # D_s = t sqrt(2w) |c + g|**2 and D_q = t sqrt(2w) |c g + sin**2|**2: sums of terms
     # >= 0, so without cancellation. D_s vanishes only at index-matched grazing incidence;
-    # wherever the index is matched (R = 0) both are set to 1 (W underflows there too).
-    den_s = jnp.where(matched, 1, big_w * (c2 + modulus) + c * u2)
-    den_q = jnp.where(matched, 1, big_w * (c2 * modulus + s2 * s2) + (c * s2) * u2)
+    # wherever the index is matched (numerator 0, R = 0) 1 is added to both, so that they
+    # are >= 1 (W underflows there too). An addition of 0 elsewhere, fused into the
+    # multiply-add: a select of 1 compiled to a branch in the loop.
+    one = matched.astype(c.dtype)
+    den_s = (big_w * (c2 + modulus) + one) + c * u2
+    den_q = (big_w * (c2 * modulus + s2 * s2) + one) + (c * s2) * u2
     q = (c2 * a_eta - s2) ** 2 + (c2 * b_eta) ** 2  # |eta**2 c**2 - sin**2|**2
     # Within a few decades of underflow the products below leave the dtype's range: NaN
     # there, never a wrong number.
@@ -159,7 +167,7 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
 def _ratio(t: _Terms, num: Array, den: Array) -> Array:
     """``num / den`` clipped to ``[0, 1]``, 1 at grazing incidence, NaN for invalid input."""
     unmatched = (~t.matched).astype(den.dtype)  # R = 0, not 1, at index-matched grazing
-    return jnp.where(t.valid, unit_ratio(num, den, t.grazing, den * unmatched), jnp.nan)
+    return jnp.where(t.valid, unit_ratio(num, den, t.grazing, unmatched), jnp.nan)
 
 
 @jax.jit

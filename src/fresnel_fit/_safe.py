@@ -92,14 +92,14 @@ def pin(mask: Array, value: ArrayLike, r: Array) -> Array:
 def unit_ratio(num: Array, den: Array, at: Array, value: Array) -> Array:
     """``num / den`` for non-negative terms whose ratio is in ``[0, 1]`` in real arithmetic.
 
-    The numerator is clipped to ``den`` (rounding-level excursions above 1 removed) and set
-    to ``value`` where ``at`` (``value = den`` pins a limit R = 1 that holds exactly). The
+    The numerator is clipped to ``den`` (rounding-level excursions above 1 removed), and the
+    ratio set to ``value`` where ``at`` (a limit that holds exactly, such as R = 1). The
     derivative is that of the unclipped formula, ``(dnum - R dden) / den``: it keeps the
     gradient at the clip and the pin (as :func:`clamp_unit` and :func:`pin` do), and, unlike
     the quotient rule's ``num dden / den**2``, it does not underflow to ``0 / 0`` where
     ``den`` is tiny in float32. A NaN numerator stays NaN.
     """
-    return jnp.where(at, value, jnp.where(num > den, den, num)) / den
+    return jnp.where(at, value, jnp.where(num > den, den, num) / den)
 
 
 @unit_ratio.defjvp
