@@ -166,6 +166,27 @@ def test_a_single_curve_fits_as_it_does_inside_a_batch():
         assert alone.converged  # step counts may differ: rounding decides the last steps
 
 
+def test_scalar_inputs_as_numbers_or_as_arrays_give_the_same_fit():
+    """Python numbers take a shorter path through the input checks than arrays do: the same
+    fit, to the bit, and the same errors for bad values."""
+    rng = np.random.default_rng(5)
+    curve = _curves(0.338, 2.549) + rng.normal(0, 1e-3, THETA.size)
+    numbers = ff.fit_nk(THETA, curve, sigma=1e-3, n_i=1.0)
+    for sigma, n_i in ((np.full(THETA.size, 1e-3), np.asarray(1.0)), (np.float64(1e-3), 1)):
+        arrays = ff.fit_nk(THETA, curve, sigma=sigma, n_i=n_i)
+        for name in ("values", "stderr", "covariance", "rms", "chi2_dof", "num_steps"):
+            np.testing.assert_array_equal(getattr(arrays, name), getattr(numbers, name))
+    for bad in (0.0, -1.0, np.nan, np.array([0.0])):
+        with pytest.raises(ValueError, match=r"^n_i: the incident index must be > 0"):
+            ff.fit_nk(THETA, curve, n_i=bad)
+    for bad in (0.0, np.nan, np.zeros(THETA.size)):
+        with pytest.raises(ValueError, match=r"^sigma: every value must be > 0"):
+            ff.fit_nk(THETA, curve, sigma=bad)
+    for bad in (1.5, -0.1, np.nan):
+        with pytest.raises(ValueError, match=r"^f90: must lie in \[0, 1\]"):
+            ff.fit_f0(THETA, curve, f90=bad)
+
+
 def test_the_fit_programs_xla_options_do_not_change_the_answers():
     """The fit programs are compiled with non-default XLA options on CPU (faster to
     compile); the same program compiled with XLA's defaults gives the same fits."""
@@ -176,7 +197,8 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
     rng = np.random.default_rng(9)
     curve = _curves(0.338, 2.549) + rng.normal(0, 1e-3, THETA.size)
     data = np.stack([THETA, curve, np.full(THETA.size, 1e3)])
-    scalars = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    # n_i, f90, absolute sigma, not resuming, no damping to resume, step cap; then (log n, kappa)
+    scalars = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 256.0, 0.0, 0.0])
     solver = _fit._DEFAULT_SOLVER
     rows = {}
     with jax.enable_x64(True):
@@ -199,6 +221,10 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
             np.testing.assert_allclose(
                 ours[..., start:stop], default[..., start:stop], rtol=rtol, err_msg=name
             )
+        # ... and a fit it is: steps taken, and the values near the truth.
+        assert np.all(ours[..., columns["num_steps"][0]] > 0)
+        start, stop, _ = columns["values"]
+        np.testing.assert_allclose(ours[..., start:stop].ravel(), [0.338, 2.549], rtol=2e-2)
 
 
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):

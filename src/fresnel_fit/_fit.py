@@ -698,10 +698,14 @@ def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
     """Split packed rows, shape ``batch + (row,)``, into named fields."""
     batch = packed.shape[:-1]
     floats, ints, bools = _unpacking(p)
-    out = {name: packed[..., columns].reshape(batch + shape) for name, columns, shape in floats}
-    whole = packed[..., ints].astype(np.int64)  # one conversion for all, then views
+    if batch == ():  # one row: plain slices (indexing with an Ellipsis costs more)
+        out = {name: packed[columns].reshape(shape) for name, columns, shape in floats}
+        whole, flags = packed[ints].astype(np.int64), packed[bools] != 0
+    else:
+        out = {name: packed[..., columns].reshape(batch + shape) for name, columns, shape in floats}
+        whole = packed[..., ints].astype(np.int64)  # one conversion for all, then views
+        flags = packed[..., bools] != 0
     out.update({name: whole[..., i] for i, name in enumerate(_INT_FIELDS)})
-    flags = packed[..., bools] != 0
     out.update({name: flags[..., i] for i, name in enumerate(_BOOL_FIELDS)})
     return out
 
@@ -886,7 +890,7 @@ def _solve_chunked(
     """Solve ``flat`` curves in chunks and rounds; returns the packed rows, shape (flat, -)."""
     flat = data.shape[0]
     p = len(MODELS[model_name].names)
-    if flat == 1:  # one curve: no vmap, no chunking (a smaller program, compiled faster)
+    if flat == 1:  # a batch of one curve: the program of batch shape () (see _fit)
         single = _program(True, model_name, polarization, solver, max_steps)
         return np.asarray(single(data[0], scalars[0]))[None]
     size = min(flat, CHUNK)
@@ -998,37 +1002,30 @@ def _fit(
         raise ValueError(
             f"theta_deg (shape {np.shape(theta_deg)}) and R (shape {r.shape}) do not match"
         ) from None
-    scalars = np.zeros((*batch, len(_INPUT_SCALARS) + p))
     if sigma is None:
         data[_part(2, curve_ndim)] = 1.0
     else:
-        s = np.asarray(sigma, dtype=np.float64)
+        s = _float_or_array(sigma)
         if not _all(s > 0):
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
         _fill(data, _part(2, curve_ndim), 1 / s, "sigma")
-    n_i_ = np.asarray(n_i, dtype=np.float64)
-    if not _all(n_i_ > 0):
-        raise ValueError("n_i: the incident index must be > 0")
-    _fill(scalars, (Ellipsis, 0), n_i_, "n_i")
-    f90_ = np.asarray(f90, dtype=np.float64)
-    if not _all((f90_ >= 0) & (f90_ <= 1)):
-        raise ValueError("f90: must lie in [0, 1]")
-    _fill(scalars, (Ellipsis, 1), f90_, "f90")
     absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
-    _fill(scalars, (Ellipsis, 2), absolute, "absolute_sigma")
-    scalars[..., _IN["step_cap"]] = max_steps
-    flat = math.prod(batch)
-    data = data.reshape(flat, 3, *curve_shape)
-    scalars = scalars.reshape(flat, -1)
+    scalars = _scalars(batch, p, n_i, f90, absolute, max_steps)
+    solver = solver if solver is not None else _DEFAULT_SOLVER
     with jax.enable_x64(True):  # numpy float64 inputs stay float64 inside
-        packed = _solve_chunked(
-            model_name,
-            polarization,
-            solver if solver is not None else _DEFAULT_SOLVER,
-            int(max_steps),
-            data,
-            scalars,
-        ).reshape((*batch, -1))
+        if batch == ():  # one curve: no vmap, no chunking (a smaller program, compiled faster)
+            program = _program(True, model_name, polarization, solver, int(max_steps))
+            packed = np.asarray(program(data, scalars))
+        else:
+            flat = math.prod(batch)
+            packed = _solve_chunked(
+                model_name,
+                polarization,
+                solver,
+                int(max_steps),
+                data.reshape(flat, 3, *curve_shape),
+                scalars.reshape(flat, -1),
+            ).reshape((*batch, -1))
     out = _unpack(packed, p)
     if batch == () and out["problem"] != 0:
         raise ValueError(f"cannot fit: {_problems(out['problem'], p)}")
@@ -1038,7 +1035,37 @@ def _fit(
 def _all(mask: Any) -> bool:
     """``mask.all()``, without numpy's reduction machinery for a single value (a warm fit of
     one curve spends more time in such checks than some of its kernels take)."""
-    return bool(mask) if np.ndim(mask) == 0 else bool(mask.all())
+    if type(mask) is bool:
+        return mask
+    return bool(mask) if getattr(mask, "ndim", 0) == 0 else bool(mask.all())
+
+
+def _float_or_array(x: Any) -> float | np.ndarray:
+    """``x`` as a Python float if it is a (Python or numpy) scalar number, else as a float64
+    array: a scalar is checked and packed without numpy's array machinery (see _all)."""
+    if isinstance(x, (float, int, np.floating, np.integer)):
+        return float(x)
+    return np.asarray(x, dtype=np.float64)
+
+
+def _scalars(
+    batch: tuple[int, ...], p: int, n_i: Any, f90: Any, absolute: Any, max_steps: int
+) -> np.ndarray:
+    """The per-curve scalars of a fit program (see _INPUT_SCALARS), shape ``batch + (6 + p,)``,
+    after checking ``n_i`` and ``f90``."""
+    n_i_, f90_ = _float_or_array(n_i), _float_or_array(f90)
+    if not _all(n_i_ > 0):
+        raise ValueError("n_i: the incident index must be > 0")
+    if not _all((f90_ >= 0) & (f90_ <= 1)):
+        raise ValueError("f90: must lie in [0, 1]")
+    if batch == () and type(n_i_) is float and type(f90_) is float and type(absolute) is bool:
+        return np.array([n_i_, f90_, absolute, 0.0, 0.0, max_steps] + [0.0] * p)
+    scalars = np.zeros((*batch, len(_INPUT_SCALARS) + p))
+    _fill(scalars, (Ellipsis, 0), n_i_, "n_i")
+    _fill(scalars, (Ellipsis, 1), f90_, "f90")
+    _fill(scalars, (Ellipsis, 2), absolute, "absolute_sigma")
+    scalars[..., _IN["step_cap"]] = max_steps
+    return scalars
 
 
 def _part(i: int, curve_ndim: int) -> tuple[Any, ...]:
