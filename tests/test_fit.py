@@ -227,6 +227,25 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers():
         np.testing.assert_allclose(ours[..., start:stop].ravel(), [0.338, 2.549], rtol=2e-2)
 
 
+@pytest.mark.parametrize("batch", [False, True])
+def test_the_deferred_start_gives_the_fits_of_an_evaluated_start(batch):
+    """The default solver evaluates the start in its first iteration (deferred_start): the
+    same fits, steps and error bars as with the start evaluated in init."""
+    rng = np.random.default_rng(4)
+    curves = np.stack(
+        [_curves(n, k) for n, k in ((0.338, 2.549), (1.5, 0.0), (0.958, 6.69), (2.4, 0.3))]
+    )
+    curves = curves + rng.normal(0, 1e-3, curves.shape)
+    eager = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
+    for curve in [curves] if batch else curves:
+        deferred_fit = ff.fit_nk(THETA, curve, sigma=1e-3)
+        eager_fit = ff.fit_nk(THETA, curve, sigma=1e-3, solver=eager)
+        np.testing.assert_array_equal(deferred_fit.num_steps, eager_fit.num_steps)
+        assert np.all(deferred_fit.num_steps > 0) and np.all(deferred_fit.converged)
+        np.testing.assert_allclose(deferred_fit.values, eager_fit.values, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(deferred_fit.stderr, eager_fit.stderr, rtol=1e-6)
+
+
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
     from fresnel_fit import _fit
 
@@ -359,9 +378,11 @@ def test_ill_conditioned_fits_stop_in_the_valley_instead_of_crawling():
     assert np.median(excess) < 0.1  # Delta chi2 = 1 is a one-sigma change
 
 
-def test_a_capped_solve_resumes_to_the_uncapped_answer():
+@pytest.mark.parametrize("deferred_start", [False, True])
+def test_a_capped_solve_resumes_to_the_uncapped_answer(deferred_start):
     """The solver's step_cap option stops a solve as a step limit; resuming from where it
-    stopped, with the damping it ended with, reaches the uncapped solve's answer."""
+    stopped, with the damping it ended with, reaches the uncapped solve's answer. With
+    deferred_start, optimistix counts the evaluation of the start as one more step."""
     import optimistix as optx
 
     curve = jnp.asarray(_curves(0.958, 6.69))  # aluminium: a few steps from the grid
@@ -370,7 +391,7 @@ def test_a_capped_solve_resumes_to_the_uncapped_answer():
     def residuals(z, _):
         return ff.conductor(cos, jnp.exp(z[0]), jnp.sqrt(jnp.maximum(z[1], 0.0))) - curve
 
-    solver = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
+    solver = ff.SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, deferred_start=deferred_start)
     start = jnp.array([0.0, 4.0])  # (log n, k**2) = (1, 2)
     lower = {"lower_bound": jnp.array([-jnp.inf, 0.0])}
     with jax.enable_x64(True):
@@ -387,7 +408,8 @@ def test_a_capped_solve_resumes_to_the_uncapped_answer():
             throw=False,
         )
     assert capped.result == optx.RESULTS.nonlinear_max_steps_reached
-    assert capped.stats["num_steps"] == 2 and whole.stats["num_steps"] > 2
+    assert capped.state.steps == 2 and whole.state.steps > 2
+    assert capped.stats["num_steps"] == capped.state.steps + deferred_start
     assert whole.result == optx.RESULTS.successful == resumed.result
     np.testing.assert_allclose(resumed.value, whole.value, rtol=1e-9)
     np.testing.assert_allclose(np.exp(whole.value[0]), 0.958, rtol=1e-8)

@@ -501,7 +501,8 @@ def _solve_one(
         solver,
         jnp.where(resuming, resume, model.to_internal(start)),
         options=options,
-        max_steps=max_steps,
+        # With deferred_start, optimistix counts the evaluation of the start as a step.
+        max_steps=max_steps + 1 if getattr(solver, "deferred_start", False) else max_steps,
         throw=False,
     )
     z = sol.value
@@ -549,7 +550,7 @@ def _solve_one(
     summary.update(
         rms=jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1)),
         num_points=m,
-        num_steps=sol.stats["num_steps"],
+        num_steps=state.steps if isinstance(state, _SmallState) else sol.stats["num_steps"],
         code=code,
         problem=problem,
         converged=(code == 0) & jnp.all(jnp.isfinite(values)),
@@ -953,7 +954,7 @@ def _solve_chunked(
     return result
 
 
-_DEFAULT_SOLVER = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)
+_DEFAULT_SOLVER = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, deferred_start=True)
 
 
 def _fit(
@@ -1152,11 +1153,12 @@ _COMMON_DOC = """
         ragged batches).
     solver
         Any optimistix least-squares solver; default
-        ``SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10)``, an optimistix solver with
-        closed-form normal equations that honours the bound ``k >= 0`` (other solvers see
-        ``k = sqrt(max(kappa, 0))``, flat below the bound).
+        ``SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, deferred_start=True)``, an
+        optimistix solver with closed-form normal equations that honours the bound ``k >= 0``
+        (other solvers see ``k = sqrt(max(kappa, 0))``, flat below the bound).
     max_steps
-        Solver step limit; a curve that reaches it is reported, not raised.
+        Solver step limit (steps taken, the start's evaluation not counted); a curve that
+        reaches it is reported, not raised.
     absolute_sigma
         Whether ``sigma`` holds absolute standard deviations (default: True when ``sigma``
         is given); a bool or one per curve. False treats it as relative weights and scales

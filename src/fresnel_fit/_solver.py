@@ -35,6 +35,7 @@ optimistix solvers ignore these options.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -58,6 +59,7 @@ class _State(eqx.Module):
     done: Array
     result: Any  # an optx.RESULTS item
     steps: Array  # steps taken by this solve
+    fresh: Array  # deferred_start, before the first iteration (which evaluates y)
 
 
 def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Array, Any]:
@@ -190,6 +192,14 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     initial_damping
         ``lambda`` at the start, relative to ``max diag(J^T J)``. Small, as fits here start
         from a scored grid: Gauss-Newton steps from the first step, damping only on failure.
+    deferred_start
+        Evaluate the residuals and Jacobian at the start in the first iteration of the
+        solve's loop instead of in ``init``. The compiled solve then holds one copy of
+        that evaluation instead of two: the fit programs, which use it, compile in 1.1
+        instead of 1.7 s (one curve) and 2.1 instead of 2.6 s (a batch), and run as fast
+        (measured on the development machine); the results are the same. optimistix's
+        ``max_steps`` and ``stats["num_steps"]`` then count that first iteration as a
+        step: ``state.steps`` counts the steps taken either way.
     ill_conditioned, ill_ftol
         Where the scaled ``J^T J`` has a condition number above ``ill_conditioned`` (the
         parameters trade off: correlation beyond 0.999998 for two), the loss tolerance is
@@ -205,6 +215,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     norm: Callable[[Any], Array] = optx.max_norm
     ftol: float = 1e-10
     initial_damping: float = 1e-9
+    deferred_start: bool = False
     ill_conditioned: float = 1e6
     ill_ftol: float = 1e-4
 
@@ -222,6 +233,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             done=jnp.array(False),
             result=optx.RESULTS.successful,
             steps=jnp.array(0),
+            fresh=jnp.array(False),
         )
         return state, aux
 
@@ -235,9 +247,24 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         aux_struct: Any,
         tags: frozenset[object],
     ) -> _State:
+        resumed = options.get("damping")  # the damping a previous solve ended with
+        if self.deferred_start:  # a placeholder, replaced by the first iteration (see step)
+            size = sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(f_struct))
+            zero = jnp.zeros((), y.dtype)
+            return _State(
+                residual=jnp.zeros(size, y.dtype),
+                jtj=jnp.zeros((y.size, y.size), y.dtype),
+                gradient=jnp.zeros(y.size, y.dtype),
+                loss=jnp.full((), jnp.inf, y.dtype),
+                damping=zero if resumed is None else jnp.asarray(resumed, y.dtype),
+                growth=jnp.full((), 2.0, y.dtype),
+                done=jnp.array(False),
+                result=optx.RESULTS.successful,
+                steps=jnp.array(0),
+                fresh=jnp.array(True),
+            )
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), jnp.full((), 2.0, y.dtype))
         damping = self.initial_damping * jnp.max(diagonal(state.jtj))
-        resumed = options.get("damping")  # the damping a previous solve ended with
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
         initialised: _State = eqx.tree_at(lambda s: s.damping, state, damping)
@@ -266,15 +293,18 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             delta = jnp.where(free, _solve_small(a, -jnp.where(free, state.gradient, 0)), 0)
         else:
             delta = _solve_small(a, -state.gradient)
-        y_new = _project(y + delta, options)
+        fresh = state.fresh
+        y_new = _project(y + jnp.where(fresh, 0, delta), options)
         delta = y_new - y  # the step actually taken, for the predicted reduction
         trial, aux = self._state(fn, y_new, args, state.damping, state.growth)
         predicted = -(delta @ state.gradient) - 0.5 * (delta @ state.jtj @ delta)
         actual = state.loss - trial.loss
         rho = jnp.where(predicted > 0, actual / jnp.where(predicted > 0, predicted, 1), -1.0)
-        accept = jnp.isfinite(trial.loss) & (actual > 0) & (rho > 1e-4)
+        accept = fresh | (jnp.isfinite(trial.loss) & (actual > 0) & (rho > 1e-4))
         shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
         damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
+        start = self.initial_damping * jnp.max(diagonal(trial.jtj))
+        damping = jnp.where(fresh, jnp.where(state.damping > 0, state.damping, start), damping)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
         ill = _ill_conditioned(state.jtj, self.ill_conditioned)
@@ -295,7 +325,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             & ~_ill_conditioned(trial.jtj, self.ill_conditioned)
             & (_decrement(trial.jtj, trial.gradient) <= self.ftol * trial.loss)
         )
-        done = small_step | flat | settled | stationary | ~jnp.isfinite(damping)
+        done = ~fresh & (small_step | flat | settled | stationary) | ~jnp.isfinite(damping)
         keep = jax.tree_util.tree_map(
             lambda new, old: jnp.where(accept, new, old),
             (y_new, trial.residual, trial.jtj, trial.gradient, trial.loss),
@@ -314,7 +344,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             growth=growth,
             done=done,
             result=result,
-            steps=state.steps + 1,
+            steps=state.steps + jnp.where(fresh, 0, 1),
+            fresh=jnp.array(False),
         )
         return y_out, new_state, aux
 
@@ -332,7 +363,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             return state.done, state.result
         # A round of a longer solve: stop at the cap, reported as a step limit (the caller
         # resumes from y and the damping, see options["damping"]).
-        capped = ~state.done & (state.steps >= cap)
+        capped = ~state.done & (state.steps >= cap) & ~state.fresh  # the start is evaluated
         result = optx.RESULTS.where(capped, optx.RESULTS.nonlinear_max_steps_reached, state.result)
         return state.done | capped, result
 
