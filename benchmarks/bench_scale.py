@@ -64,6 +64,48 @@ def scipy_lm(data: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return np.abs(np.array(out))
 
 
+def conductor_against_mitsuba(rng: np.random.Generator) -> None:
+    """The exact float32 conductor against Mitsuba 3's Dr.Jit ``fresnel_conductor`` (gold at
+    550 nm, 10**6 angles), alternately in rounds like :func:`schlick_against_copy`: best of
+    each over the rounds, so that a slow spell of the shared machine hits both."""
+    cos = jnp.asarray(rng.random(1_000_000), jnp.float32)
+    gold = ff.materials.load("gold").at(550)
+    # On the device before the clock starts, like Mitsuba's index (a numpy scalar would be
+    # transferred at every call: about 3 % of the time here).
+    n, k = jnp.float32(gold[0]), jnp.float32(gold[1])
+    conductor = jax.jit(lambda c, n, k: ff.conductor(c, n, k))
+
+    def ours() -> None:
+        conductor(cos, n, k).block_until_ready()
+
+    print("evaluation, 10^6 angles, float32")
+    try:
+        dr = importlib.import_module("drjit")
+        mi = importlib.import_module("mitsuba")
+        mi.set_variant("llvm_ad_rgb")
+        c_mi, eta = mi.Float(np.asarray(cos)), mi.Complex2f(float(n), float(k))
+
+        def theirs() -> None:
+            out = mi.fresnel_conductor(c_mi, eta)
+            dr.eval(out)
+            dr.sync_thread()
+
+    except Exception as error:  # the optional peer
+        reason = str(error).splitlines()[0][:80] if str(error) else type(error).__name__
+        print(f"  exact conductor       {best_time(ours, 20) / cos.size * 1e9:6.2f} ns/eval")
+        print(f"  Mitsuba not run ({reason})")
+        return
+    t_ours = t_theirs = np.inf
+    for _ in range(5):
+        t_ours = min(t_ours, best_time(ours, 6))
+        t_theirs = min(t_theirs, best_time(theirs, 6))
+    print(f"  exact conductor       {t_ours / cos.size * 1e9:6.2f} ns/eval")
+    print(
+        f"  Mitsuba conductor     {t_theirs / cos.size * 1e9:6.2f} ns/eval   "
+        f"ratio {t_theirs / t_ours:.2f}x (target >= 1.0)"
+    )
+
+
 def schlick_against_copy(rng: np.random.Generator) -> None:
     """Schlick float32 against a jitted negation (a copy through memory), in rounds.
 
@@ -136,34 +178,7 @@ def main() -> None:
         f"{wrong(theirs_values[good[:m]], truth[:m][good[:m]]).mean():.2%}"
     )
 
-    cos = jnp.asarray(rng.random(1_000_000), jnp.float32)
-    gold = ff.materials.load("gold").at(550)
-    n, k = np.float32(gold[0]), np.float32(gold[1])
-    conductor = jax.jit(lambda c, n, k: ff.conductor(c, n, k))
-    t_cond = best_time(lambda: conductor(cos, n, k).block_until_ready(), 20) / cos.size * 1e9
-    print("evaluation, 10^6 angles, float32")
-    print(f"  exact conductor       {t_cond:6.2f} ns/eval")
-    try:
-        dr = importlib.import_module("drjit")
-        mi = importlib.import_module("mitsuba")
-        mi.set_variant("llvm_ad_rgb")
-        c_mi, eta = mi.Float(np.asarray(cos)), mi.Complex2f(float(n), float(k))
-
-        def run():
-            out = mi.fresnel_conductor(c_mi, eta)
-            dr.eval(out)
-            dr.sync_thread()
-
-        t_mi = best_time(run, 20) / cos.size * 1e9
-        print(
-            f"  Mitsuba conductor     {t_mi:6.2f} ns/eval   "
-            f"ratio {t_mi / t_cond:.2f}x (target >= 1.0)"
-        )
-    except Exception as error:  # the optional peer
-        print(
-            "  Mitsuba not run "
-            f"({str(error).splitlines()[0][:80] if str(error) else type(error).__name__})"
-        )
+    conductor_against_mitsuba(rng)
     schlick_against_copy(rng)
     if args.million:
         big, big_sigma, _, _ = make_curves(1_000_000, rng)

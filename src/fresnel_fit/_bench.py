@@ -236,7 +236,7 @@ def measure_models(bench: Bench, params: dict[str, dict[str, float]]) -> None:
         for name in MATERIALS
     }
     c32 = jnp.asarray(cos_timed, jnp.float32)
-    gold = (np.float32(params["gold"]["n"]), np.float32(params["gold"]["k"]))
+    gold = (jnp.float32(params["gold"]["n"]), jnp.float32(params["gold"]["k"]))  # on device
     seconds = best_time(lambda: fn(c32, *gold).block_until_ready(), bench.repeat)
     bench.rows.append(
         Row(
