@@ -1,5 +1,6 @@
 """Fitting: recovery of noise-free parameters, calibrated error bars, batches, flags."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -278,6 +279,15 @@ def test_result_fields_and_records():
     assert jax.tree_util.tree_leaves(fit)  # a pytree
     with pytest.raises(KeyError, match="f0"):
         fit["f0"]
+    # Built without the dataclass's __init__ (FitResult._of), it is the object __init__ makes:
+    # the same fields, frozen, a pytree that round-trips.
+    fields = {f.name: getattr(fit, f.name) for f in dataclasses.fields(fit)}
+    assert vars(ff.FitResult(**fields)).keys() == vars(fit).keys()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fit.rms = np.array(0.0)  # type: ignore[misc]
+    leaves, tree = jax.tree_util.tree_flatten(fit)
+    again = jax.tree_util.tree_unflatten(tree, leaves)
+    assert again.model == fit.model and np.array_equal(again.values, fit.values)
 
 
 def test_fits_leave_the_callers_precision_alone():
@@ -544,3 +554,13 @@ def test_unpacking_a_packed_row_gives_each_field_its_own_columns(p):
         np.testing.assert_array_equal(out[name], np.broadcast_to(want, (3, *shape)), err_msg=name)
         if name in _fit._INT_FIELDS:
             assert out[name].dtype == np.int64
+    # One row (batch shape ()) is unpacked by its own plan: the same fields, shapes and dtypes,
+    # with the flags set (nonzero columns) and clear (zeroed).
+    clear = packed[0].copy()
+    clear[[columns[name][0] for name in _fit._BOOL_FIELDS]] = 0.0
+    for row in (packed[0], clear):
+        one, many = _fit._unpack(row, p), _fit._unpack(row[None], p)
+        assert set(one) == set(many)
+        for name in one:
+            assert isinstance(one[name], np.ndarray) and one[name].dtype == many[name].dtype, name
+            np.testing.assert_array_equal(one[name], many[name][0], err_msg=name)

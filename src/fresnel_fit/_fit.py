@@ -143,6 +143,15 @@ class FitResult:
     poorly_determined: np.ndarray
     message: np.ndarray
 
+    @classmethod
+    def _of(cls, **fields: Any) -> FitResult:
+        """``FitResult(**fields)`` without the frozen dataclass's per-field
+        ``object.__setattr__`` (3 of a warm single fit's microseconds): the same object, as
+        there is no ``__post_init__``."""
+        result = cls.__new__(cls)
+        result.__dict__.update(fields)
+        return result
+
     @property
     def batch_shape(self) -> tuple[int, ...]:
         return tuple(self.rms.shape)
@@ -695,17 +704,38 @@ def _unpacking(p: int) -> tuple[tuple[tuple[str, slice, tuple[int, ...]], ...], 
     return floats, run(_INT_FIELDS), run(_BOOL_FIELDS)
 
 
+@functools.cache
+def _row_unpacking(p: int) -> tuple[tuple[str, Any, tuple[int, ...] | None], ...]:
+    """:func:`_unpacking` for a single row: per float field its index into the row and the
+    shape to give it (None where the index gives it already): a slice for a vector, and an
+    ``(i, ...)`` index for a scalar, a 0-d view in one step (a slice and a reshape took four
+    times as long, and a warm fit of one curve unpacks 15 fields)."""
+    floats, _, _ = _unpacking(p)
+    plan: list[tuple[str, Any, tuple[int, ...] | None]] = []
+    for name, columns, shape in floats:
+        if shape == ():
+            plan.append((name, (columns.start, Ellipsis), None))
+        else:
+            plan.append((name, columns, None if len(shape) == 1 else shape))
+    return tuple(plan)
+
+
 def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
     """Split packed rows, shape ``batch + (row,)``, into named fields."""
     batch = packed.shape[:-1]
     floats, ints, bools = _unpacking(p)
-    if batch == ():  # one row: plain slices (indexing with an Ellipsis costs more)
-        out = {name: packed[columns].reshape(shape) for name, columns, shape in floats}
-        whole, flags = packed[ints].astype(np.int64), packed[bools] != 0
-    else:
-        out = {name: packed[..., columns].reshape(batch + shape) for name, columns, shape in floats}
-        whole = packed[..., ints].astype(np.int64)  # one conversion for all, then views
-        flags = packed[..., bools] != 0
+    if batch == ():  # one row (see _row_unpacking)
+        out = {
+            name: packed[index] if shape is None else packed[index].reshape(shape)
+            for name, index, shape in _row_unpacking(p)
+        }
+        whole, flags = packed[ints].astype(np.int64), packed[bools].astype(bool)  # 0 or 1
+        out.update({name: whole[i, ...] for i, name in enumerate(_INT_FIELDS)})
+        out.update({name: flags[i, ...] for i, name in enumerate(_BOOL_FIELDS)})
+        return out
+    out = {name: packed[..., columns].reshape(batch + shape) for name, columns, shape in floats}
+    whole = packed[..., ints].astype(np.int64)  # one conversion for all, then views
+    flags = packed[..., bools] != 0
     out.update({name: whole[..., i] for i, name in enumerate(_INT_FIELDS)})
     out.update({name: flags[..., i] for i, name in enumerate(_BOOL_FIELDS)})
     return out
@@ -997,19 +1027,20 @@ def _fit(
         # Everything a curve needs goes into two arrays (one transfer each): data holds
         # theta_deg, R and 1/sigma; scalars the per-curve numbers of _INPUT_SCALARS.
         data = np.empty((*batch, 3, *curve_shape))
-        data[_part(0, curve_ndim)] = theta
-        data[_part(1, curve_ndim)] = r
+        batched = batch != ()
+        data[_part(0, curve_ndim, batched)] = theta
+        data[_part(1, curve_ndim, batched)] = r
     except ValueError:
         raise ValueError(
             f"theta_deg (shape {np.shape(theta_deg)}) and R (shape {r.shape}) do not match"
         ) from None
     if sigma is None:
-        data[_part(2, curve_ndim)] = 1.0
+        data[_part(2, curve_ndim, batched)] = 1.0
     else:
         s = _float_or_array(sigma)
         if not _all(s > 0):
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
-        _fill(data, _part(2, curve_ndim), 1 / s, "sigma")
+        _fill(data, _part(2, curve_ndim, batched), 1 / s, "sigma")
     absolute = (sigma is not None) if absolute_sigma is None else np.asarray(absolute_sigma, bool)
     scalars = _scalars(batch, p, n_i, f90, absolute, max_steps)
     solver = solver if solver is not None else _DEFAULT_SOLVER
@@ -1069,12 +1100,14 @@ def _scalars(
     return scalars
 
 
-def _part(i: int, curve_ndim: int) -> tuple[Any, ...]:
-    """Index of part ``i`` of a ``data`` array of shape ``batch + (3,) + curve``."""
-    return (Ellipsis, i) + (slice(None),) * curve_ndim
+@functools.cache
+def _part(i: int, curve_ndim: int, batched: bool = True) -> Any:
+    """Index of part ``i`` of a ``data`` array of shape ``batch + (3,) + curve`` (a plain
+    ``i`` for one curve, ``batch == ()``: indexing with an Ellipsis costs more)."""
+    return (Ellipsis, i) + (slice(None),) * curve_ndim if batched else i
 
 
-def _fill(target: np.ndarray, index: tuple[Any, ...], value: Any, name: str) -> None:
+def _fill(target: np.ndarray, index: Any, value: Any, name: str) -> None:
     """``target[index] = value``, broadcasting, with an error that names the parameter."""
     try:
         target[index] = value
@@ -1111,6 +1144,13 @@ def _summarise(model: _Model, out: dict[str, np.ndarray]) -> FitResult:
     for name in ("internal", "damping"):
         del fields[name]
     converged = fields["converged"]
+    if converged.ndim == 0 and problem == 0:  # one curve, in Python scalars (fewer numpy calls)
+        word = (
+            "converged" if converged else _SOLVER_TEXT[int(code)] if code else "non-finite result"
+        )
+        return FitResult._of(
+            model=model.name, names=model.names, message=np.array(word, dtype=object), **fields
+        )
     if _all(converged):
         message = (
             np.array("converged", dtype=object)
@@ -1133,7 +1173,7 @@ def _summarise(model: _Model, out: dict[str, np.ndarray]) -> FitResult:
                 fields[name] = value | bad
             else:
                 fields[name] = np.where(mask, np.nan, value)
-    return FitResult(model=model.name, names=model.names, message=message, **fields)
+    return FitResult._of(model=model.name, names=model.names, message=message, **fields)
 
 
 # --- public entry points -------------------------------------------------------------------
