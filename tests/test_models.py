@@ -385,3 +385,22 @@ def test_conductor_float32_holds_for_a_medium_of_much_lower_index():
         want = np.asarray(ff.conductor(jnp.asarray(np.asarray(c, np.float32), np.float64), n, k))
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
     assert np.isnan(ff.conductor(np.float32(1.0), np.float32(1e-11), np.float32(0.0)))
+
+
+def test_the_branch_free_form_of_g2_is_the_chosen_form_to_the_bit():
+    """stable_difference_of_c2 (the conductor's loop) gives, for sin**2 = 1 - cos**2, exactly
+    what stable_difference gives: c2 - (1 - eta**2) near index matching, eta**2 - sin**2 for
+    a medium of much lower index, on both sides of the critical angle."""
+    from fresnel_fit._dielectric import stable_difference, stable_difference_of_c2
+
+    rng = np.random.default_rng(11)
+    for dtype in (np.float32, np.float64):
+        c2 = jnp.asarray(np.concatenate([rng.random(500), [0.0, 1.0]]), dtype)
+        s2 = 1 - c2
+        for one_minus_eta2 in (1e-7, -3e-4, 0.4, 0.9999, 1.0 - 1e-9, 7.5, -2.0):
+            eta2 = dtype(1.0) - dtype(one_minus_eta2)  # rounded: the forms differ in the bits
+            d = jnp.asarray(one_minus_eta2, dtype)
+            e = jnp.asarray(eta2, dtype)
+            np.testing.assert_array_equal(
+                stable_difference_of_c2(c2, d, e), stable_difference(c2, d, e, s2)
+            )

@@ -56,7 +56,12 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from ._dielectric import Polarization, select_polarization, stable_difference
+from ._dielectric import (
+    Polarization,
+    select_polarization,
+    stable_difference,
+    stable_difference_of_c2,
+)
 from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt, unit_ratio
 
 __all__ = ["conductor"]
@@ -116,12 +121,7 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     # it, so R stays within its inputs' rounding ((1 - c)(1 + c) costs two more operations).
     c2 = c * c
     s2 = 1 - c2
-    # Re(g**2) (Im(g**2) = b_eta) in the form stable_difference chooses for the material,
-    # c2 - d or a_eta - s2, as (c2 - h) + low: with s2 = 1 - c2, c2 - 1 is -s2 exactly, so
-    # (h, low) = (d, 0) and (1, a_eta) give the two forms to the bit, two operations an angle
-    # (a per-material choice between two expressions compiled to a branch in the loop).
-    first = jnp.abs(d) <= jnp.abs(a_eta)
-    g2_re = (c2 - jnp.where(first, d, 1)) + jnp.where(first, 0, a_eta)
+    g2_re = stable_difference_of_c2(c2, d, a_eta)  # Re(g**2); Im(g**2) = b_eta
     modulus = safe_sqrt(g2_re * g2_re + b_eta * b_eta)  # |g|**2
     w = modulus + jnp.abs(g2_re)  # 2 max(Re g, Im g)**2
     n_num = d * d + b_eta * b_eta  # |1 - eta**2|**2

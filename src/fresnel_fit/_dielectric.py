@@ -71,8 +71,24 @@ def stable_difference(c2: Array, one_minus_eta2: Array, eta2: Array, s2: Array) 
     4,000 random points' largest errors unchanged), and an angle costs one subtraction.
     Works for real ``eta**2`` and for the real part of a complex one.
     """
-    first = jnp.abs(one_minus_eta2) <= jnp.abs(eta2)
+    first = _first_form(one_minus_eta2, eta2)
     return jnp.where(first, c2 - one_minus_eta2, eta2 - s2)
+
+
+def stable_difference_of_c2(c2: Array, one_minus_eta2: Array, eta2: Array) -> Array:
+    """:func:`stable_difference` for ``sin**2 = 1 - cos**2`` (as rounded), without a choice
+    per angle: ``(c2 - h) + low`` with per-material ``(h, low) = (1 - eta**2, 0)`` or
+    ``(1, eta**2)``, which gives either form to the bit (``c2 - 1`` is ``-(1 - c2)``
+    exactly). Two operations an angle: a per-material choice between two expressions
+    compiled to a branch inside the conductor's loop.
+    """
+    first = _first_form(one_minus_eta2, eta2)
+    return (c2 - jnp.where(first, one_minus_eta2, 1)) + jnp.where(first, 0, eta2)
+
+
+def _first_form(one_minus_eta2: Array, eta2: Array) -> Array:
+    """Whether ``cos**2 - (1 - eta**2)`` is the form of ``g**2`` for this material."""
+    return jnp.abs(one_minus_eta2) <= jnp.abs(eta2)
 
 
 def dielectric_sp(

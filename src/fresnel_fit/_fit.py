@@ -735,7 +735,7 @@ def _unpack(packed: np.ndarray, p: int) -> dict[str, np.ndarray]:
         return out
     out = {name: packed[..., columns].reshape(batch + shape) for name, columns, shape in floats}
     whole = packed[..., ints].astype(np.int64)  # one conversion for all, then views
-    flags = packed[..., bools] != 0
+    flags = packed[..., bools].astype(bool)  # 0 or 1
     out.update({name: whole[..., i] for i, name in enumerate(_INT_FIELDS)})
     out.update({name: flags[..., i] for i, name in enumerate(_BOOL_FIELDS)})
     return out
