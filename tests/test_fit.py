@@ -564,3 +564,48 @@ def test_unpacking_a_packed_row_gives_each_field_its_own_columns(p):
         for name in one:
             assert isinstance(one[name], np.ndarray) and one[name].dtype == many[name].dtype, name
             np.testing.assert_array_equal(one[name], many[name][0], err_msg=name)
+
+
+@pytest.mark.parametrize("fit_name", ["fit_ior", "fit_nk"])
+def test_indices_are_fitted_relative_to_n_i_and_scaled_after(fit_name):
+    """The reflectance depends on the index only through n / n_i, so the fits solve for
+    the relative index and scale it by n_i afterwards: the same curve fitted from a medium
+    of index 1.5 gives 1.5 times the values and error bars of the fit from vacuum, to the
+    bit, with the same correlations, steps and flags."""
+    rng = np.random.default_rng(4)
+    curve = _curves(0.338 / 1.5, 2.549 / 1.5) + rng.normal(0, 1e-3, THETA.size)
+    fit = getattr(ff, fit_name)
+    vacuum = fit(THETA, curve, sigma=1e-3)
+    medium = fit(THETA, curve, sigma=1e-3, n_i=1.5)
+    np.testing.assert_array_equal(medium.values, 1.5 * vacuum.values)
+    np.testing.assert_array_equal(medium.stderr, 1.5 * vacuum.stderr)
+    np.testing.assert_array_equal(medium.covariance, (1.5 * 1.5) * vacuum.covariance)
+    for name in ("correlation", "rms", "chi2_dof", "condition", "num_steps", "converged"):
+        np.testing.assert_array_equal(getattr(medium, name), getattr(vacuum, name), name)
+    if fit_name == "fit_nk":  # and the scaled fit is the fit: the truth, seen from n_i = 1.5
+        np.testing.assert_allclose(medium.values, [0.338, 2.549], rtol=2e-2)
+
+
+def test_bad_members_of_a_batch_stop_at_their_first_step():
+    """A curve with bad data is replaced by a harmless one (R = 1/2 at normal incidence)
+    and started from the index that fits it exactly, whatever the grid of starts made of
+    the bad data: it costs the batch one step."""
+    from fresnel_fit import _fit
+
+    good = _curves(0.338, 2.549)
+    r = np.stack([good, good, good])
+    r[1, 5] = np.nan
+    theta = np.stack([THETA, THETA, THETA])
+    theta[2, 3] = 95.0
+    data = np.stack([theta, r, np.ones_like(r)], axis=1)
+    scalars = np.zeros((3, len(_fit._INPUT_SCALARS) + 2))
+    scalars[:, :2] = 1.0  # n_i, f90
+    scalars[:, _fit._IN["step_cap"]] = 256
+    columns = _fit._columns(2)
+    with jax.enable_x64(True):
+        rows = np.asarray(
+            _fit._solve_batch("conductor", "unpolarized", _fit._DEFAULT_SOLVER, 256, data, scalars)
+        )
+    steps = rows[:, columns["num_steps"][0]]
+    assert steps[0] > 1 and (steps[1:] <= 1).all(), steps
+    assert rows[1:, columns["problem"][0]].tolist() == [1, 2]

@@ -38,7 +38,14 @@ from jax import Array
 from ._conductor import conductor_sp, conductor_sp_divided, conductor_unpolarized, short_form_sp
 from ._dielectric import POLARIZATIONS, dielectric_sp
 from ._schlick import best_f0, schlick_weight
-from ._solver import SmallLevenbergMarquardt, diagonal, small_inverse
+from ._solver import (
+    SmallLevenbergMarquardt,
+    diagonal,
+    small_all,
+    small_any,
+    small_inverse,
+    small_max,
+)
 from ._solver import _State as _SmallState
 
 __all__ = ["FitResult", "fit_f0", "fit_ior", "fit_nk"]
@@ -204,7 +211,7 @@ class _Model:
     to_internal: Callable[[Array], Array]
     # reflectance(cos, params, n_i, f90, polarization) -> (2, m) for "sp" else (m,)
     reflectance: Callable[[Array, Array, Array, Array, str], Array]
-    grid: Callable[[Array], Array]  # n_i -> (candidates, p) physical starts
+    grid: np.ndarray  # (candidates, p) starts, relative indices where ``relative``
     # reflectance as a function of the solver's internal parameters
     internal_reflectance: Callable[[Array, Array, Array, Array, str], Array]
     lower_bound: tuple[float, ...] | None = None  # on the internal parameters
@@ -214,6 +221,11 @@ class _Model:
     internal_scale: Callable[[Array], Array] | None = None
     # a cheaper reflectance for scoring the grid of starts (None: ``reflectance``)
     coarse_reflectance: Callable[[Array, Array, Array, Array, str], Array] | None = None
+    # Whether the parameters are indices. The reflectance depends on them only through the
+    # relative index (n + ik) / n_i, so these are fitted as relative indices (with n_i = 1 in
+    # the model) and scaled by n_i afterwards: the compiled fit then holds no quantities
+    # derived from n_i, each of which is a kernel launched before its loop.
+    relative: bool = False
 
 
 def _pick(r_s: Array, r_p: Array, polarization: str) -> Array:
@@ -268,7 +280,8 @@ def _coarse_conductor_reflectance(c: Array, p: Array, n_i: Array, f90: Array, po
     return _pick(*short_form_sp(c, p[0] / n_i, p[1] / n_i), pol)
 
 
-#: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR.
+#: Below this k the derivative with respect to kappa = k**2 is taken at K_FLOOR (k relative
+#: to n_i, as fits see it: see _Model.relative).
 K_FLOOR = 1e-8
 
 
@@ -318,16 +331,12 @@ def _via_physical(
     return internal
 
 
-def _f0_grid(n_i: Array) -> Array:
-    return jnp.asarray(np.linspace(0.005, 0.995, 12)[:, None])
+#: Starts of the Schlick fit (F0) and the dielectric one (n / n_i).
+_F0_GRID = np.linspace(0.005, 0.995, 12)[:, None]
+_N_GRID = np.geomspace(0.05, 20.0, 24)[:, None]
 
-
-def _n_grid(n_i: Array) -> Array:
-    return n_i * np.geomspace(0.05, 20.0, 24)[:, None]
-
-
-#: Relative (n, k) starts of the conductor: the dielectric grid on the boundary k = 0, and a
-#: coarser one with k > 0 (numpy constants: nothing to trace or compute per fit).
+#: Relative (n, k) / n_i starts of the conductor: the dielectric grid on the boundary k = 0,
+#: and a coarser one with k > 0 (numpy constants: nothing to trace or compute per fit).
 _NK_GRID = np.concatenate(
     [
         np.stack([np.geomspace(0.05, 20.0, 24), np.zeros(24)], axis=-1),
@@ -343,10 +352,9 @@ _NK_GRID = np.concatenate(
     ]
 )
 
-
-def _nk_grid(n_i: Array) -> Array:
-    """Starts ``(n, k)`` for the conductor, scaled by the incident index (see _NK_GRID)."""
-    return n_i * _NK_GRID
+#: The relative index of F0 = 1/2 (a start that fits the harmless curve of bad data).
+_N_HALF = (1 + math.sqrt(0.5)) / (1 - math.sqrt(0.5))
+_HALF_START = {"dielectric": np.array([_N_HALF]), "conductor": np.array([_N_HALF, 0.0])}
 
 
 def _f0_physical(z: Array) -> Array:
@@ -358,22 +366,23 @@ def _f0_physical(z: Array) -> Array:
 _F0_FAMILY_N = np.geomspace(0.03, 10.0, 24)
 
 
-def _f0_family(theta: Array, reflectance: Array, weight: Array, n_i: Array) -> Array:
-    """Starts ``(n, k)`` that reproduce the reflectance measured closest to the normal.
+def _f0_family(theta: Array, reflectance: Array, weight: Array) -> Array:
+    """Relative starts ``(n, k) / n_i`` that reproduce the reflectance measured closest to
+    the normal.
 
-    Taking that reflectance as F0, each n has one k with ``f0_from_ior(n, k) = F0``:
-    ``k**2 = (F0 (n + n_i)**2 - (n - n_i)**2) / (1 - F0)`` (0 where negative). Scoring these
-    finds the right basin for metals far better than a coarse (n, k) grid of the same size.
-    The angle closest to the normal is found from ``theta`` (degrees, in [0, 90] where
+    Taking that reflectance as F0, each relative n has one k with ``f0_from_ior(n, k) =
+    F0``: ``k**2 = (F0 (n + 1)**2 - (n - 1)**2) / (1 - F0)`` (0 where negative). Scoring
+    these finds the right basin for metals far better than a coarse (n, k) grid of the same
+    size. The angle closest to the normal is found from ``theta`` (degrees, in [0, 90] where
     used), not from its cosine, which XLA would compute a second time for the search.
     """
     t = theta.reshape(-1, theta.shape[-1])[0]
     r = reflectance.reshape(-1, reflectance.shape[-1]).mean(axis=0)
     used = weight.reshape(-1, weight.shape[-1])[0] > 0
     f0 = jnp.clip(r[jnp.argmin(jnp.where(used, t, jnp.inf))], 0.0, 0.999)
-    n = n_i * _F0_FAMILY_N
-    k2 = (f0 * (n + n_i) ** 2 - (n - n_i) ** 2) / (1 - f0)
-    return jnp.stack([n, jnp.sqrt(jnp.maximum(k2, 0.0))], axis=-1)
+    n = _F0_FAMILY_N
+    k2 = (f0 * (n + 1) ** 2 - (n - 1) ** 2) / (1 - f0)
+    return jnp.stack([jnp.broadcast_to(n, k2.shape), jnp.sqrt(jnp.maximum(k2, 0.0))], axis=-1)
 
 
 MODELS = {
@@ -383,7 +392,7 @@ MODELS = {
         to_physical=_f0_physical,
         to_internal=lambda p: jnp.arcsin(jnp.sqrt(jnp.clip(p, 0, 1))),
         reflectance=_schlick_reflectance,
-        grid=_f0_grid,
+        grid=_F0_GRID,
         internal_reflectance=_via_physical(_schlick_reflectance, _f0_physical),
     ),
     "dielectric": _Model(
@@ -392,9 +401,10 @@ MODELS = {
         to_physical=jnp.exp,
         to_internal=jnp.log,
         reflectance=_dielectric_reflectance,
-        grid=_n_grid,
+        grid=_N_GRID,
         internal_reflectance=_via_physical(_dielectric_reflectance, jnp.exp),
         internal_scale=lambda p: 1 / p,  # z = log n
+        relative=True,
     ),
     "conductor": _Model(
         name="conductor",
@@ -402,11 +412,12 @@ MODELS = {
         to_physical=lambda z: jnp.stack([jnp.exp(z[0]), jnp.sqrt(jnp.maximum(z[1], 0))]),
         to_internal=lambda p: jnp.stack([jnp.log(p[..., 0]), p[..., 1] ** 2], axis=-1),
         reflectance=_conductor_reflectance(divided=False),
-        grid=_nk_grid,
+        grid=_NK_GRID,
         internal_reflectance=_conductor_internal(divided=False),
         lower_bound=(-np.inf, 0.0),
         internal_scale=lambda p: jnp.stack([1 / p[0], jnp.ones_like(p[0])]),  # (log n, kappa)
         coarse_reflectance=_coarse_conductor_reflectance,
+        relative=True,
     ),
 }
 
@@ -467,8 +478,11 @@ def _solve_one(
     weight = jnp.where(bad, 1.0, weight)
     m = jnp.where(bad, weight.size, counts[2])  # the points fitted
 
+    # Indices are fitted relative to n_i (see _Model.relative): the model sees n_i = 1.
+    n_model = jnp.ones((), scalars.dtype) if model.relative else n_i
+
     def internal_residuals(z: Array, _: Any) -> Array:
-        model_r = model.internal_reflectance(cos, z, n_i, f90, polarization)
+        model_r = model.internal_reflectance(cos, z, n_model, f90, polarization)
         return (model_r - reflectance) * weight
 
     if model.name == "schlick":  # Schlick is linear in F0: start at the weighted LSQ optimum
@@ -479,18 +493,25 @@ def _solve_one(
         stride = max(1, -(-cos.shape[-1] // GRID_ANGLES))
         # Taken by a gather, not a strided slice: XLA counts a gather as expensive and
         # computes it once, where it would fuse the slice (and the cosines and selects it
-        # reads) into the scoring kernel and recompute them for each candidate.
-        sub = (Ellipsis, np.arange(0, cos.shape[-1], stride))
+        # reads) into the scoring kernel and recompute them for each candidate. One gather
+        # of the input, which does not wait for the checks above: the fewer kernels become
+        # ready together, the less XLA:CPU hands to other threads (see _State in _solver).
+        # Bad data are scored as they are: their start is replaced below.
+        sub = (slice(None), Ellipsis, np.arange(0, cos.shape[-1], stride))
 
         # Scored in float32: choosing a basin needs no more, and the grid is most of the
         # fixed cost of a fit.
         low = jnp.float32
-        c_low, r_low, w_low = (x[sub].astype(low) for x in (cos, reflectance, weight))
-        scalars_low = (n_i.astype(low), f90.astype(low))
+        theta_low, r_low, w_low = data[sub].astype(low)
+        ok = (w_low > 0) & jnp.isfinite(theta_low) & jnp.isfinite(r_low)
+        c_low = jnp.where(ok, jnp.cos(jnp.deg2rad(jnp.where(ok, theta_low, 0))), 1)
+        r_low, w_low = jnp.where(ok, r_low, 0), jnp.where(ok, w_low, 0)
+        scalars_low = (n_model.astype(low), f90.astype(low))
 
-        candidates = model.grid(n_i)
+        candidates = jnp.asarray(model.grid)
         if model.name == "conductor":
-            candidates = jnp.concatenate([candidates, _f0_family(theta, reflectance, weight, n_i)])
+            family = _f0_family(data[0], jnp.where(used, data[1], 0.0), data[2])
+            candidates = jnp.concatenate([candidates, family])
         # Every candidate at every angle in one (angle, candidate) array, the candidates on
         # the minor axis, summed over the angles: XLA then vectorises across candidates.
         # (Summing over a minor axis of 8 angles, candidate by candidate, ran 2.2x slower.)
@@ -500,6 +521,9 @@ def _solve_one(
         misfit = ((model_r - r_low[..., None]) * w_low[..., None]) ** 2
         sse = jnp.sum(misfit.reshape(-1, misfit.shape[-1]), axis=0)
         start = candidates[jnp.argmin(jnp.where(jnp.isfinite(sse), sse, jnp.inf))]
+        # The harmless curve of bad data (R = 1/2 at normal incidence) is fitted exactly
+        # by the index of F0 = 1/2: it stops at its first step.
+        start = jnp.where(bad, jnp.asarray(_HALF_START[model.name], start.dtype), start)
 
     resuming = resuming > 0
     options = {"damping": jnp.where(resuming, resume_damping, 0.0), "step_cap": step_cap}
@@ -550,19 +574,23 @@ def _solve_one(
     # A parameter with no first-order effect on the residuals is undetermined: its variance
     # is infinite, and the others come from the problem without it.
     diag = diagonal(normal)
-    free = diag > 1e-20 * jnp.max(diag)
+    free = diag > 1e-20 * small_max(diag)
     both = free[:, None] & free[None, :]
     reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
     inverse = jnp.where(both, small_inverse(reduced), 0.0)
     inverse = inverse + jnp.diag(jnp.where(free, 0.0, jnp.inf))
     summary = _summary(model, values, inverse, sse, dof, absolute > 0)
+    if model.relative:  # back from relative indices: n = n_i n_rel, k = n_i k_rel
+        summary["values"] = summary["values"] * n_i
+        summary["stderr"] = summary["stderr"] * n_i
+        summary["covariance"] = summary["covariance"] * (n_i * n_i)
     summary.update(
         rms=jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1)),
         num_points=m,
         num_steps=state.steps if isinstance(state, _SmallState) else sol.stats["num_steps"],
         code=code,
         problem=problem,
-        converged=(code == 0) & jnp.all(jnp.isfinite(values)),
+        converged=(code == 0) & small_all(jnp.isfinite(values)),
         internal=z,
         damping=damping,
     )
@@ -589,7 +617,7 @@ def _summary(
     variance = diagonal(covariance)
     # A parameter the data do not determine to first order gets an infinite error bar
     # (never a zero one); so does every parameter of a fit whose J^T J is singular (NaN).
-    singular = jnp.any(jnp.isnan(covariance))
+    singular = small_any(jnp.isnan(covariance))
     stderr = jnp.where(singular | ~(variance >= 0), jnp.inf, jnp.sqrt(jnp.abs(variance)))
     correlation = covariance / (stderr[:, None] * stderr[None, :])
     # A parameter with a zero error bar (data the model fits exactly, sigma not given) is
@@ -600,8 +628,8 @@ def _summary(
     condition = jnp.where(jnp.isfinite(condition), condition, jnp.inf)
     # Poorly determined: parameters that trade off, or one whose error bar exceeds its value
     # (a parameter sitting exactly on its bound, k = 0, is an answer, not a failure).
-    vague = jnp.any((stderr > jnp.abs(values)) & (values != 0))
-    poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | jnp.any(jnp.isinf(stderr)) | vague
+    vague = small_any((stderr > jnp.abs(values)) & (values != 0))
+    poorly = (condition > CONDITION_LIMIT) | (dof <= 0) | small_any(jnp.isinf(stderr)) | vague
     return {
         "values": values,
         "stderr": stderr,

@@ -35,7 +35,9 @@ optimistix solvers ignore these options.
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from collections.abc import Callable
 from typing import Any
 
@@ -48,27 +50,136 @@ from jax import Array
 
 __all__ = ["SmallLevenbergMarquardt", "small_inverse"]
 
+#: Arrays of up to this many elements are reduced by unrolled elementwise operations.
+SMALL = 4
+
+
+def _small_reduce(
+    x: Array, op: Callable[[Array, Array], Array], full: Callable[..., Array]
+) -> Array:
+    """Reduce all of ``x`` with the binary ``op``, unrolled when it has at most SMALL
+    elements, else with ``full`` (the jnp reduction).
+
+    On the CPU every reduction in a program costs each call of it: XLA gives the values of
+    its reducer computation buffers of their own, and the runtime allocates a descriptor
+    for each at every execution (about 0.5 us a reduction on the development machine), and a
+    reduction ends a fused kernel. A fit reduces many vectors of two elements.
+    """
+    flat = x.reshape(-1)
+    if flat.size == 0 or flat.size > SMALL:
+        return full(flat)
+    return functools.reduce(op, [flat[i] for i in range(flat.size)])
+
+
+def small_sum(x: Array) -> Array:
+    """``jnp.sum(x)``, unrolled for small ``x`` (see :func:`_small_reduce`)."""
+    return _small_reduce(x, operator.add, jnp.sum)
+
+
+def small_max(x: Array) -> Array:
+    """``jnp.max(x)`` (NaN if any is), unrolled for small ``x``."""
+    return _small_reduce(x, jnp.maximum, jnp.max)
+
+
+def small_all(x: Array) -> Array:
+    """``jnp.all(x)``, unrolled for small ``x``."""
+    return _small_reduce(jnp.asarray(x, bool), operator.and_, jnp.all)
+
+
+def small_any(x: Array) -> Array:
+    """``jnp.any(x)``, unrolled for small ``x``."""
+    return _small_reduce(jnp.asarray(x, bool), operator.or_, jnp.any)
+
+
+def small_dot(a: Array, b: Array) -> Array:
+    """``a @ b`` for a vector ``b`` and a vector or matrix ``a``, unrolled for small ones."""
+    if a.ndim == 1:
+        return small_sum(a * b)
+    return jnp.stack([small_sum(row * b) for row in a])
+
+
+def _max_norm(x: Array) -> Array:
+    """``optx.max_norm`` of one small array, unrolled (see :func:`_small_reduce`)."""
+    return small_max(jnp.abs(x))
+
 
 class _State(eqx.Module):
+    """The solver's state, in four arrays.
+
+    Few arrays, because on the CPU every array a solve's loop carries costs each call of a
+    compiled fit: a buffer to initialise before the loop and often one to copy in it, each
+    a kernel of its own, and kernels that can all run at once make XLA:CPU's runtime hand
+    some of them to another thread (a few tens of us on the development machine).
+    """
+
     residual: Array  # flattened residuals at y
-    jtj: Array  # J^T J at y, (p, p)
-    gradient: Array  # J^T r at y, (p,)
-    loss: Array  # 0.5 |r|^2 at y
-    damping: Array  # lambda
-    growth: Array  # nu
-    done: Array
+    normal: Array  # [[J^T J, J^T r], [r^T J, r^T r]] at y: (p + 1, p + 1)
+    numbers: Array  # damping lambda, growth nu, steps taken, done, fresh, cap (see _NUMBERS)
     result: Any  # an optx.RESULTS item
-    steps: Array  # steps taken by this solve
-    fresh: Array  # deferred_start, before the first iteration (which evaluates y)
+
+    @property
+    def jtj(self) -> Array:
+        return self.normal[:-1, :-1]
+
+    @property
+    def gradient(self) -> Array:
+        return self.normal[:-1, -1]
+
+    @property
+    def loss(self) -> Array:
+        """0.5 |r|^2 at y."""
+        return 0.5 * self.normal[-1, -1]
+
+    @property
+    def damping(self) -> Array:
+        return self.numbers[_NUMBERS["damping"]]
+
+    @property
+    def growth(self) -> Array:
+        return self.numbers[_NUMBERS["growth"]]
+
+    @property
+    def steps(self) -> Array:
+        """Steps taken by this solve (a float holding a whole number)."""
+        return self.numbers[_NUMBERS["steps"]]
+
+    @property
+    def done(self) -> Array:
+        return self.numbers[_NUMBERS["done"]] > 0
+
+    @property
+    def fresh(self) -> Array:
+        """With deferred_start, before the first iteration (which evaluates y)."""
+        return self.numbers[_NUMBERS["fresh"]] > 0
+
+    @property
+    def cap(self) -> Array:
+        """``options["step_cap"]`` (inf without one), carried instead of read in the loop."""
+        return self.numbers[_NUMBERS["cap"]]
 
 
-def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Array, Any]:
-    """Residuals ``r``, ``J^T J``, ``J^T r`` and the aux output of ``fn`` at ``y``.
+_NUMBERS = {
+    name: i for i, name in enumerate(("damping", "growth", "steps", "done", "fresh", "cap"))
+}
+
+
+def _numbers(
+    damping: Any, growth: Any, steps: Any, done: Any, fresh: Any, cap: Any, dtype: Any
+) -> Array:
+    """The ``numbers`` of a :class:`_State`, in the order of _NUMBERS."""
+    parts = (damping, growth, steps, done, fresh, cap)
+    return jnp.stack([jnp.asarray(x).astype(dtype) for x in parts])
+
+
+def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
+    """Residuals ``r``, ``[[J^T J, J^T r], [r^T J, r^T r]]`` and the aux output of ``fn`` at
+    ``y``.
 
     One forward-mode pass per parameter (there are a handful): each column of ``J`` is then
     an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
     own; ``jacfwd``'s batched tangents would split it into twice the kernels, each costing
-    compile and launch time. The products are matrix products, exact in any batch layout.
+    compile and launch time. The normal matrix, the gradient and the squared norm are one
+    matrix product of ``[J, r]`` with itself, exact in any batch layout.
     """
 
     def evaluate(z: Array) -> tuple[Array, Any]:
@@ -76,12 +187,16 @@ def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Ar
         return out, aux
 
     columns = []
-    for e in jnp.eye(y.size, dtype=y.dtype):
+    for e in np.eye(y.size, dtype=y.dtype):  # constants, not a computed identity
         out, tangent, aux = jax.jvp(evaluate, (y,), (e.reshape(y.shape),), has_aux=True)
         columns.append(tangent.reshape(-1))
     r = out.reshape(-1)
     j = jnp.stack(columns, axis=1)
-    return r, j.T @ j, j.T @ r, aux
+    jtj, g, rr = j.T @ j, j.T @ r, jnp.sum(r * r)
+    normal = jnp.concatenate(
+        [jnp.concatenate([jtj, g[:, None]], axis=1), jnp.concatenate([g, rr[None]])[None, :]]
+    )
+    return r, normal, aux
 
 
 def _project(y: Array, options: dict[str, Any]) -> Array:
@@ -220,20 +335,14 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ill_ftol: float = 1e-4
 
     def _state(
-        self, fn: Any, y: Array, args: Any, damping: Array, growth: Array
+        self, fn: Any, y: Array, args: Any, damping: Any, growth: Any, cap: Any
     ) -> tuple[_State, Any]:
-        r, jtj, grad, aux = _residual_and_normal(fn, y, args)
+        r, normal, aux = _residual_and_normal(fn, y, args)
         state = _State(
             residual=r,
-            jtj=jtj,
-            gradient=grad,
-            loss=0.5 * jnp.sum(r * r),
-            damping=damping,
-            growth=growth,
-            done=jnp.array(False),
+            normal=normal,
+            numbers=_numbers(damping, growth, 0, False, False, cap, y.dtype),
             result=optx.RESULTS.successful,
-            steps=jnp.array(0),
-            fresh=jnp.array(False),
         )
         return state, aux
 
@@ -248,26 +357,24 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         tags: frozenset[object],
     ) -> _State:
         resumed = options.get("damping")  # the damping a previous solve ended with
+        cap = options.get("step_cap", np.inf)
         if self.deferred_start:  # a placeholder, replaced by the first iteration (see step)
             size = sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(f_struct))
-            zero = jnp.zeros((), y.dtype)
+            normal = np.zeros((y.size + 1, y.size + 1), y.dtype)
+            normal[-1, -1] = np.inf  # the loss
+            damping = 0.0 if resumed is None else resumed
             return _State(
                 residual=jnp.zeros(size, y.dtype),
-                jtj=jnp.zeros((y.size, y.size), y.dtype),
-                gradient=jnp.zeros(y.size, y.dtype),
-                loss=jnp.full((), jnp.inf, y.dtype),
-                damping=zero if resumed is None else jnp.asarray(resumed, y.dtype),
-                growth=jnp.full((), 2.0, y.dtype),
-                done=jnp.array(False),
+                normal=jnp.asarray(normal),
+                numbers=_numbers(damping, 2.0, 0, False, True, cap, y.dtype),
                 result=optx.RESULTS.successful,
-                steps=jnp.array(0),
-                fresh=jnp.array(True),
             )
-        state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), jnp.full((), 2.0, y.dtype))
-        damping = self.initial_damping * jnp.max(diagonal(state.jtj))
+        state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap)
+        damping = self.initial_damping * small_max(diagonal(state.jtj))
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
-        initialised: _State = eqx.tree_at(lambda s: s.damping, state, damping)
+        numbers = state.numbers.at[_NUMBERS["damping"]].set(damping)
+        initialised: _State = eqx.tree_at(lambda s: s.numbers, state, numbers)
         return initialised
 
     def step(
@@ -280,8 +387,9 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         tags: frozenset[object],
     ) -> tuple[Array, _State, Any]:
         diag = diagonal(state.jtj)
-        scale = jnp.maximum(diag, 1e-12 * jnp.max(diag))  # a dead parameter stays put
-        a = state.jtj + state.damping * jnp.diag(scale)
+        scale = jnp.maximum(diag, 1e-12 * small_max(diag))  # a dead parameter stays put
+        eye = np.eye(y.size, dtype=y.dtype)  # a constant: jnp.diag computes its mask
+        a = state.jtj + state.damping * scale[None, :] * eye
         # Parameters held at their lower bound by a gradient pushing outwards are fixed for
         # this step (projected Newton with an active set): solving for them and clipping
         # would bias the step of the others, and the iteration would never settle.
@@ -289,24 +397,27 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         if lower is not None:
             active = (y <= lower) & (state.gradient > 0)
             free = ~active
-            a = jnp.where(free[:, None] & free[None, :], a, jnp.diag(jnp.where(free, 0, 1.0)))
+            a = jnp.where(free[:, None] & free[None, :], a, eye * jnp.where(free, 0, 1.0))
             delta = jnp.where(free, _solve_small(a, -jnp.where(free, state.gradient, 0)), 0)
         else:
             delta = _solve_small(a, -state.gradient)
         fresh = state.fresh
         y_new = _project(y + jnp.where(fresh, 0, delta), options)
         delta = y_new - y  # the step actually taken, for the predicted reduction
-        trial, aux = self._state(fn, y_new, args, state.damping, state.growth)
-        predicted = -(delta @ state.gradient) - 0.5 * (delta @ state.jtj @ delta)
+        trial, aux = self._state(fn, y_new, args, state.damping, state.growth, state.cap)
+        predicted = -small_dot(delta, state.gradient) - 0.5 * small_dot(
+            delta, small_dot(state.jtj, delta)
+        )
         actual = state.loss - trial.loss
         rho = jnp.where(predicted > 0, actual / jnp.where(predicted > 0, predicted, 1), -1.0)
         accept = fresh | (jnp.isfinite(trial.loss) & (actual > 0) & (rho > 1e-4))
         shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
         damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
-        start = self.initial_damping * jnp.max(diagonal(trial.jtj))
+        start = self.initial_damping * small_max(diagonal(trial.jtj))
         damping = jnp.where(fresh, jnp.where(state.damping > 0, state.damping, start), damping)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
-        small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
+        norm = _max_norm if self.norm is optx.max_norm and y.ndim == 1 else self.norm
+        small_step = norm(delta) <= self.atol + self.rtol * norm(y)
         ill = _ill_conditioned(state.jtj, self.ill_conditioned)
         ftol = jnp.where(ill, self.ill_ftol, self.ftol)
         # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
@@ -315,7 +426,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         flat = (
             (jnp.abs(actual) <= ftol * state.loss) & (predicted <= ftol * state.loss) & (rho <= 2)
         )
-        stationary = jnp.all(state.gradient == 0)
+        stationary = small_all(state.gradient == 0)
         # Newton's decrement at the accepted point (Boyd & Vandenberghe, *Convex
         # Optimization*, 2004, section 9.5.1), for the Gauss-Newton model: the most the next
         # undamped step could lower the loss. Where that is within the ftol test, the step
@@ -328,24 +439,19 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         done = ~fresh & (small_step | flat | settled | stationary) | ~jnp.isfinite(damping)
         keep = jax.tree_util.tree_map(
             lambda new, old: jnp.where(accept, new, old),
-            (y_new, trial.residual, trial.jtj, trial.gradient, trial.loss),
-            (y, state.residual, state.jtj, state.gradient, state.loss),
+            (y_new, trial.residual, trial.normal),
+            (y, state.residual, state.normal),
         )
-        y_out, residual, jtj, gradient, loss = keep
+        y_out, residual, normal = keep
         result = optx.RESULTS.where(
             jnp.isfinite(damping), optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
         )
+        steps = state.steps + jnp.where(fresh, 0, 1)
         new_state = _State(
             residual=residual,
-            jtj=jtj,
-            gradient=gradient,
-            loss=loss,
-            damping=damping,
-            growth=growth,
-            done=done,
+            normal=normal,
+            numbers=_numbers(damping, growth, steps, done, False, state.cap, y.dtype),
             result=result,
-            steps=state.steps + jnp.where(fresh, 0, 1),
-            fresh=jnp.array(False),
         )
         return y_out, new_state, aux
 
@@ -358,12 +464,11 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         state: _State,
         tags: frozenset[object],
     ) -> tuple[Array, optx.RESULTS]:
-        cap = options.get("step_cap")
-        if cap is None:
+        if options.get("step_cap") is None:
             return state.done, state.result
         # A round of a longer solve: stop at the cap, reported as a step limit (the caller
         # resumes from y and the damping, see options["damping"]).
-        capped = ~state.done & (state.steps >= cap) & ~state.fresh  # the start is evaluated
+        capped = ~state.done & (state.steps >= state.cap) & ~state.fresh  # the start is evaluated
         result = optx.RESULTS.where(capped, optx.RESULTS.nonlinear_max_steps_reached, state.result)
         return state.done | capped, result
 

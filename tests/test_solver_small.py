@@ -1,0 +1,37 @@
+"""The solver's unrolled reductions of small arrays against jnp's reductions."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from fresnel_fit._solver import SMALL, small_all, small_any, small_dot, small_max, small_sum
+
+values = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=2, max_side=3), elements=values)
+)
+def test_small_reductions_equal_jnps(x):
+    """Maxima and logical reductions agree exactly (NaN included), sums of two to the bit
+    and longer ones to rounding (their additions may associate differently)."""
+    a = jnp.asarray(x)
+    np.testing.assert_array_equal(small_max(a), jnp.max(a))
+    np.testing.assert_array_equal(small_all(a > 0), jnp.all(a > 0))
+    np.testing.assert_array_equal(small_any(a > 0), jnp.any(a > 0))
+    if x.size <= 2:
+        np.testing.assert_array_equal(small_sum(a), jnp.sum(a))
+    elif np.all(np.abs(x) < 1e100):  # more may associate differently: equal to rounding
+        np.testing.assert_allclose(small_sum(a), jnp.sum(a), rtol=1e-12, atol=1e-280)
+
+
+@pytest.mark.parametrize("size", [1, 2, SMALL, SMALL + 3])
+def test_small_dot_is_a_matrix_vector_or_vector_product(size):
+    rng = np.random.default_rng(size)
+    a, b = rng.normal(size=(size, size)), rng.normal(size=size)
+    np.testing.assert_allclose(small_dot(jnp.asarray(a), jnp.asarray(b)), a @ b, rtol=1e-14)
+    np.testing.assert_allclose(small_dot(jnp.asarray(b), jnp.asarray(b)), b @ b, rtol=1e-14)
