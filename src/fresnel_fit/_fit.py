@@ -502,7 +502,7 @@ def _solve_one(
         # Scored in float32: choosing a basin needs no more, and the grid is most of the
         # fixed cost of a fit.
         low = jnp.float32
-        theta_low, r_low, w_low = data[sub].astype(low)
+        theta_low, r_low, w_low = data.astype(low)[sub]
         ok = (w_low > 0) & jnp.isfinite(theta_low) & jnp.isfinite(r_low)
         c_low = jnp.where(ok, jnp.cos(jnp.deg2rad(jnp.where(ok, theta_low, 0))), 1)
         r_low, w_low = jnp.where(ok, r_low, 0), jnp.where(ok, w_low, 0)
