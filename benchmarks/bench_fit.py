@@ -8,6 +8,9 @@ noise sigma = 1e-3) it measures, in one process:
   curve each, after ten untimed ones; then the same in a fresh process whose JAX runs CPU
   computations on the calling thread (``jax_cpu_enable_async_dispatch=False``, a process-wide
   JAX option that must be set before JAX starts; the library never sets it);
+* how many of the one-curve program's kernels are ready to run at once, at most (XLA:CPU's
+  runtime hands half of them to another thread when more than nine are, which costs a single
+  fit tens of microseconds on a small machine; read from the execution graph that XLA logs);
 * throughput of one batched fit_nk call over --curves curves;
 * scipy.optimize.least_squares looped over the same curves, method "lm" (unbounded) and
   "trf" with bounds n > 0, k >= 0, both from the start (n, k) = (1, 1), with a numpy
@@ -19,8 +22,12 @@ noise sigma = 1e-3) it measures, in one process:
 from __future__ import annotations
 
 import argparse
+import collections
+import os
+import re
 import subprocess
 import sys
+import tempfile
 import time
 
 import jax
@@ -87,6 +94,60 @@ def single_fits(theta: np.ndarray, curves: np.ndarray, repeat: int) -> tuple[flo
     return float(np.median(times)), np.percentile(times, [10, 90])
 
 
+def ready_at_once(log: str) -> list[tuple[int, int]]:
+    """Per thunk executor in an XLA:CPU execution-graph log (``TF_CPP_VMODULE=thunk_executor=6``):
+    its kernel count and the most kernels ready at once when it runs them in its (FIFO) order
+    on one thread. XLA:CPU offloads half of the ready queue to another thread whenever more
+    than nine are ready (``ThunkExecutor::Execute``, split threshold 8 after a pop)."""
+    out = []
+    for block in log.split("ThunkExecutor: #thunks=")[1:]:
+        nodes = re.findall(
+            r"thunk #(\d+): op_name=([^,]*), kind=[^,]*, dependencies=\[([^\]]*)\]", block
+        )
+        if not nodes:
+            continue
+        ids = {name: int(i) for i, name, _ in reversed(nodes)}
+        waits = {
+            int(i): [ids[d.strip()] for d in deps.split(",") if d.strip()] for i, _, deps in nodes
+        }
+        after = collections.defaultdict(list)
+        for i, deps in waits.items():
+            for d in deps:
+                after[d].append(i)
+        count = {i: len(d) for i, d in waits.items()}
+        ready = collections.deque(sorted(i for i, c in count.items() if c == 0))
+        most = 0
+        while ready:
+            most = max(most, len(ready))
+            i = ready.popleft()
+            for j in sorted(after[i]):
+                count[j] -= 1
+                if count[j] == 0:
+                    ready.append(j)
+        out.append((len(nodes), most))
+    return out
+
+
+def kernels_ready(theta: np.ndarray, curve: np.ndarray) -> str:
+    """:func:`ready_at_once` for the one-curve fit program, from a child process."""
+    code = (
+        "import sys, numpy as np, fresnel_fit as ff; d = np.load(sys.argv[1]); "
+        "ff.fit_nk(d[0], d[1], sigma=1e-3)"
+    )
+    env = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "0", "TF_CPP_VMODULE": "thunk_executor=6"}
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "curve.npy")
+        np.save(path, np.stack([theta, curve]))
+        child = subprocess.run(
+            [sys.executable, "-c", code, path], capture_output=True, text=True, env=env
+        )
+    graphs = [g for g in ready_at_once(child.stderr) if g[0] > 1]
+    if child.returncode != 0 or not graphs:
+        return "not measured (this XLA logs no execution graph)"
+    parts = [f"{most} of {size}" for size, most in sorted(graphs, reverse=True)]
+    return ", ".join(parts) + " (program, loop body; more than 9 sends kernels to another thread)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--curves", type=int, default=10_000)
@@ -116,6 +177,8 @@ def main() -> None:
     if child.returncode != 0:
         sys.exit(f"the synchronous-dispatch run failed:\n{child.stderr}")
     sync = [float(x) for x in child.stdout.split()]
+
+    ready = kernels_ready(theta, curves[0])
 
     start = time.perf_counter()
     ff.fit_nk(theta, curves[:2], sigma=1e-3)  # a new batch shape: compile once more
@@ -153,6 +216,7 @@ def main() -> None:
         f"  the same, synchronous dispatch   {sync[0]:8.0f} us  (10-90 % {sync[1]:.0f}-"
         f"{sync[2]:.0f} us; a fresh process with jax_cpu_enable_async_dispatch=False)"
     )
+    print(f"  kernels ready at once, at most     {ready}")
     print(
         f"{'method':36} {'us/curve':>10} {'curves/s':>10} {'vs scipy lm':>12} {'max rel err':>12}"
     )

@@ -576,7 +576,7 @@ def _solve_one(
     diag = diagonal(normal)
     free = diag > 1e-20 * small_max(diag)
     both = free[:, None] & free[None, :]
-    reduced = jnp.where(both, normal, jnp.eye(p, dtype=normal.dtype))
+    reduced = jnp.where(both, normal, np.eye(p))  # numpy constants: jnp.eye is computed
     inverse = jnp.where(both, small_inverse(reduced), 0.0)
     inverse = inverse + jnp.diag(jnp.where(free, 0.0, jnp.inf))
     summary = _summary(model, values, inverse, sse, dof, absolute > 0)
@@ -623,7 +623,7 @@ def _summary(
     # A parameter with a zero error bar (data the model fits exactly, sigma not given) is
     # exactly determined: correlation 1 with itself, 0 with the others, not 0 / 0.
     exact = (stderr == 0)[:, None] | (stderr == 0)[None, :]
-    correlation = jnp.where(exact, jnp.eye(p, dtype=correlation.dtype), correlation)
+    correlation = jnp.where(exact, np.eye(p), correlation)
     condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
     condition = jnp.where(jnp.isfinite(condition), condition, jnp.inf)
     # Poorly determined: parameters that trade off, or one whose error bar exceeds its value
