@@ -178,8 +178,10 @@ def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, An
     One forward-mode pass per parameter (there are a handful): each column of ``J`` is then
     an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
     own; ``jacfwd``'s batched tangents would split it into twice the kernels, each costing
-    compile and launch time. The normal matrix, the gradient and the squared norm are one
-    matrix product of ``[J, r]`` with itself, exact in any batch layout.
+    compile and launch time. The products are matrix products, exact in any batch layout,
+    packed into one array for the solver's state. (The same array as one product of ``[J,
+    r]`` with itself has fewer kernels in the loop, but the one-curve fit ran 16-21 us slower
+    with it, measured interleaved on the development machine.)
     """
 
     def evaluate(z: Array) -> tuple[Array, Any]:
