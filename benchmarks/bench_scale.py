@@ -22,6 +22,7 @@ import argparse
 import importlib
 import resource
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -64,10 +65,21 @@ def scipy_lm(data: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return np.abs(np.array(out))
 
 
+def best_alternating(
+    first: Callable[[], None], second: Callable[[], None], repeat: int, rounds: int = 5
+) -> tuple[float, float]:
+    """The best time of each of two runs, timed alternately in ``rounds`` rounds of ``repeat``
+    calls, so that a slow spell of the shared machine hits both."""
+    t_first = t_second = np.inf
+    for _ in range(rounds):
+        t_first = min(t_first, best_time(first, repeat))
+        t_second = min(t_second, best_time(second, repeat))
+    return t_first, t_second
+
+
 def conductor_against_mitsuba(rng: np.random.Generator) -> None:
     """The exact float32 conductor against Mitsuba 3's Dr.Jit ``fresnel_conductor`` (gold at
-    550 nm, 10**6 angles), alternately in rounds like :func:`schlick_against_copy`: best of
-    each over the rounds, so that a slow spell of the shared machine hits both."""
+    550 nm, 10**6 angles), timed alternately (:func:`best_alternating`)."""
     cos = jnp.asarray(rng.random(1_000_000), jnp.float32)
     gold = ff.materials.load("gold").at(550)
     # On the device before the clock starts, like Mitsuba's index (a numpy scalar would be
@@ -95,10 +107,7 @@ def conductor_against_mitsuba(rng: np.random.Generator) -> None:
         print(f"  exact conductor       {best_time(ours, 20) / cos.size * 1e9:6.2f} ns/eval")
         print(f"  Mitsuba not run ({reason})")
         return
-    t_ours = t_theirs = np.inf
-    for _ in range(5):
-        t_ours = min(t_ours, best_time(ours, 6))
-        t_theirs = min(t_theirs, best_time(theirs, 6))
+    t_ours, t_theirs = best_alternating(ours, theirs, 6)
     print(f"  exact conductor       {t_ours / cos.size * 1e9:6.2f} ns/eval")
     print(
         f"  Mitsuba conductor     {t_theirs / cos.size * 1e9:6.2f} ns/eval   "
@@ -112,15 +121,13 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
     At 10**6 angles the 4 MB input and output sit in this machine's 8 MB last-level cache,
     so the "copy" is a cache copy and Schlick's arithmetic shows; from 10**7
     (40 MB each way) both stream from memory, which is the bound the target is about. The
-    two run alternately, best of each over the rounds, so that a slow spell of the shared
-    machine hits both.
+    two are timed alternately (:func:`best_alternating`).
     """
     schlick = jax.jit(lambda c, f0: ff.schlick(c, f0))
     negate = jax.jit(lambda c: -c)
-    f0 = np.float32(0.04)
+    f0 = jnp.float32(0.04)  # on the device, like the conductor's index (see above)
     for size, label in ((1_000_000, "10^6, in cache"), (10_000_000, "10^7, from memory")):
         cos = jnp.asarray(rng.random(size), jnp.float32)
-        t_schlick = t_copy = np.inf
 
         def run_schlick(c: jax.Array = cos) -> None:
             schlick(c, f0).block_until_ready()
@@ -128,9 +135,7 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
         def run_copy(c: jax.Array = cos) -> None:
             negate(c).block_until_ready()
 
-        for _ in range(5):
-            t_schlick = min(t_schlick, best_time(run_schlick, 4))
-            t_copy = min(t_copy, best_time(run_copy, 4))
+        t_schlick, t_copy = best_alternating(run_schlick, run_copy, 4)
         target = "   (target <= 1.3x)" if size > 1_000_000 else ""
         print(
             f"  Schlick {label:18s} {t_schlick / size * 1e9:5.2f} ns/eval, copy "

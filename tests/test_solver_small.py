@@ -35,3 +35,21 @@ def test_small_dot_is_a_matrix_vector_or_vector_product(size):
     a, b = rng.normal(size=(size, size)), rng.normal(size=size)
     np.testing.assert_allclose(small_dot(jnp.asarray(a), jnp.asarray(b)), a @ b, rtol=1e-14)
     np.testing.assert_allclose(small_dot(jnp.asarray(b), jnp.asarray(b)), b @ b, rtol=1e-14)
+
+
+def test_the_solvers_default_norm_is_optimistixs_max_norm():
+    """Unrolled for one small array, optimistix's own for the rest: the same values."""
+    import optimistix as optx
+
+    from fresnel_fit import SmallLevenbergMarquardt
+    from fresnel_fit._solver import max_norm
+
+    for x in (
+        jnp.array([0.3, -2.0]),
+        jnp.array([np.nan, 1.0]),
+        jnp.arange(-7.0, 3.0),
+        (jnp.array([1.0, -4.0]), jnp.array([3.0])),
+        jnp.zeros(0),
+    ):
+        np.testing.assert_array_equal(max_norm(x), optx.max_norm(x))
+    assert SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10).norm is max_norm

@@ -510,7 +510,7 @@ def _solve_one(
 
         candidates = jnp.asarray(model.grid)
         if model.name == "conductor":
-            family = _f0_family(data[0], jnp.where(used, data[1], 0.0), data[2])
+            family = _f0_family(theta, jnp.where(used, data[1], 0.0), data[2])
             candidates = jnp.concatenate([candidates, family])
         # Every candidate at every angle in one (angle, candidate) array, the candidates on
         # the minor axis, summed over the angles: XLA then vectorises across candidates.

@@ -98,9 +98,14 @@ def small_dot(a: Array, b: Array) -> Array:
     return jnp.stack([small_sum(row * b) for row in a])
 
 
-def _max_norm(x: Array) -> Array:
-    """``optx.max_norm`` of one small array, unrolled (see :func:`_small_reduce`)."""
-    return small_max(jnp.abs(x))
+def max_norm(x: Any) -> Array:
+    """``optx.max_norm``, the largest absolute element of a pytree of arrays, unrolled for one
+    small array (see :func:`_small_reduce`): the default norm of the solver's step test."""
+    leaves = jax.tree_util.tree_leaves(x)
+    if len(leaves) == 1 and jnp.size(leaves[0]) > 0:
+        return small_max(jnp.abs(leaves[0]))
+    whole: Array = optx.max_norm(x)
+    return whole
 
 
 class _State(eqx.Module):
@@ -329,7 +334,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
 
     rtol: float
     atol: float
-    norm: Callable[[Any], Array] = optx.max_norm
+    norm: Callable[[Any], Array] = max_norm
     ftol: float = 1e-10
     initial_damping: float = 1e-9
     deferred_start: bool = False
@@ -418,8 +423,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         start = self.initial_damping * small_max(diagonal(trial.jtj))
         damping = jnp.where(fresh, jnp.where(state.damping > 0, state.damping, start), damping)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
-        norm = _max_norm if self.norm is optx.max_norm and y.ndim == 1 else self.norm
-        small_step = norm(delta) <= self.atol + self.rtol * norm(y)
+        small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
         ill = _ill_conditioned(state.jtj, self.ill_conditioned)
         ftol = jnp.where(ill, self.ill_ftol, self.ftol)
         # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
