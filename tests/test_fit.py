@@ -178,7 +178,7 @@ def test_scalar_inputs_as_numbers_or_as_arrays_give_the_same_fit():
         for name in ("values", "stderr", "covariance", "rms", "chi2_dof", "num_steps"):
             np.testing.assert_array_equal(getattr(arrays, name), getattr(numbers, name))
     for bad in (0.0, -1.0, np.nan, np.array([0.0])):
-        with pytest.raises(ValueError, match=r"^n_i: the incident index must be > 0"):
+        with pytest.raises(ValueError, match=r"^n_i: the incident index must be a finite number > 0"):
             ff.fit_nk(THETA, curve, n_i=bad)
     for bad in (0.0, np.nan, np.zeros(THETA.size)):
         with pytest.raises(ValueError, match=r"^sigma: every value must be > 0"):

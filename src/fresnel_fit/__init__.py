@@ -20,17 +20,25 @@ from ._dielectric import dielectric as dielectric
 from ._dielectric import refract as refract
 from ._error import ErrorReport as ErrorReport
 from ._error import schlick_error as schlick_error
-from ._fit import FitResult as FitResult
-from ._fit import fit_f0 as fit_f0
-from ._fit import fit_ior as fit_ior
-from ._fit import fit_nk as fit_nk
 from ._pbr import diffuse_color as diffuse_color
 from ._pbr import energy_split as energy_split
 from ._pbr import f0_from_ior as f0_from_ior
 from ._pbr import ior_from_f0 as ior_from_f0
 from ._pbr import metallic_f0 as metallic_f0
 from ._schlick import schlick as schlick
-from ._solver import SmallLevenbergMarquardt as SmallLevenbergMarquardt
+from .fit import CONDUCTOR as CONDUCTOR
+from .fit import DIELECTRIC as DIELECTRIC
+from .fit import SCHLICK as SCHLICK
+from .fit import FitResult as FitResult
+from .fit import Model as Model
+from .fit import Parameter as Parameter
+from .fit import SmallLevenbergMarquardt as SmallLevenbergMarquardt
+from .fit import Solution as Solution
+from .fit import fit as fit
+from .fit import fit_f0 as fit_f0
+from .fit import fit_ior as fit_ior
+from .fit import fit_nk as fit_nk
+from .fit import solve as solve
 from .io import MeasurementError as MeasurementError
 from .io import Measurements as Measurements
 from .io import NKData as NKData
@@ -43,14 +51,20 @@ from .scene import SceneError as SceneError
 __version__ = "0.1.0"
 
 __all__ = [
+    "CONDUCTOR",
+    "DIELECTRIC",
+    "SCHLICK",
     "ErrorReport",
     "FitResult",
     "MeasurementError",
     "Measurements",
+    "Model",
     "NKData",
+    "Parameter",
     "Scene",
     "SceneError",
     "SmallLevenbergMarquardt",
+    "Solution",
     "conductor",
     "critical_angle",
     "dielectric",
@@ -58,6 +72,7 @@ __all__ = [
     "energy_split",
     "f0_from_ior",
     "f82_tint_from_nk",
+    "fit",
     "fit_f0",
     "fit_ior",
     "fit_nk",
@@ -76,6 +91,7 @@ __all__ = [
     "schlick",
     "schlick_error",
     "schlick_f82",
+    "solve",
     "spectral_reflectance",
     "write_results",
 ]

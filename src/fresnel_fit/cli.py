@@ -12,13 +12,12 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._conductor import conductor
-from ._fit import CONDITION_LIMIT, MODELS, FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
+from .fit._measurements import CHOICES, MODELS, fit_measurements, predicted_reflectance
 from .io import MeasurementError, Measurements, load_nk_csv, read_measurements, write_results
 
 # Demonstration materials for `fresnel-fit table`: (name, n, k, source).
@@ -57,8 +56,7 @@ def _table(args: argparse.Namespace) -> int:
 
 
 # --- fit -----------------------------------------------------------------------------------
-FIT_MODELS = ("schlick", "dielectric", "conductor", "auto")
-PARAMETERS = {"schlick": ("f0",), "dielectric": ("n",), "conductor": ("n", "k")}
+FIT_MODELS = CHOICES
 
 
 def _load(args: argparse.Namespace) -> list[Measurements]:
@@ -76,6 +74,7 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
         if not Path(target).resolve().parent.is_dir():
             raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
     needed = 2 if args.model in ("conductor", "auto") else 1
+    needed += int(args.free_scale) + int(args.free_theta_offset)
     loaded = []
     progress = _Progress(len(inputs), "reading")
     for i, path in enumerate(inputs):
@@ -122,155 +121,62 @@ class _Progress:
             print("\r" + " " * 80 + "\r", end="", file=sys.stderr, flush=True)
 
 
-def _batch_fit(
-    model: str, curves: list[tuple[Measurements, Any]], n_i: float | None, max_steps: int
-) -> FitResult:
-    """Fit curves of one polarisation layout in one padded, vmapped call."""
-    length = max(c.theta_deg.shape[-1] for _, c in curves)
-    sp = curves[0][0].polarization == "sp"
-    shape = (2, length) if sp else (length,)
-    theta = np.zeros((len(curves), length))
-    r = np.zeros((len(curves), *shape))
-    sigma = np.full((len(curves), *shape), np.inf)  # inf = padding, ignored
-    for i, (_, c) in enumerate(curves):
-        m = c.theta_deg.shape[-1]
-        theta[i, :m] = c.theta_deg
-        r[i, ..., :m] = c.R
-        sigma[i, ..., :m] = 1.0 if c.sigma is None else c.sigma
-    absolute = np.array([c.sigma is not None for _, c in curves])
-    n_i_values = np.array([d.n_i if n_i is None else n_i for d, _ in curves])
-    polarization = "sp" if sp else "unpolarized"
-    common = {
-        "sigma": sigma,
-        "polarization": polarization,
-        "absolute_sigma": absolute,
-        "max_steps": max_steps,
-    }
-    if model == "schlick":
-        return fit_f0(theta, r, **common)
-    fit = fit_ior if model == "dielectric" else fit_nk
-    return fit(theta, r, n_i=n_i_values, **common)
-
-
-def _fit_all(
-    model: str, data: list[Measurements], n_i: float | None, max_steps: int
-) -> list[dict[str, Any]]:
-    groups: dict[str, list[tuple[int, Measurements, Any]]] = {}
-    order = 0
-    for d in data:
-        for c in d.curves:
-            groups.setdefault(d.polarization, []).append((order, d, c))
-            order += 1
-    records: list[dict[str, Any] | None] = [None] * order
-    for members in groups.values():
-        pairs = [(d, c) for _, d, c in members]
-        models = ("dielectric", "conductor") if model == "auto" else (model,)
-        fits = {m: _batch_fit(m, pairs, n_i, max_steps).records() for m in models}
-        for j, (index, d, c) in enumerate(members):
-            if model == "auto":
-                record, reason = _choose(fits["dielectric"][j], fits["conductor"][j])
-            else:
-                record, reason = fits[model][j], None
-            row: dict[str, Any] = {
-                "file": d.path,
-                "wavelength_nm": c.wavelength_nm,
-                "n_i": d.n_i if n_i is None else n_i,
-                "polarization": d.polarization,
-            }
-            row.update(record)
-            if reason is not None:
-                row["reason"] = reason
-            row["_curve"] = c
-            records[index] = row
-    return [r for r in records if r is not None]
-
-
-def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> tuple[dict[str, Any], str]:
-    """``--model auto``: a likelihood-ratio test of ``k = 0`` against ``k`` free.
-
-    ``Delta = (SSE_dielectric - SSE_conductor) / s**2`` (``s = 1`` with absolute sigma, else
-    the conductor fit's residual variance) is chi-squared with one degree of freedom when
-    ``k = 0``; above 4 (about 2 sigma) the conductor wins. A test on ``k / stderr(k)`` would
-    be wrong here: near ``k = 0`` the reflectance depends on ``k**2`` and the uncertainty of
-    k is one-sided. A conductor fit whose n and k trade off cannot tell the models apart:
-    it is reported, flagged, rather than a precise-looking dielectric n.
-    """
-    if conductor["converged"] and conductor["k"] == 0:  # the fit ended on the bound k >= 0
-        return dielectric, "k = 0 fits best (k >= 0): dielectric"
-    trade_off = conductor["condition"] > CONDITION_LIMIT or conductor["n_stderr"] > conductor["n"]
-    if trade_off or not conductor["converged"]:
-        return conductor, (
-            "n and k trade off in these data (correlation condition number "
-            f"{conductor['condition']:.3g}): cannot tell a dielectric from a conductor"
-        )
-    m = conductor["num_points"]
-    if conductor["chi2_dof"] is not None and dielectric["chi2_dof"] is not None:
-        delta = dielectric["chi2_dof"] * (m - 1) - conductor["chi2_dof"] * (m - 2)
-    else:
-        variance = conductor["rms"] ** 2 * m / max(m - 2, 1)
-        delta = (dielectric["rms"] ** 2 - conductor["rms"] ** 2) * m / variance if variance else 0.0
-    k = f"k = {conductor['k']:.4g} ± {conductor['k_stderr']:.2g}"
-    if delta > 4:
-        return conductor, f"{k}: fixing k = 0 raises chi-squared by {delta:.3g} (> 4): conductor"
-    return dielectric, f"{k}: freeing k lowers chi-squared by only {delta:.3g} (<= 4): dielectric"
-
-
-def _format_value(value: float, err: float) -> str:
-    if not math.isfinite(err):
+def _format_value(value: float, err: float | None) -> str:
+    if err is None or not math.isfinite(err):
         return f"{value:.6g} ± undetermined"
     digits = max(0, min(12, 1 - math.floor(math.log10(err)))) if err > 0 else 12
     return f"{value:.{digits}f} ± {err:.2g}"
 
 
+def _parameter_text(record: dict[str, Any]) -> str:
+    """``name = value ± error`` per fitted parameter; ``k < limit (95 %)`` where k is
+    consistent with 0."""
+    parts = []
+    for name in (*MODELS[record["model"]].names, "scale", "theta_offset_deg"):
+        if name not in record or name in record.get("fixed", ()) or name == "f90":
+            continue
+        upper = record.get(f"{name}_upper_95")
+        if upper is not None:
+            parts.append(f"{name} < {upper:.3g} (95 %)")
+        else:
+            parts.append(f"{name} = {_format_value(record[name], record.get(name + '_stderr'))}")
+    return ", ".join(parts)
+
+
 def _print_table(records: list[dict[str, Any]]) -> None:
-    print(f"{'file':28} {'lambda_nm':>9}  {'model':10} {'parameters':44} {'rms':>9}  conv  steps")
+    print(
+        f"{'file':28} {'lambda_nm':>9}  {'model':10} {'parameters':44} {'chi2/dof':>9}  conv  steps"
+    )
     for r in records:
-        params = ", ".join(
-            f"{name} = {_format_value(r[name], r[name + '_stderr'])}"
-            for name in PARAMETERS[r["model"]]
-        )
         wl = "-" if r["wavelength_nm"] is None else f"{r['wavelength_nm']:g}"
         conv = "yes" if r["converged"] else "NO"
+        chi2 = "-" if r["chi2_dof"] is None else f"{r['chi2_dof']:.3g}"
         print(
-            f"{Path(r['file']).name:28} {wl:>9}  {r['model']:10} {params:44} "
-            f"{r['rms']:9.2e}  {conv:4}  {r['num_steps']:5d}"
+            f"{Path(r['file']).name:28} {wl:>9}  {r['model']:10} {_parameter_text(r):44} "
+            f"{chi2:>9}  {conv:4}  {r['num_steps']:5d}"
+        )
+    if any(r["chi2_dof"] is None for r in records):
+        print(
+            "note: without sigma, chi-squared cannot be tested; "
+            "errors are scaled by the residual variance"
         )
     for r in records:
         where = Path(r["file"]).name + (
             "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
         )
-        if "reason" in r:
-            print(f"note: {where}: {r['reason']}")
         if not r["converged"]:
             print(f"error: {where}: fit did not converge ({r['message']})")
+        if r["misfit"]:
+            print(f"warning: {where}: misfit: {r['reason']}")
+        elif r["ambiguous"]:
+            print(f"warning: {where}: {r['reason']}")
         elif r["poorly_determined"]:
             print(
-                f"warning: {where}: parameters poorly determined by these data "
-                f"(correlation condition number {r['condition']:.3g}, error bars as shown); "
-                "do not read the values as precise — measure over a wider range of angles"
+                f"warning: {where}: poorly determined ({r['reason']}); do not read the values "
+                "as precise — measure over a wider range of angles"
             )
-
-
-def _curve_model(record: dict[str, Any]) -> Any:
-    """The fitted reflectance of a record as a function of angle, in the data's layout."""
-    model = MODELS[record["model"]]
-    params = np.array([record[name] for name in model.names])
-
-    def evaluate(theta_deg: np.ndarray) -> np.ndarray:
-        c = np.cos(np.radians(theta_deg))
-        if record["polarization"] == "sp":
-            c = np.stack([c, c])
-        with jax.enable_x64(True):
-            r = model.reflectance(
-                jnp.asarray(c),
-                jnp.asarray(params),
-                jnp.asarray(record["n_i"]),
-                jnp.asarray(1.0),
-                record["polarization"],
-            )
-            return np.asarray(r)
-
-    return evaluate
+        elif r["reason"]:
+            print(f"note: {where}: {r['reason']}")
 
 
 def _finished_files(out: Path) -> list[dict[str, str]]:
@@ -298,12 +204,12 @@ def _fit_command(args: argparse.Namespace) -> int:
         raise UsageError("--resume needs --out CSV (the results to resume)")
     if args.files_per_batch < 1:
         raise UsageError(f"--files-per-batch: must be at least 1, got {args.files_per_batch}")
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
     try:
         data = _load(args)
     except MeasurementError as error:
         raise UsageError(str(error)) from None
-    if args.max_steps < 1:
-        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
     kept = _finished_files(Path(args.out)) if args.resume else []
     done = {row["file"] for row in kept}
     todo = [d for d in data if d.path not in done]
@@ -317,16 +223,20 @@ def _fit_command(args: argparse.Namespace) -> int:
     # with every row so far, so an interruption loses at most the group in progress.
     rows: list[dict[str, Any]] = list(kept)
     records: list[dict[str, Any]] = []
-    curves: list[Any] = []
     progress = _Progress(len(todo), "fitting")
     for start in range(0, len(todo), args.files_per_batch):
         progress.update(start, todo[start].path)
-        group = _fit_all(args.model, todo[start : start + args.files_per_batch], args.n_i,
-                         args.max_steps)  # fmt: skip
-        curves += [r.pop("_curve") for r in group]
+        group = fit_measurements(
+            todo[start : start + args.files_per_batch],
+            args.model,
+            n_i=args.n_i,
+            free_scale=args.free_scale,
+            free_theta_offset=args.free_theta_offset,
+            max_steps=args.max_steps,
+        )
         records += group
         if args.out is not None:
-            rows += group
+            rows += [_csv_row(r) for r in group]
             write_results(args.out, rows, inputs=args.files)
     progress.done()
     if args.json:
@@ -334,24 +244,33 @@ def _fit_command(args: argparse.Namespace) -> int:
     else:
         _print_table(records)
     if args.plot is not None:
-        from ._plot import plot_fits
-
-        panels = []
-        for r, c in zip(records, curves, strict=True):
-            label = Path(r["file"]).name + (
-                "" if r["wavelength_nm"] is None else f" {r['wavelength_nm']:g} nm"
-            )
-            panels.append(
-                {
-                    "label": label,
-                    "theta_deg": c.theta_deg,
-                    "R": c.R,
-                    "sigma": c.sigma,
-                    "model_R": _curve_model(r),
-                }
-            )
-        plot_fits(args.plot, panels)
+        _plot(args.plot, records, [c for d in todo for c in d.curves])
     return 0 if all(r["converged"] for r in records) else 1
+
+
+def _csv_row(record: dict[str, Any]) -> dict[str, Any]:
+    """A record as one CSV row: lists (alternatives, fixed) as JSON text."""
+    return {k: json.dumps(v) if isinstance(v, list) else v for k, v in record.items()}
+
+
+def _plot(path: str, records: list[dict[str, Any]], curves: list[Any]) -> None:
+    from ._plot import plot_fits
+
+    panels = []
+    for r, c in zip(records, curves, strict=True):
+        label = Path(r["file"]).name + (
+            "" if r["wavelength_nm"] is None else f" {r['wavelength_nm']:g} nm"
+        )
+        panels.append(
+            {
+                "label": label,
+                "theta_deg": c.theta_deg,
+                "R": c.R,
+                "sigma": c.sigma,
+                "model_R": predicted_reflectance(r),
+            }
+        )
+    plot_fits(path, panels)
 
 
 # --- schlick-error -------------------------------------------------------------------------
@@ -472,8 +391,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--model",
         choices=FIT_MODELS,
         default="auto",
-        help="schlick (F0), dielectric (n), conductor (n, k), or auto: dielectric unless k "
-        "differs from 0 (default: %(default)s)",
+        help="schlick (F0), dielectric (n), conductor (n, k), or auto: a dielectric where k "
+        "is consistent with 0 and bounded (default: %(default)s)",
+    )
+    fit.add_argument(
+        "--free-scale",
+        action="store_true",
+        help="also fit a scale on R (a detector normalisation error)",
+    )
+    fit.add_argument(
+        "--free-theta-offset",
+        action="store_true",
+        help="also fit an offset on the angles (a goniometer zero error), in degrees",
     )
     fit.add_argument(
         "--n-i",

@@ -23,9 +23,10 @@ J)^-1 g / 2`` (the most an undamped step could lower the loss by that model), is
 ``ftol`` of the loss and ``J^T J`` is well conditioned: the step that MINPACK would take
 next could only confirm convergence, and in a fit of a few steps it is a quarter of the time.
 
-Box constraints: ``options={"lower_bound": lower}`` (an array like ``y``, ``-inf`` where
-unbounded) projects every trial point onto ``y >= lower`` (projected Levenberg-Marquardt),
-with the parameters that sit on their bound and whose gradient points outwards held fixed
+Box constraints: ``options={"lower_bound": lower, "upper_bound": upper}`` (arrays like
+``y``, ``-inf`` and ``inf`` where unbounded) project every trial point into the box
+(projected Levenberg-Marquardt), with the parameters that sit on a bound and whose gradient
+points outwards held fixed
 for the step; the predicted reduction uses the projected step. ``options={"damping": lam}``
 starts from the damping ``lam`` (where > 0) that an earlier solve ended with, to resume it;
 ``options={"step_cap": n}`` (an array, so one compiled solve serves every cap) stops after
@@ -176,7 +177,7 @@ def _numbers(
     return jnp.stack([jnp.asarray(x).astype(dtype) for x in parts])
 
 
-def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
+def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
     """Residuals ``r``, ``[[J^T J, J^T r], [r^T J, r^T r]]`` and the aux output of ``fn`` at
     ``y``.
 
@@ -207,9 +208,11 @@ def _residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, An
 
 
 def _project(y: Array, options: dict[str, Any]) -> Array:
-    """Clip ``y`` to ``options["lower_bound"]`` (elementwise, ``-inf`` for none)."""
-    lower = options.get("lower_bound")
-    return y if lower is None else jnp.maximum(y, lower)
+    """Clip ``y`` to ``options["lower_bound"]`` and ``options["upper_bound"]`` (elementwise,
+    ``-inf`` and ``inf`` for none)."""
+    lower, upper = options.get("lower_bound"), options.get("upper_bound")
+    y = y if lower is None else jnp.maximum(y, lower)
+    return y if upper is None else jnp.minimum(y, upper)
 
 
 def _solve_small(a: Array, b: Array) -> Array:
@@ -229,7 +232,7 @@ def _solve_small(a: Array, b: Array) -> Array:
         x0 = (a[1, 1] * b[0] - a[0, 1] * b[1]) / safe
         x1 = (a[0, 0] * b[1] - a[1, 0] * b[0]) / safe
         return jnp.where(ok, jnp.stack([x0, x1]), 0)
-    x = jnp.linalg.solve(a, b)
+    x = small_inverse(a) @ b
     return jnp.where(jnp.all(jnp.isfinite(x)), x, 0)
 
 
@@ -245,7 +248,7 @@ def _decrement(a: Array, g: Array) -> Array:
         det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
         quad = a[1, 1] * g[0] ** 2 - (a[0, 1] + a[1, 0]) * g[0] * g[1] + a[0, 0] * g[1] ** 2
         return jnp.where(det > 0, 0.5 * quad / jnp.where(det > 0, det, 1), jnp.inf)
-    x = jnp.linalg.solve(a, g)
+    x = small_inverse(a) @ g
     half = 0.5 * (g @ x)
     return jnp.where(jnp.all(jnp.isfinite(x)) & (half >= 0), half, jnp.inf)
 
@@ -282,22 +285,40 @@ def _scaled_condition(a: Array) -> Array:
     if p == 2:
         r = jnp.abs(scaled[0, 1])
         return jnp.where(r < 1, (1 + r) / jnp.where(r < 1, 1 - r, 1), jnp.inf)
-    eig = jnp.linalg.eigvalsh(scaled)
-    return jnp.where(eig[0] > 0, eig[-1] / jnp.where(eig[0] > 0, eig[0], 1), jnp.inf)
+    # the 1-norm condition number: within a factor p of the 2-norm's, without eigenvalues
+    inverse = small_inverse(scaled)
+    norm = jnp.max(jnp.sum(jnp.abs(scaled), axis=0)) * jnp.max(jnp.sum(jnp.abs(inverse), axis=0))
+    return jnp.where(jnp.isfinite(norm), norm, jnp.inf)
 
 
 def small_inverse(a: Array) -> Array:
-    """Inverse of a small symmetric matrix, in closed form for p <= 2 (inf/NaN if singular)."""
+    """Inverse of a small symmetric positive (semi-)definite matrix (inf/NaN if singular).
+
+    Closed form for p <= 2; above, Gauss-Jordan elimination unrolled on the matrix scaled
+    to unit diagonal (stable without pivoting for such matrices), so that no LAPACK call is
+    compiled per batch member.
+    """
     p = a.shape[0]
     if p == 1:
         inverse: Array = 1 / a
-    elif p == 2:
+        return inverse
+    if p == 2:
         det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
         rows = [jnp.stack([a[1, 1], -a[0, 1]]), jnp.stack([-a[1, 0], a[0, 0]])]
-        inverse = jnp.stack(rows) / det
-    else:
-        inverse = jnp.linalg.inv(a)
-    return inverse
+        return jnp.stack(rows) / det
+    d = jnp.sqrt(diagonal(a))
+    scale = d[:, None] * d[None, :]
+    left = [row for row in a / scale]
+    right = [row for row in jnp.eye(p, dtype=a.dtype)]
+    for i in range(p):
+        pivot = left[i][i]
+        left[i], right[i] = left[i] / pivot, right[i] / pivot
+        for j in range(p):
+            if j != i:
+                factor = left[j][i]
+                left[j] = left[j] - factor * left[i]
+                right[j] = right[j] - factor * right[i]
+    return jnp.stack(right) / scale
 
 
 class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[type-arg]
@@ -344,7 +365,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     def _state(
         self, fn: Any, y: Array, args: Any, damping: Any, growth: Any, cap: Any
     ) -> tuple[_State, Any]:
-        r, normal, aux = _residual_and_normal(fn, y, args)
+        r, normal, aux = residual_and_normal(fn, y, args)
         state = _State(
             residual=r,
             normal=normal,
@@ -400,9 +421,13 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         # Parameters held at their lower bound by a gradient pushing outwards are fixed for
         # this step (projected Newton with an active set): solving for them and clipping
         # would bias the step of the others, and the iteration would never settle.
-        lower = options.get("lower_bound")
-        if lower is not None:
-            active = (y <= lower) & (state.gradient > 0)
+        lower, upper = options.get("lower_bound"), options.get("upper_bound")
+        if lower is not None or upper is not None:
+            active = jnp.zeros(y.shape, bool)
+            if lower is not None:
+                active = active | ((y <= lower) & (state.gradient > 0))
+            if upper is not None:
+                active = active | ((y >= upper) & (state.gradient < 0))
             free = ~active
             a = jnp.where(free[:, None] & free[None, :], a, eye * jnp.where(free, 0, 1.0))
             delta = jnp.where(free, _solve_small(a, -jnp.where(free, state.gradient, 0)), 0)

@@ -1,0 +1,546 @@
+"""The fitting engine's entry points: :func:`fit` for any model, its three named forms, and
+the pure :func:`solve` for use inside ``jax.jit``, ``jax.vmap`` and ``jax.grad``."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.special
+
+from . import _batch
+from ._model import CONDUCTOR, DIELECTRIC, NUISANCE, SCHLICK, Model, with_nuisance
+from ._one import PROBLEMS, RESULT_NAMES, VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
+from ._result import AMBIGUOUS_DELTA, MISFIT_P, FitResult
+from ._solver import SmallLevenbergMarquardt
+
+__all__ = ["fit", "fit_f0", "fit_ior", "fit_nk", "solve"]
+
+POLARIZATIONS = ("unpolarized", "s", "p", "sp")
+DEFAULT_SOLVER = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, deferred_start=True)
+
+
+# --- the model and what is fitted -----------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _effective(
+    model: Model, bounds: tuple[tuple[str, float, float], ...], scale: bool, offset: bool
+) -> Model:
+    """``model`` with a user's bounds and the nuisance parameters asked for (cached, so that
+    the same request reuses its compiled fit)."""
+    parameters = list(model.parameters)
+    for name, lower, upper in bounds:
+        i = model.names.index(name)
+        parameters[i] = parameters[i].bounded(lower, upper)
+    return with_nuisance(model.with_parameters(parameters), scale=scale, theta_offset=offset)
+
+
+@functools.lru_cache(maxsize=64)
+def _setup(
+    model: Model, free: tuple[str, ...], polarization: str, solver: Any, max_steps: int
+) -> Setup:
+    return Setup(
+        model=model, free=free, polarization=polarization, solver=solver, max_steps=max_steps
+    )
+
+
+def _model_for(
+    model: Model, bounds: Mapping[str, Any] | None, free_scale: bool, free_theta_offset: bool
+) -> Model:
+    items = []
+    for name, pair in (bounds or {}).items():
+        if name not in model.names:
+            raise ValueError(
+                f"bounds: model {model.name!r} has no parameter {name!r}; it has {model.names}"
+            )
+        try:
+            lower, upper = (float(x) for x in pair)
+        except (TypeError, ValueError):
+            raise ValueError(f"bounds[{name!r}]: give (lower, upper), got {pair!r}") from None
+        if not lower < upper:
+            raise ValueError(f"bounds[{name!r}]: lower {lower:g} must be below upper {upper:g}")
+        items.append((name, lower, upper))
+    return _effective(model, tuple(items), bool(free_scale), bool(free_theta_offset))
+
+
+def _free(model: Model, fixed: Mapping[str, Any]) -> tuple[str, ...]:
+    for name in fixed:
+        if name not in model.names:
+            raise ValueError(
+                f"fixed: model {model.name!r} has no parameter {name!r}; it has {model.names}"
+            )
+    free = tuple(p.name for p in model.parameters if p.name not in fixed and p.default is None)
+    if not free:
+        raise ValueError(f"every parameter of {model.name!r} is fixed: nothing to fit")
+    return free
+
+
+# --- the data -------------------------------------------------------------------------------
+def _arrays(
+    theta_deg: Any, R: Any, sigma: Any, polarization: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, ...]]:
+    """theta (batch, m), R and weights (batch + curve), and the batch shape."""
+    if polarization not in POLARIZATIONS:
+        raise ValueError(
+            f"polarization must be one of {', '.join(map(repr, POLARIZATIONS))}, "
+            f"got {polarization!r}"
+        )
+    theta = np.asarray(theta_deg, dtype=np.float64)
+    r = np.asarray(R, dtype=np.float64)
+    if theta.ndim < 1:
+        raise ValueError("theta_deg: expected at least one angle")
+    curve_ndim = 2 if polarization == "sp" else 1
+    if polarization == "sp" and (r.ndim < 2 or r.shape[-2] != 2):
+        raise ValueError(
+            "R: for polarization='sp' give shape (..., 2, angles) with R[..., 0, :] = R_s and "
+            f"R[..., 1, :] = R_p, got shape {r.shape}"
+        )
+    try:
+        batch = np.broadcast_shapes(r.shape[: r.ndim - curve_ndim], theta.shape[:-1])
+        curve = r.shape[r.ndim - curve_ndim :]
+        theta = np.broadcast_to(theta, (*batch, theta.shape[-1]))
+        r = np.broadcast_to(r, (*batch, *curve))
+        if theta.shape[-1] != curve[-1]:
+            raise ValueError
+    except ValueError:
+        raise ValueError(
+            f"theta_deg (shape {np.shape(theta_deg)}) and R (shape {np.shape(R)}) do not match"
+        ) from None
+    if sigma is None:
+        weight = np.ones(r.shape)
+    else:
+        s = np.asarray(sigma, dtype=np.float64)
+        if not np.all(s > 0):
+            raise ValueError("sigma: every value must be > 0 (inf drops a point)")
+        try:
+            weight = np.broadcast_to(1 / s, r.shape)
+        except ValueError:
+            raise ValueError(f"sigma: shape {s.shape} does not match R, shape {r.shape}") from None
+    return theta, r, weight, batch
+
+
+def _per_curve(value: Any, batch: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        return np.broadcast_to(np.asarray(value, dtype=np.float64), batch).copy()
+    except ValueError:
+        raise ValueError(
+            f"{name}: shape {np.shape(value)} does not match the batch, shape {batch}"
+        ) from None
+
+
+def _curves(
+    setup: Setup,
+    theta: np.ndarray,
+    r: np.ndarray,
+    weight: np.ndarray,
+    batch: tuple[int, ...],
+    n_i: Any,
+    absolute: Any,
+    fixed: Mapping[str, Any],
+    start: Mapping[str, Any] | None,
+) -> Curve:
+    """The flat numpy :class:`Curve` batch of a fit's inputs."""
+    model = setup.model
+    n_i_ = _per_curve(n_i, batch, "n_i")
+    if not np.all(np.isfinite(n_i_) & (n_i_ > 0)):
+        raise ValueError("n_i: the incident index must be a finite number > 0")
+    values = np.zeros((*batch, len(model.names)))
+    for i, p in enumerate(model.parameters):
+        if p.name in fixed:
+            values[..., i] = _per_curve(fixed[p.name], batch, f"fixed[{p.name!r}]")
+            v = values[..., i]
+            if not np.all(np.isfinite(v) & (v >= p.lower) & (v <= p.upper)):
+                raise ValueError(f"fixed[{p.name!r}]: must lie in [{p.lower:g}, {p.upper:g}]")
+        elif p.default is not None:
+            values[..., i] = p.default
+    given = np.zeros(batch, bool)
+    z = np.zeros((*batch, len(setup.free)))
+    if start:
+        missing = [name for name in setup.free if name not in start]
+        unknown = [name for name in start if name not in model.names]
+        if unknown or missing:
+            raise ValueError(
+                f"start: give a value for each fitted parameter {setup.free}, got {tuple(start)}"
+            )
+        full = values.copy()
+        for i, name in enumerate(model.names):
+            if name in start:
+                full[..., i] = _per_curve(start[name], batch, f"start[{name!r}]")
+        with jax.enable_x64(True):
+            z = np.asarray(z_of_params(setup, jnp.asarray(full)))
+        given[...] = True
+    flat = int(np.prod(batch))
+    m = theta.shape[-1]
+    return Curve(
+        theta_deg=theta.reshape(flat, m),
+        R=r.reshape(flat, *r.shape[len(batch) :]),
+        weight=weight.reshape(flat, *r.shape[len(batch) :]),
+        n_i=n_i_.reshape(flat),
+        absolute=_per_curve(absolute, batch, "absolute_sigma").astype(bool).reshape(flat),
+        fixed=values.reshape(flat, -1),
+        start=z.reshape(flat, -1),
+        given=given.reshape(flat),
+        damping=np.zeros(flat),
+        step_cap=np.full(flat, float(setup.max_steps)),
+    )
+
+
+# --- fits -----------------------------------------------------------------------------------
+def fit(
+    model: Model,
+    theta_deg: Any,
+    R: Any,
+    *,
+    sigma: Any = None,
+    n_i: Any = 1.0,
+    polarization: str = "unpolarized",
+    fixed: Mapping[str, Any] | None = None,
+    bounds: Mapping[str, Any] | None = None,
+    start: Mapping[str, Any] | None = None,
+    free_scale: bool = False,
+    free_theta_offset: bool = False,
+    max_steps: int = 256,
+    absolute_sigma: Any = None,
+    solver: Any = None,
+) -> FitResult:
+    """Fit ``model`` to reflectance over angle: one curve, or a batch along leading axes.
+
+    Parameters
+    ----------
+    model
+        A :class:`Model`: ``ff.SCHLICK``, ``ff.DIELECTRIC``, ``ff.CONDUCTOR`` or one's own
+        (:meth:`Model.from_function`).
+    theta_deg
+        Angles of incidence in degrees, shape ``(..., angles)``.
+    R
+        Measured reflectance, shape ``(..., angles)``; with ``polarization="sp"``,
+        ``(..., 2, angles)`` holding R_s then R_p, fitted jointly.
+    sigma
+        Standard deviation of each point (broadcast like ``R``); ``inf`` drops a point.
+        Given, the residuals are weighted by ``1/sigma``, the covariance is absolute and
+        chi-squared is tested; absent, the covariance is scaled by the residual variance.
+    n_i
+        Index of the incident medium (a number, or one per curve).
+    fixed
+        ``{name: value}``: parameters held (a number, or one per curve), reported with no
+        error bar.
+    bounds
+        ``{name: (lower, upper)}``: a narrower domain than the model's.
+    start
+        ``{name: value}`` for every fitted parameter: start there instead of the scored
+        grid (other basins are still searched where the data are ambiguous).
+    free_scale, free_theta_offset
+        Also fit ``scale`` (the measured R is ``scale * R``: a detector normalisation)
+        and ``theta_offset_deg`` (the model is evaluated at ``theta_deg + offset``: a
+        goniometer zero), reported like any parameter.
+    max_steps
+        Solver step limit; a curve that reaches it is reported, not raised.
+    absolute_sigma
+        Whether ``sigma`` holds absolute standard deviations (default: True when given);
+        a bool or one per curve.
+    solver
+        Any optimistix least-squares solver; default :class:`SmallLevenbergMarquardt`.
+
+    Returns
+    -------
+    FitResult
+        Batch shape that of ``R`` without its curve axes. A curve with bad data (NaN,
+        angles outside [0, 90], too few points) is reported in its own ``message`` and never
+        fails the batch; a single curve with bad data raises ``ValueError``.
+
+    Notes
+    -----
+    Computed in float64 whatever the caller's JAX settings, which are left unchanged.
+    """
+    fixed = dict(fixed or {})
+    effective = _model_for(model, bounds, free_scale, free_theta_offset)
+    free = _free(effective, fixed)
+    setup = _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
+    theta, r, weight, batch = _arrays(theta_deg, R, sigma, polarization)
+    absolute = (sigma is not None) if absolute_sigma is None else absolute_sigma
+    if int(max_steps) < 1:
+        raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
+    curves = _curves(setup, theta, r, weight, batch, n_i, absolute, fixed, start)
+    with jax.enable_x64(True):
+        best, pool, owner, best_row = _search(setup, curves)
+    result = _result(setup, tuple(fixed), best, pool, owner, best_row, batch)
+    if batch == () and best.problem[0] != 0:
+        raise ValueError(f"cannot fit: {PROBLEMS[int(best.problem[0])]}")
+    return result
+
+
+def p_value(solution: Solution) -> np.ndarray:
+    """The probability of a chi2 above the fit's, with ``dof`` degrees of freedom (NaN
+    without absolute sigma)."""
+    dof = np.maximum(solution.dof, 1)
+    chi2 = np.where(np.isnan(solution.chi2_dof), np.nan, solution.sse)
+    return np.where(solution.dof > 0, scipy.special.gammaincc(dof / 2, chi2 / 2), np.nan)
+
+
+def _search(setup: Setup, curves: Curve) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
+    """Solve every curve, then the risky ones again from their other basins."""
+    solution = _batch.solve(setup, curves)
+    misfit = np.nan_to_num(p_value(solution), nan=1.0) < MISFIT_P
+    risky = _batch.at_risk(solution, misfit)
+    owners, starts = _batch.alternative_starts(solution, risky)
+    if owners.size == 0:
+        flat = solution.sse.shape[0]
+        return solution, solution, np.arange(flat), np.arange(flat)
+    extra = _batch.solve(setup, _batch.restart(curves, owners, starts, setup.max_steps))
+    return _batch.pick(solution, owners, extra)
+
+
+def _result(
+    setup: Setup,
+    fixed: tuple[str, ...],
+    best: Solution,
+    pool: Solution,
+    owner: np.ndarray,
+    best_row: np.ndarray,
+    batch: tuple[int, ...],
+) -> FitResult:
+    flat = best.sse.shape[0]
+    problem = best.problem
+    fitted = problem == 0
+    converged = fitted & (best.code == 0) & np.all(np.isfinite(best.values), axis=-1)
+    p = p_value(best)
+    misfit = fitted & (np.nan_to_num(p, nan=1.0) < MISFIT_P)
+    alternatives = np.empty(flat, dtype=object)
+    for i in range(flat):
+        alternatives[i] = _alternatives(setup, pool, owner, best_row[i], i)
+    ambiguous = fitted & np.array([len(a) > 0 for a in alternatives], bool)
+    poorly = ~fitted | (best.vague != 0)
+    message = np.empty(flat, dtype=object)
+    reason = np.empty(flat, dtype=object)
+    for i in range(flat):
+        message[i], reason[i] = _words(setup, best, p[i], i, misfit[i], alternatives[i])
+    values = np.where(fitted[:, None], best.values, np.nan)
+
+    def shaped(a: np.ndarray) -> np.ndarray:
+        return a.reshape((*batch, *a.shape[1:]))
+
+    return FitResult(
+        model=setup.model.name,
+        names=setup.model.names,
+        fixed=fixed,
+        values=shaped(values),
+        stderr=shaped(np.where(fitted[:, None], best.stderr, np.nan)),
+        covariance=shaped(best.covariance),
+        correlation=shaped(best.correlation),
+        rms=shaped(np.where(fitted, best.rms, np.nan)),
+        chi2_dof=shaped(np.where(fitted, best.chi2_dof, np.nan)),
+        p_value=shaped(np.where(fitted, p, np.nan)),
+        misfit=shaped(misfit),
+        condition=shaped(best.condition),
+        num_points=shaped(best.num_points.astype(np.int64)),
+        num_steps=shaped(best.num_steps.astype(np.int64)),
+        converged=shaped(converged),
+        poorly_determined=shaped(poorly),
+        ambiguous=shaped(ambiguous),
+        alternatives=shaped(alternatives),
+        upper_95=shaped(np.where(fitted[:, None], best.upper_95, np.nan)),
+        message=shaped(message),
+        reason=shaped(reason),
+    )
+
+
+def _alternatives(
+    setup: Setup, pool: Solution, owner: np.ndarray, best: int, i: int
+) -> list[dict[str, float]]:
+    """The other minima of curve ``i`` within AMBIGUOUS_DELTA of its best, distinct from it
+    and from each other, best first."""
+    unit = 1.0 if not np.isnan(pool.chi2_dof[best]) else pool.residual_variance[best]
+    if not np.isfinite(unit) or unit <= 0:
+        unit = max(float(pool.sse[best]) / max(int(pool.dof[best]), 1), 1e-300)
+    rows = [j for j in np.flatnonzero(owner == i) if j != best]
+    rows = [j for j in rows if pool.code[j] == 0 and np.isfinite(pool.sse[j])]
+    rows.sort(key=lambda j: float(pool.sse[j]))
+    free = [setup.model.names.index(name) for name in setup.free]
+    found: list[int] = []
+    out = []
+    for j in rows:
+        delta = (pool.sse[j] - pool.sse[best]) / unit
+        if delta >= AMBIGUOUS_DELTA:
+            break
+        if any(_same(pool, j, other, free) for other in (best, *found)):
+            continue
+        found.append(j)
+        entry = {
+            name: float(pool.values[j][k]) for k, name in enumerate(setup.model.names) if k in free
+        }
+        entry["chi2"] = float(pool.sse[j] / unit)
+        out.append(entry)
+    return out
+
+
+def _same(pool: Solution, a: int, b: int, free: list[int]) -> bool:
+    """Whether two solutions are one minimum: every free parameter within half an error bar
+    (of the better) or 1e-4 relative of each other."""
+    va, vb = pool.values[a][free], pool.values[b][free]
+    tolerance = np.maximum(1e-4 * np.maximum(np.abs(va), np.abs(vb)), 1e-9)
+    err = pool.stderr[b][free]
+    tolerance = np.maximum(tolerance, np.where(np.isfinite(err), 0.5 * err, 0.0))
+    return bool(np.all(np.abs(va - vb) <= tolerance))
+
+
+def _words(
+    setup: Setup,
+    best: Solution,
+    p: float,
+    i: int,
+    misfit: bool,
+    alternatives: list[dict[str, float]],
+) -> tuple[str, str]:
+    """The message and the reason of curve ``i``."""
+    if best.problem[i] != 0:
+        text = "not fitted: " + PROBLEMS[int(best.problem[i])]
+        return text, text
+    code = int(best.code[i])
+    if code != 0:
+        message = RESULT_NAMES[code].replace("_", " ")
+    elif not np.all(np.isfinite(best.values[i])):
+        message = "non-finite result"
+    else:
+        message = "converged"
+    reasons = [text for bit, text in enumerate(VAGUE) if int(best.vague[i]) >> bit & 1]
+    if misfit:
+        reasons.insert(
+            0,
+            f"chi2/dof = {best.chi2_dof[i]:.3g} (p = {p:.2g}): the model does not "
+            "describe these data; try a free scale, another model, or check sigma",
+        )
+    if alternatives:
+        names = [name for name in setup.free if name not in NUISANCE]
+        free = [setup.model.names.index(name) for name in names]
+        here = ", ".join(
+            f"{name} = {best.values[i][k]:.4g}" for name, k in zip(names, free, strict=True)
+        )
+        there = " or ".join(
+            ", ".join(f"{name} = {a[name]:.4g}" for name in names) for a in alternatives
+        )
+        reasons.append(f"ambiguous: these data cannot tell {here} from {there}")
+    return message, "; ".join(reasons)
+
+
+# --- the named fits -------------------------------------------------------------------------
+def fit_f0(theta_deg: Any, R: Any, *, f90: Any = 1.0, **options: Any) -> FitResult:
+    """Fit Schlick's F0 (``f90`` held, default 1); keywords as :func:`fit`.
+
+    ``polarization`` only selects the layout of ``R`` (Schlick has no s/p split).
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = 0.04 + 0.96 * (1 - np.cos(np.radians(theta))) ** 5
+    >>> round(float(ff.fit_f0(theta, R)["f0"]), 10)
+    0.04
+    """
+    f90_ = np.asarray(f90, dtype=np.float64)
+    if not np.all((f90_ >= 0) & (f90_ <= 1)):
+        raise ValueError("f90: must lie in [0, 1]")
+    fixed = {"f90": f90, **dict(options.pop("fixed", None) or {})}
+    return fit(SCHLICK, theta_deg, R, fixed=fixed, **options)
+
+
+def fit_ior(theta_deg: Any, R: Any, **options: Any) -> FitResult:
+    """Fit the real index ``n`` of a dielectric seen from a medium of index ``n_i``;
+    keywords as :func:`fit`.
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = ff.dielectric(np.cos(np.radians(theta)), 1.5)
+    >>> round(float(ff.fit_ior(theta, R)["n"]), 6)
+    1.5
+    """
+    return fit(DIELECTRIC, theta_deg, R, **options)
+
+
+def fit_nk(theta_deg: Any, R: Any, **options: Any) -> FitResult:
+    """Fit the complex index ``n + ik`` (``k >= 0``) of an absorbing medium; keywords as
+    :func:`fit`. Near-normal angles alone cannot separate ``n`` from ``k``: such fits come
+    back poorly determined. For ``k`` consistent with 0, read ``upper_limit("k")``.
+
+    Examples
+    --------
+    >>> import numpy as np, fresnel_fit as ff
+    >>> theta = np.linspace(0, 85, 18)
+    >>> R = ff.conductor(np.cos(np.radians(theta)), 0.34, 2.55)
+    >>> fit = ff.fit_nk(theta, R)
+    >>> round(float(fit["n"]), 6), round(float(fit["k"]), 6)
+    (0.34, 2.55)
+    """
+    return fit(CONDUCTOR, theta_deg, R, **options)
+
+
+# --- the pure solve -------------------------------------------------------------------------
+def solve(
+    model: Model,
+    theta_deg: Any,
+    R: Any,
+    *,
+    sigma: Any = None,
+    n_i: Any = 1.0,
+    polarization: str = "unpolarized",
+    fixed: Mapping[str, Any] | None = None,
+    free_scale: bool = False,
+    free_theta_offset: bool = False,
+    max_steps: int = 256,
+    solver: Any = None,
+) -> Solution:
+    """Fit one curve as a pure JAX function: usable under ``jax.jit`` and ``jax.vmap``, and
+    differentiable with ``jax.grad`` / ``jax.jacobian`` with respect to ``R``, ``sigma``
+    and ``n_i`` through optimistix's implicit adjoint.
+
+    Every basin's best start and the twin of the first solution are solved (under ``vmap``),
+    and the solution of least chi-squared is returned: a :class:`Solution` of arrays
+    (``values``, ``stderr``, ``sse``, ``chi2_dof``, ``p_value``, ...). Precision follows the
+    inputs (call it with x64 enabled for float64). Data are not checked: give finite
+    values, angles in [0, 90] and ``sigma > 0``.
+    """
+    if polarization not in POLARIZATIONS:
+        raise ValueError(f"polarization must be one of {POLARIZATIONS}, got {polarization!r}")
+    fixed = dict(fixed or {})
+    effective = _model_for(model, None, free_scale, free_theta_offset)
+    free = _free(effective, fixed)
+    setup = _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
+    r = jnp.asarray(R)
+    dtype = jnp.result_type(r.dtype, jnp.float32)
+    theta = jnp.asarray(theta_deg, dtype)
+    weight = (
+        jnp.ones_like(r, dtype)
+        if sigma is None
+        else jnp.broadcast_to(1 / jnp.asarray(sigma, dtype), r.shape)
+    )
+    values = [
+        jnp.asarray(fixed[p.name] if p.name in fixed else (p.default or 0.0), dtype)
+        for p in effective.parameters
+    ]
+    curve = Curve(
+        theta_deg=theta,
+        R=r.astype(dtype),
+        weight=weight,
+        n_i=jnp.asarray(n_i, dtype),
+        absolute=jnp.asarray(sigma is not None),
+        fixed=jnp.stack(values),
+        start=jnp.zeros(len(free), dtype),
+        given=jnp.asarray(False),
+        damping=jnp.zeros((), dtype),
+        step_cap=jnp.asarray(jnp.inf, dtype),
+    )
+    first = solve_curve(setup, curve)
+    starts = jnp.concatenate([first.twin_z[None], first.basin_starts])
+
+    def again(z: jax.Array) -> Solution:
+        return solve_curve(setup, curve._replace(start=z, given=jnp.asarray(True)))
+
+    others = jax.vmap(again)(starts)
+    pool = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, others)
+    bad = (pool.code != 0) | ~jnp.isfinite(pool.sse)
+    best = jnp.argmin(jnp.where(bad, jnp.inf, pool.sse))
+    return jax.tree_util.tree_map(lambda a: a[best], pool)

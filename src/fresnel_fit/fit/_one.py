@@ -1,0 +1,587 @@
+"""One curve: check its data, score the starts, solve, and summarise the solution.
+
+Everything here is a pure function of one curve's arrays (a :class:`Curve`) and a static
+:class:`Setup`; the batch driver vmaps it, and :func:`fresnel_fit.solve` jits it.
+
+Uncertainties come from the Jacobian at the solution, ``C = s**2 (J^T W J)^-1``, taken in
+the coordinates the residuals are regular in (the physical parameters, but ``k**2`` for
+``k``): with absolute ``sigma``, ``W = 1/sigma**2`` and ``s = 1``; without, ``W = 1`` and
+``s**2`` is the residual variance ``SSE / (m - p)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax import Array
+
+from ._model import NUISANCE, SCALE, THETA_OFFSET, Model, Parameter
+from ._solver import diagonal, residual_and_normal, small_inverse
+
+#: Where ``k**2`` is the coordinate, the derivative is taken at ``k >= K_FLOOR`` (see
+#: :func:`_sqrt_floor`): it differs from the exact limit by a relative ``O(K_FLOOR**2)``.
+K_FLOOR = 1e-8
+#: Starts are scored on at most this many of a curve's points, chosen by rank among the
+#: points used, so that padding never changes which points are scored.
+SCORE_POINTS = 8
+#: Condition number of the correlation matrix above which parameters trade off
+#: (|correlation| > 0.998 for two): the fit is poorly determined.
+CONDITION_LIMIT = 1e3
+#: Fewer points than this many per free parameter leave too few degrees of freedom for the
+#: error bars to mean much (the t-distribution's tails, a misjudged residual variance).
+POINTS_PER_PARAMETER = 4
+
+#: The optimistix outcomes a fit can report; anything else is "unknown solver outcome".
+RESULT_NAMES = (
+    *(
+        name
+        for name in (
+            "successful",
+            "max_steps_reached",
+            "nonlinear_max_steps_reached",
+            "nonlinear_divergence",
+            "singular",
+            "breakdown",
+            "stagnation",
+            "conlim",
+            "nonfinite_input",
+            "nonfinite",
+        )
+        if hasattr(optx.RESULTS, name)
+    ),
+    "unknown_solver_outcome",
+)
+
+#: Data problems by code (0: none); a curve with one is not fitted.
+PROBLEMS = (
+    "",
+    "non-finite theta_deg or R",
+    "theta_deg outside [0, 90]",
+    "fewer points than free parameters",
+)
+#: Why a fit is poorly determined, by bit.
+VAGUE = (
+    "parameters trade off (correlation condition number above 1e3)",
+    "an error bar is larger than its value",
+    f"fewer than {POINTS_PER_PARAMETER} points per free parameter",
+    "a parameter has no effect on these data",
+    "no degrees of freedom left",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """What a compiled fit is specialised for (hashable: the jit cache key)."""
+
+    model: Model
+    free: tuple[str, ...]  # the fitted parameters, in the model's order
+    polarization: str
+    solver: Any
+    max_steps: int
+
+    @property
+    def free_parameters(self) -> tuple[Parameter, ...]:
+        return tuple(p for p in self.model.parameters if p.name in self.free)
+
+    @property
+    def square(self) -> np.ndarray:
+        return np.array([p.transform == "square" for p in self.free_parameters])
+
+
+class Curve(NamedTuple):
+    """One curve's inputs (the leading axis of each under vmap); jax arrays in a program,
+    numpy arrays in the batch driver."""
+
+    theta_deg: Any  # (m,)
+    R: Any  # (m,) or (2, m) for "sp"
+    weight: Any  # like R: 1/sigma, 0 drops a point
+    n_i: Any  # ()
+    absolute: Any  # () sigma is absolute
+    fixed: Any  # (parameters,) values of the parameters not fitted (others unused)
+    start: Any  # (free,) internal z to start from where `given`
+    given: Any  # () start from `start`, not from the scored grid
+    damping: Any  # () the damping an earlier round ended with (0: fresh)
+    step_cap: Any  # () steps this round may take
+
+
+class Solution(NamedTuple):
+    """One curve's fit (per-parameter fields cover every model parameter; NaN errors for the
+    fixed ones)."""
+
+    values: Any  # (P,)
+    stderr: Any  # (P,)
+    covariance: Any  # (P, P)
+    correlation: Any  # (P, P)
+    sse: Any  # weighted sum of squared residuals: chi2 with absolute sigma
+    dof: Any
+    chi2_dof: Any  # NaN without absolute sigma
+    residual_variance: Any  # sse / dof: the unit of a delta chi2 without sigma
+    rms: Any  # unweighted, in reflectance
+    condition: Any
+    vague: Any  # bits of VAGUE
+    num_points: Any
+    num_steps: Any
+    code: Any  # index into RESULT_NAMES
+    problem: Any  # index into PROBLEMS
+    z: Any  # (free,) internal parameters reached
+    damping: Any
+    basin: Any  # the basin of the start
+    basin_starts: Any  # (basins, free) each basin's best scored start, internal z
+    basin_scores: Any  # (basins,) their scores (inf for an empty basin)
+    upper_95: Any  # (P,) one-sided 95 % upper limit where consistent with the bound, else NaN
+    twin_z: Any  # (free,) the model's twin of the solution, internal z (the solution: none)
+    twin_delta: Any  # delta chi2 of the twin over the solution (inf: none)
+
+
+# --- parameters -----------------------------------------------------------------------------
+@jax.custom_jvp
+def _sqrt_floor(kappa: Array) -> Array:
+    """``max(sqrt(kappa), K_FLOOR)`` whose derivative is ``1 / (2 max(sqrt(kappa), K_FLOOR))``
+    even below the floor, unlike that of the clamp itself (zero there)."""
+    return jnp.maximum(jnp.sqrt(jnp.maximum(kappa, 0.0)), K_FLOOR)
+
+
+@_sqrt_floor.defjvp
+def _sqrt_floor_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
+    k = _sqrt_floor(primals[0])
+    return k, tangents[0] / (2 * k)
+
+
+def _params(setup: Setup, q: Array, fixed: Array, floor: bool) -> dict[str, Array]:
+    """Physical parameters by name from the free ones in covariance coordinates ``q``."""
+    params, j = {}, 0
+    for i, p in enumerate(setup.model.parameters):
+        if p.name not in setup.free:
+            params[p.name] = fixed[i]
+            continue
+        value = q[j]
+        if p.transform == "square":
+            value = _sqrt_floor(value) if floor else jnp.sqrt(jnp.maximum(value, 0.0))
+        params[p.name] = value
+        j += 1
+    return params
+
+
+def _predict(setup: Setup, params: Mapping[str, Array], curve: Curve, cos: Array) -> Array:
+    """The model's R at the curve's angles, nuisance parameters applied."""
+    if THETA_OFFSET.name in params:
+        theta = curve.theta_deg + params[THETA_OFFSET.name]
+        cos = jnp.cos(jnp.deg2rad(jnp.clip(theta, 0.0, 90.0)))
+    model_params = {k: v for k, v in params.items() if k not in NUISANCE}
+    r = setup.model.reflectance(cos, model_params, curve.n_i, setup.polarization)
+    if SCALE.name in params:
+        r = params[SCALE.name] * r
+    return r
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _predict_q(setup: Setup, q: Array, curve: Curve, cos: Array) -> Array:
+    """:func:`_predict` of covariance coordinates. R is even in a ``"square"`` parameter
+    (``k``), so smooth in ``k**2``, but autodiff through ``sqrt`` gives ``inf * 0`` at 0: the
+    derivative is taken at ``k >= K_FLOOR`` instead (a relative ``O(K_FLOOR**2)`` change)."""
+    return _predict(setup, _params(setup, q, curve.fixed, floor=False), curve, cos)
+
+
+@_predict_q.defjvp
+def _predict_q_jvp(
+    setup: Setup, primals: tuple[Any, ...], tangents: tuple[Any, ...]
+) -> tuple[Array, Array]:
+    def floored(q: Array, curve: Curve, cos: Array) -> Array:
+        return _predict(setup, _params(setup, q, curve.fixed, floor=True), curve, cos)
+
+    # One evaluation gives both: below K_FLOOR the floored value differs from the exact one
+    # by about dR/dkappa * K_FLOOR**2, below float64's resolution of R.
+    return jax.jvp(floored, primals, tangents)  # type: ignore[no-any-return]
+
+
+def q_of_z(setup: Setup, z: Array) -> Array:
+    return jnp.stack([p.q_of_z(z[j]) for j, p in enumerate(setup.free_parameters)])
+
+
+def z_of_params(setup: Setup, values: Array) -> Array:
+    """Internal coordinates of physical values, shape ``(..., P)`` -> ``(..., free)``."""
+    index = [setup.model.names.index(name) for name in setup.free]
+    return jnp.stack(
+        [p.to_z(values[..., i]) for p, i in zip(setup.free_parameters, index, strict=True)],
+        axis=-1,
+    )
+
+
+# --- the data -------------------------------------------------------------------------------
+def _checked(setup: Setup, curve: Curve) -> tuple[Curve, Array, Array, Array]:
+    """The curve with unusable points dropped and bad data made harmless, its cosines, the
+    problem code and the number of points fitted. A curve with a problem gets zero weights:
+    its residuals and gradient vanish and its solve stops at the first step."""
+    used = curve.weight > 0
+    theta = jnp.broadcast_to(curve.theta_deg, curve.R.shape)
+    finite = jnp.isfinite(theta) & jnp.isfinite(curve.R)
+    outside = used & finite & ((theta < 0) | (theta > 90))
+    count = jnp.sum(used)
+    problem = jnp.where(
+        jnp.any(used & ~finite),
+        1,
+        jnp.where(jnp.any(outside), 2, jnp.where(count < len(setup.free), 3, 0)),
+    )
+    ok = used & (problem == 0)
+    weight = jnp.where(ok, curve.weight, 0.0)
+    r = jnp.where(ok, curve.R, 0.0)
+    theta_deg = jnp.where(jnp.isfinite(curve.theta_deg), curve.theta_deg, 0.0)
+    theta_deg = jnp.clip(theta_deg, 0.0, 90.0)
+    cos = jnp.cos(jnp.deg2rad(theta_deg))
+    clean = curve._replace(theta_deg=theta_deg, R=r, weight=weight)
+    return clean, cos, problem, jnp.where(problem == 0, count, 0)
+
+
+def _score_index(weight: Array) -> tuple[Array, Array]:
+    """Up to SCORE_POINTS angle indices spread by rank over the points used, and which of
+    them count (a curve with fewer points repeats some): a function of the used points
+    alone, not of where padding sits."""
+    used = weight.reshape(-1, weight.shape[-1]).max(axis=0) > 0
+    rank = jnp.cumsum(used)
+    count = rank[-1]
+    j = jnp.arange(SCORE_POINTS)
+    target = (j * count) // SCORE_POINTS + 1  # the target-th used point (1-based)
+    index = jnp.clip(jnp.searchsorted(rank, target), 0, used.size - 1)
+    counts = jnp.concatenate([jnp.ones(1, bool), index[1:] != index[:-1]]) & (count > 0)
+    return index, counts
+
+
+# --- starts ---------------------------------------------------------------------------------
+def _candidates(setup: Setup, curve: Curve) -> Array:
+    """Starting points, physical, shape ``(candidates, P)``: the model's grid (index starts
+    times n_i), its data-driven starts, and fixed parameters at their values."""
+    model = setup.model
+    grid = model.grid()
+    scale = np.array([p.index for p in model.parameters], float)
+    candidates = jnp.asarray(grid) * jnp.where(scale > 0, curve.n_i, 1.0)
+    if model.extra_starts is not None:
+        extra = model.extra_starts(curve.theta_deg, curve.R, curve.weight, curve.n_i)
+        candidates = jnp.concatenate([candidates, extra.astype(candidates.dtype)])
+    free = np.array([name in setup.free for name in model.names])
+    return jnp.where(free, candidates, curve.fixed)
+
+
+def _score(setup: Setup, curve: Curve, cos: Array, candidates: Array) -> Array:
+    """Weighted sum of squares of each candidate on the scored points, in float32 (choosing
+    a basin needs no more); with a free scale, each at its best scale (closed form, as R is
+    linear in it)."""
+    low = jnp.float32
+    index, counts = _score_index(curve.weight)
+    c = cos[index].astype(low)
+    r = curve.R[..., index].astype(low)
+    w = (curve.weight[..., index] * counts).astype(low)
+    fn = setup.model.score or setup.model.reflectance
+    names = setup.model.names
+    # every candidate at every point in one array, candidates on the minor axis
+    params = {
+        name: candidates[:, i].astype(low) for i, name in enumerate(names) if name not in NUISANCE
+    }
+    # (points, candidates), or (2, points, candidates) for "sp"
+    model_r = fn(c[:, None], params, curve.n_i.astype(low), setup.polarization)
+    target, weight = r[..., None], w[..., None]
+    if SCALE.name in setup.free:
+        axes = tuple(range(model_r.ndim - 1))
+        num = jnp.sum(weight**2 * model_r * target, axis=axes)
+        den = jnp.sum(weight**2 * model_r * model_r, axis=axes)
+        model_r = model_r * jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 1.0)
+    misfit = ((model_r - target) * weight) ** 2
+    sse = jnp.sum(misfit.reshape(-1, misfit.shape[-1]), axis=0)
+    return jnp.where(jnp.isfinite(sse), sse, jnp.inf)
+
+
+def _basin_starts(setup: Setup, curve: Curve, cos: Array) -> tuple[Array, Array, Array]:
+    """Each basin's best start (internal z), its score, and the best basin."""
+    candidates = _candidates(setup, curve)
+    sse = _score(setup, curve, cos, candidates)
+    model = setup.model
+    if model.basin is None:
+        basin = jnp.zeros(candidates.shape[0], jnp.int32)
+    else:
+        named = {name: candidates[:, i] for i, name in enumerate(model.names)}
+        basin = model.basin(named, curve.n_i)
+    starts, scores = [], []
+    for b in range(model.n_basins):
+        masked = jnp.where(basin == b, sse, jnp.inf)
+        best = jnp.argmin(masked)
+        starts.append(candidates[best])
+        scores.append(masked[best])
+    start_values = jnp.stack(starts)
+    score = jnp.stack(scores)
+    return z_of_params(setup, start_values), score, jnp.argmin(score)
+
+
+# --- the solve and its summary --------------------------------------------------------------
+def solve_curve(setup: Setup, curve: Curve) -> Solution:
+    """Fit one curve from its best scored start (or ``curve.start`` where ``given``)."""
+    clean, cos, problem, m = _checked(setup, curve)
+    basin_starts, basin_scores, best = _basin_starts(setup, clean, cos)
+    z0 = jnp.where(clean.given, clean.start, basin_starts[best])
+
+    def residuals(z: Array, _: Any) -> Array:
+        model_r = _predict_q(setup, q_of_z(setup, z), clean, cos)
+        return ((model_r - clean.R) * clean.weight).reshape(-1)
+
+    lower, upper = zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
+    options = {
+        "damping": clean.damping,
+        "step_cap": clean.step_cap,
+        "lower_bound": jnp.asarray(lower, cos.dtype),
+        "upper_bound": jnp.asarray(upper, cos.dtype),
+    }
+    deferred = getattr(setup.solver, "deferred_start", False)
+    sol: Any = optx.least_squares(
+        residuals,
+        setup.solver,
+        z0,
+        options=options,
+        max_steps=setup.max_steps + 1 if deferred else setup.max_steps,
+        throw=False,
+    )
+    code = jnp.asarray(len(RESULT_NAMES) - 1)
+    for i, name in enumerate(RESULT_NAMES[:-1]):
+        code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)
+    steps = getattr(sol.state, "steps", sol.stats["num_steps"])
+    damping = jnp.asarray(getattr(sol.state, "damping", 0.0), cos.dtype)
+    summary = _summary(setup, sol.value, _normal_at(setup, sol, clean, cos), clean, m)
+    twin_z, twin_delta = _twin(setup, sol.value, summary, clean, cos, residuals)
+    return Solution(
+        twin_z=twin_z,
+        twin_delta=twin_delta,
+        **summary,
+        num_points=m,
+        num_steps=jnp.asarray(steps).astype(jnp.int32),
+        code=code,
+        problem=problem,
+        z=sol.value,
+        damping=damping,
+        basin=jnp.where(clean.given, -1, best),
+        basin_starts=basin_starts,
+        basin_scores=basin_scores,
+    )
+
+
+def _twin(
+    setup: Setup, z: Array, summary: dict[str, Array], curve: Curve, cos: Array, residuals: Any
+) -> tuple[Array, Array]:
+    """The model's twin of the solution (internal z) and how much worse it fits, in units
+    of sigma**2 (or of the residual variance without absolute sigma): inf without a twin."""
+    twin = setup.model.twin
+    if twin is None:
+        return z, jnp.full((), jnp.inf, z.dtype)
+    names = setup.model.names
+    values = summary["values"]
+    mapped = twin({name: values[i] for i, name in enumerate(names)}, curve.n_i)
+    twin_values = jnp.stack([mapped[name] for name in names])
+    twin_z = z_of_params(setup, twin_values)
+    r = residuals(twin_z, None)
+    unit = jnp.where(curve.absolute > 0, 1.0, summary["residual_variance"])
+    delta = (jnp.sum(r * r) - summary["sse"]) / unit
+    return twin_z, jnp.where(jnp.isfinite(delta), delta, jnp.inf)
+
+
+def _normal_at(setup: Setup, sol: Any, curve: Curve, cos: Array) -> tuple[Array, Array]:
+    """The weighted residuals and ``[[J^T J, J^T r], [r^T J, r^T r]]`` at the solution, in
+    covariance coordinates q. The default solver ends holding them in z; where q(z) is
+    diagonal with a derivative that cannot vanish (all but ``"sin2"``), ``J_q = J_z dz/dq``
+    and no second Jacobian is compiled."""
+    z = sol.value
+    q = q_of_z(setup, z)
+    state = sol.state
+    if hasattr(state, "normal") and all(p.transform != "sin2" for p in setup.free_parameters):
+        scale = jnp.stack(
+            [
+                1 / q[j] if p.transform == "log" else jnp.ones((), q.dtype)
+                for j, p in enumerate(setup.free_parameters)
+            ]
+            + [jnp.ones((), q.dtype)]
+        )
+        return state.residual, state.normal * scale[:, None] * scale[None, :]
+
+    def weighted(q: Array, _: Any) -> tuple[Array, None]:
+        return ((_predict_q(setup, q, curve, cos) - curve.R) * curve.weight).reshape(-1), None
+
+    r, packed, _ = residual_and_normal(weighted, q, None)
+    return r, packed
+
+
+def _summary(
+    setup: Setup, z: Array, at: tuple[Array, Array], curve: Curve, m: Array
+) -> dict[str, Array]:
+    """Covariance, error bars and goodness of fit at ``z``, from the weighted residuals and
+    normal matrix there (:func:`_normal_at`)."""
+    q = q_of_z(setup, z)
+    f = len(setup.free)
+    r, packed = at
+    normal, gradient, sse = packed[:-1, :-1], packed[:-1, -1], packed[-1, -1]
+    dof = m - f
+    residual_variance = jnp.where(dof > 0, sse / jnp.maximum(dof, 1), jnp.nan)
+    absolute = curve.absolute > 0
+    # A parameter with no first-order effect is undetermined: infinite variance, and the
+    # others come from the problem without it.
+    diag = diagonal(normal)
+    effect = diag > 1e-20 * jnp.max(diag)
+    both = effect[:, None] & effect[None, :]
+    eye = np.eye(f)
+    inverse = jnp.where(both, small_inverse(jnp.where(both, normal, eye)), 0.0)
+    inverse = inverse + jnp.diag(jnp.where(effect, 0.0, jnp.inf))
+    covariance = inverse * jnp.where(absolute, 1.0, residual_variance)
+    covariance = jnp.where(jnp.isinf(inverse), jnp.inf, covariance)
+    values_free = jnp.stack(list(_params(setup, q, curve.fixed, floor=False).values()))
+    values_free = values_free[np.array([n in setup.free for n in setup.model.names])]
+    covariance = _square_to_value(setup, values_free, covariance)
+    variance = diagonal(covariance)
+    singular = jnp.any(jnp.isnan(covariance))
+    stderr = jnp.where(singular | ~(variance >= 0), jnp.inf, jnp.sqrt(jnp.abs(variance)))
+    correlation = covariance / (stderr[:, None] * stderr[None, :])
+    exact = (stderr == 0)[:, None] | (stderr == 0)[None, :]
+    correlation = jnp.where(exact, eye, correlation)
+    condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
+    vague = _vague(setup, values_free, stderr, condition, m, dof)
+    diff = jnp.where(
+        curve.weight > 0,
+        r.reshape(curve.R.shape) / jnp.where(curve.weight > 0, curve.weight, 1.0),
+        0.0,
+    )
+    chi2_dof = jnp.where(absolute & (dof > 0), sse / jnp.maximum(dof, 1), jnp.nan)
+    values = _params(setup, q, curve.fixed, floor=False)
+    full = _embed(setup, stderr, covariance, correlation)
+    unit = jnp.where(absolute, 1.0, residual_variance)
+    upper = _upper_limits(setup, q, normal, gradient, unit)
+    upper_95 = _embed(setup, upper, covariance, correlation)[0]
+    return dict(
+        values=jnp.stack([values[name] for name in setup.model.names]),
+        stderr=full[0],
+        covariance=full[1],
+        correlation=full[2],
+        sse=sse,
+        dof=dof,
+        chi2_dof=chi2_dof,
+        residual_variance=residual_variance,
+        rms=jnp.sqrt(jnp.sum(diff**2) / jnp.maximum(m, 1)),
+        condition=jnp.where(jnp.isfinite(condition), condition, jnp.inf),
+        vague=vague,
+        upper_95=upper_95,
+    )
+
+
+#: Delta chi2 of a one-sided 95 % upper limit (the 90 % two-sided quantile of chi2 with one
+#: degree of freedom), and the delta chi2 within which a bound is consistent with the data.
+UPPER_DELTA = 2.7055
+CONSISTENT_DELTA = 4.0
+
+
+def _upper_limits(setup: Setup, q: Array, normal: Array, gradient: Array, unit: Array) -> Array:
+    """For each ``"square"`` parameter (``k``) consistent with 0, the 95 % upper limit from
+    its profile likelihood, else NaN.
+
+    In ``kappa = k**2`` the reflectance is regular, so chi2 profiled over the other
+    parameters is close to the parabola ``chi2_u + (kappa - kappa_hat)**2 / s**2``, whose
+    vertex ``kappa_hat`` (the Newton step from the solution, which may lie below 0) and
+    width ``s**2 = unit (J^T J)^-1`` come from the solution. With ``kappa_b = max(kappa_hat,
+    0)`` the best allowed value, the limit is where chi2 rises UPPER_DELTA above chi2 at
+    ``kappa_b``: ``kappa_u = kappa_hat + sqrt(UPPER_DELTA s**2 + (kappa_b - kappa_hat)**2)``.
+    k is consistent with 0 where fixing it there raises chi2 by less than CONSISTENT_DELTA.
+    """
+    out = []
+    inverse = small_inverse(normal)
+    newton = q - inverse @ gradient
+    for j, square in enumerate(setup.square):
+        if not square:
+            out.append(jnp.full((), jnp.nan, q.dtype))
+            continue
+        var = inverse[j, j] * unit
+        hat = newton[j]
+        best = jnp.maximum(hat, 0.0)
+        at_zero = (hat * hat - (best - hat) ** 2) / jnp.where(var > 0, var, 1.0)
+        kappa_u = hat + jnp.sqrt(UPPER_DELTA * var + (best - hat) ** 2)
+        ok = (var > 0) & jnp.isfinite(var) & (at_zero < CONSISTENT_DELTA)
+        out.append(jnp.where(ok, jnp.sqrt(jnp.maximum(kappa_u, 0.0)), jnp.nan))
+    return jnp.stack(out)
+
+
+def _square_to_value(setup: Setup, values: Array, covariance: Array) -> Array:
+    """A covariance in ``k**2`` to one in ``k``, for each ``"square"`` parameter.
+
+    The standard error of k is the change of k for a one-sigma rise of ``kappa = k**2``,
+    ``sqrt(k**2 + sigma_kappa) - k``: the delta method's ``sigma_kappa / (2k)`` for a well
+    absorbing medium and ``sqrt(sigma_kappa)`` at ``k = 0``, where any error bar linear in k
+    would be infinite or zero. Correlations are unchanged.
+    """
+    factors = []
+    for j, square in enumerate(setup.square):
+        if not square:
+            factors.append(jnp.ones((), covariance.dtype))
+            continue
+        var = covariance[j, j]
+        sigma = jnp.sqrt(var)
+        positive = sigma > 0
+        k = values[j]
+        factor = jnp.where(positive, 1 / (jnp.sqrt(k * k + jnp.where(positive, sigma, 1)) + k), 0)
+        factors.append(jnp.where(jnp.isinf(var), 1.0, factor))
+    scale = jnp.stack(factors)
+    return covariance * scale[:, None] * scale[None, :]
+
+
+def _condition(a: Array) -> Array:
+    """Condition number of a small symmetric matrix (inf when singular): the 2-norm's in
+    closed form for p <= 2, the 1-norm's above (within a factor p of it, without an
+    eigenvalue solver to compile)."""
+    p = a.shape[0]
+    if p == 1:
+        return jnp.where(a[0, 0] != 0, 1.0, jnp.inf)
+    if p == 2:  # eigenvalues mid +- radius
+        mid = 0.5 * (a[0, 0] + a[1, 1])
+        radius = jnp.hypot(0.5 * (a[0, 0] - a[1, 1]), a[0, 1])
+        big, small = jnp.abs(mid) + radius, jnp.abs(jnp.abs(mid) - radius)
+        return jnp.where(small > 0, big / jnp.where(small > 0, small, 1), jnp.inf)
+    norm = jnp.max(jnp.sum(jnp.abs(a), axis=0)) * jnp.max(
+        jnp.sum(jnp.abs(small_inverse(a)), axis=0)
+    )
+    return jnp.where(jnp.isfinite(norm), norm, jnp.inf)
+
+
+def _vague(
+    setup: Setup, values: Array, stderr: Array, condition: Array, m: Array, dof: Array
+) -> Array:
+    """The VAGUE bits of a fit. An error bar larger than its value counts for parameters
+    whose domain starts at 0 (an index, F0, a scale); not for ``k``, which near 0 gets an
+    upper limit instead, nor for an offset around 0."""
+    positive = np.array(
+        [p.transform in ("log", "sin2") and p.lower >= 0 for p in setup.free_parameters]
+    )
+    f = len(setup.free)
+    bits = [
+        condition > CONDITION_LIMIT,
+        jnp.any(positive & (stderr > jnp.abs(values)) & (values != 0)),
+        m < POINTS_PER_PARAMETER * f,
+        jnp.any(jnp.isinf(stderr)),
+        dof <= 0,
+    ]
+    return sum((b.astype(jnp.int32) << i for i, b in enumerate(bits)), jnp.int32(0))
+
+
+def _embed(
+    setup: Setup, stderr: Array, covariance: Array, correlation: Array
+) -> tuple[Array, Array, Array]:
+    """Free-parameter summaries placed among all the model's parameters (NaN where fixed),
+    by stacking: a scatter would be a kernel of its own."""
+    names = setup.model.names
+    where = [setup.free.index(name) if name in setup.free else -1 for name in names]
+    nan = jnp.full((), jnp.nan, stderr.dtype)
+
+    def vector(v: Array) -> Array:
+        return jnp.stack([v[j] if j >= 0 else nan for j in where])
+
+    def matrix(a: Array) -> Array:
+        return jnp.stack(
+            [vector(a[j]) if j >= 0 else jnp.full(len(names), jnp.nan, a.dtype) for j in where]
+        )
+
+    return vector(stderr), matrix(covariance), matrix(correlation)
