@@ -178,7 +178,9 @@ def test_scalar_inputs_as_numbers_or_as_arrays_give_the_same_fit():
         for name in ("values", "stderr", "covariance", "rms", "chi2_dof", "num_steps"):
             np.testing.assert_array_equal(getattr(arrays, name), getattr(numbers, name))
     for bad in (0.0, -1.0, np.nan, np.array([0.0])):
-        with pytest.raises(ValueError, match=r"^n_i: the incident index must be a finite number > 0"):
+        with pytest.raises(
+            ValueError, match=r"^n_i: the incident index must be a finite number > 0"
+        ):
             ff.fit_nk(THETA, curve, n_i=bad)
     for bad in (0.0, np.nan, np.zeros(THETA.size)):
         with pytest.raises(ValueError, match=r"^sigma: every value must be > 0"):
@@ -188,44 +190,26 @@ def test_scalar_inputs_as_numbers_or_as_arrays_give_the_same_fit():
             ff.fit_f0(THETA, curve, f90=bad)
 
 
-def test_the_fit_programs_xla_options_do_not_change_the_answers():
+def test_the_fit_programs_xla_options_do_not_change_the_answers(monkeypatch):
     """The fit programs are compiled with non-default XLA options on CPU (faster to
-    compile); the same program compiled with XLA's defaults gives the same fits."""
-    import functools
+    compile); the same programs compiled with XLA's defaults give the same fits."""
+    from fresnel_fit.fit import _batch
 
-    from fresnel_fit import _fit
-
+    assert _batch._compiler_options() or jax.default_backend() != "cpu"
     rng = np.random.default_rng(9)
-    curve = _curves(0.338, 2.549) + rng.normal(0, 1e-3, THETA.size)
-    data = np.stack([THETA, curve, np.full(THETA.size, 1e3)])
-    # n_i, f90, absolute sigma, not resuming, no damping to resume, step cap; then (log n, kappa)
-    scalars = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 256.0, 0.0, 0.0])
-    solver = _fit._DEFAULT_SOLVER
-    rows = {}
-    with jax.enable_x64(True):
-        for single in (True, False):
-            fn = _fit._solve_single_impl if single else _fit._solve_batch_impl
-            args = (data, scalars) if single else (data[None], scalars[None])
-            lowered = jax.jit(functools.partial(fn, "conductor", "unpolarized", solver, 256)).lower(
-                *args
-            )
-            for options in ({}, _fit._compiler_options(single)):
-                rows[single, bool(options)] = np.asarray(lowered.compile(options)(*args))
-    assert _fit._compiler_options(True) or jax.default_backend() != "cpu"
-    columns = _fit._columns(2)
-    for single in (True, False):
-        ours, default = rows[single, True], rows[single, False]
-        # The same minimum, to the solver's tolerance (rounding differs, so the last step
-        # does): far inside the 1e-8 of the noise-free recovery tests.
-        for name, rtol in (("values", 1e-8), ("stderr", 1e-6), ("covariance", 1e-6)):
-            start, stop, _ = columns[name]
-            np.testing.assert_allclose(
-                ours[..., start:stop], default[..., start:stop], rtol=rtol, err_msg=name
-            )
-        # ... and a fit it is: steps taken, and the values near the truth.
-        assert np.all(ours[..., columns["num_steps"][0]] > 0)
-        start, stop, _ = columns["values"]
-        np.testing.assert_allclose(ours[..., start:stop].ravel(), [0.338, 2.549], rtol=2e-2)
+    curves = np.stack([_curves(0.338, 2.549), _curves(1.5, 0.0)])
+    curves = curves + rng.normal(0, 1e-3, curves.shape)
+    ours = ff.fit_nk(THETA, curves, sigma=1e-3)
+    monkeypatch.setattr(_batch, "_compiler_options", dict)
+    _batch._program.cache_clear()
+    default = ff.fit_nk(THETA, curves, sigma=1e-3)
+    _batch._program.cache_clear()
+    # The same minimum, to the solver's tolerance (rounding differs, so the last step does):
+    # far inside the 1e-8 of the noise-free recovery tests.
+    np.testing.assert_allclose(ours.values, default.values, rtol=1e-8)
+    np.testing.assert_allclose(ours.stderr, default.stderr, rtol=1e-6)
+    assert np.all(ours.num_steps > 0)
+    np.testing.assert_allclose(ours.values[0], [0.338, 2.549], rtol=2e-2)
 
 
 @pytest.mark.parametrize("batch", [False, True])
@@ -248,11 +232,12 @@ def test_the_deferred_start_gives_the_fits_of_an_evaluated_start(batch):
 
 
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
-    from fresnel_fit import _fit
+    from fresnel_fit.fit import _batch
 
-    monkeypatch.setattr(_fit, "_compiler_options", lambda single: {"xla_no_such_option": True})
-    monkeypatch.setattr(_fit, "_PROGRAMS", {})
-    fit = ff.fit_ior(THETA[::3], _curves(1.5, 0.0)[::3])  # a shape no other test compiles
+    monkeypatch.setattr(_batch, "_compiler_options", lambda: {"xla_no_such_option": True})
+    _batch._program.cache_clear()
+    fit = ff.fit_ior(THETA[::3], _curves(1.5, 0.0)[::3])
+    _batch._program.cache_clear()
     np.testing.assert_allclose(fit["n"], 1.5, rtol=1e-8)
 
 
@@ -304,14 +289,14 @@ def test_fits_leave_the_callers_precision_alone():
 
 def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
     """Large batches run in fixed-size chunks, and slow curves resume in later rounds."""
-    from fresnel_fit import _fit
+    from fresnel_fit.fit import _batch
 
     rng = np.random.default_rng(5)
     truth = np.array(list(METALS.values()) * 5 + [(x, 0.0) for x in DIELECTRICS.values()] * 3)
     r = np.stack([_curves(n, k) for n, k in truth]) + rng.normal(0, 1e-3, (len(truth), THETA.size))
     whole = ff.fit_nk(THETA, r, sigma=1e-3)
-    monkeypatch.setattr(_fit, "CHUNK", 8)
-    monkeypatch.setattr(_fit, "ROUND_STEPS", 2)
+    monkeypatch.setattr(_batch, "CHUNK", 8)
+    monkeypatch.setattr(_batch, "ROUND_STEPS", 2)
     chunked = ff.fit_nk(THETA, r, sigma=1e-3)
     assert whole.converged.all() and chunked.converged.all()
     assert (chunked.num_steps > 2 + 4).any()  # some needed a third round (caps 2, 4, 8, ...)
@@ -430,27 +415,16 @@ def test_a_capped_solve_resumes_to_the_uncapped_answer(deferred_start):
 
 @pytest.mark.parametrize("polarization", ["unpolarized", "s", "p", "sp"])
 def test_the_coarse_conductor_that_scores_starts_agrees_with_the_exact_one(polarization):
-    from fresnel_fit._fit import _NK_GRID, _coarse_conductor_reflectance
-
     theta = np.linspace(0.0, 90.0, 31)
     c = np.cos(np.radians(theta))
-    c = np.stack([c, c]) if polarization == "sp" else c
     with jax.enable_x64(True):
         for n_i in (1.0, 1.33, 1.5):
-            q = (n_i * _NK_GRID).T[:, None, :]  # (2, 1, candidates), as the grid scores them
-            coarse = np.asarray(
-                _coarse_conductor_reflectance(c[..., None], q, n_i, 1.0, polarization)
-            )
-            exact = ff.conductor(c[..., None], q[0], q[1], n_i=n_i, polarization="s")
-            exact_p = ff.conductor(c[..., None], q[0], q[1], n_i=n_i, polarization="p")
-            want = {
-                "s": exact,
-                "p": exact_p,
-                "unpolarized": 0.5 * (exact + exact_p),
-                "sp": np.stack([np.asarray(exact)[0], np.asarray(exact_p)[1]]),
-            }[polarization]
-            assert coarse.shape == np.shape(want)
-            assert np.max(np.abs(coarse - want)) < 1e-9
+            grid = n_i * ff.CONDUCTOR.grid()  # as the starts are scored: candidates minor
+            params = {"n": jnp.asarray(grid[:, 0]), "k": jnp.asarray(grid[:, 1])}
+            coarse = np.asarray(ff.CONDUCTOR.score(c[:, None], params, n_i, polarization))
+            exact = ff.CONDUCTOR.reflectance(c[:, None], params, jnp.asarray(n_i), polarization)
+            assert coarse.shape == np.shape(exact)
+            assert np.max(np.abs(coarse - np.asarray(exact))) < 1e-9
 
 
 def test_a_fit_stops_at_its_minimum_instead_of_doubling_the_damping():
@@ -479,7 +453,7 @@ def test_a_fit_stops_at_its_minimum_instead_of_doubling_the_damping():
 
 
 def test_the_solvers_cheap_ill_conditioning_test_agrees_with_the_condition_number():
-    from fresnel_fit._solver import _ill_conditioned, _scaled_condition, diagonal
+    from fresnel_fit.fit._solver import _ill_conditioned, _scaled_condition, diagonal
 
     rng = np.random.default_rng(3)
     with jax.enable_x64(True):
@@ -496,7 +470,7 @@ def test_the_solvers_cheap_ill_conditioning_test_agrees_with_the_condition_numbe
 
 
 def test_newtons_decrement_matches_a_linear_solve_and_is_infinite_where_singular():
-    from fresnel_fit._solver import _decrement
+    from fresnel_fit.fit._solver import _decrement
 
     rng = np.random.default_rng(5)
     with jax.enable_x64(True):
@@ -540,75 +514,40 @@ def test_a_fit_that_has_converged_does_not_take_a_step_to_confirm_it():
         np.testing.assert_allclose(np.asarray(sol.value), want, rtol=1e-12)
 
 
-@pytest.mark.parametrize("p", [1, 2])
-def test_unpacking_a_packed_row_gives_each_field_its_own_columns(p):
-    from fresnel_fit import _fit
-
-    columns = _fit._columns(p)
-    width = max(stop for _, stop, _ in columns.values())
-    packed = np.arange(width, dtype=np.float64)[None].repeat(3, axis=0)  # column j holds j
-    out = _fit._unpack(packed, p)
-    assert set(out) == set(columns)
-    for name, (start, stop, shape) in columns.items():
-        want = np.arange(start, stop).reshape(shape)
-        if name in _fit._BOOL_FIELDS:
-            want = want != 0
-        assert out[name].shape == (3, *shape), name
-        np.testing.assert_array_equal(out[name], np.broadcast_to(want, (3, *shape)), err_msg=name)
-        if name in _fit._INT_FIELDS:
-            assert out[name].dtype == np.int64
-    # One row (batch shape ()) is unpacked by its own plan: the same fields, shapes and dtypes,
-    # with the flags set (nonzero columns) and clear (zeroed).
-    clear = packed[0].copy()
-    clear[[columns[name][0] for name in _fit._BOOL_FIELDS]] = 0.0
-    for row in (packed[0], clear):
-        one, many = _fit._unpack(row, p), _fit._unpack(row[None], p)
-        assert set(one) == set(many)
-        for name in one:
-            assert isinstance(one[name], np.ndarray) and one[name].dtype == many[name].dtype, name
-            np.testing.assert_array_equal(one[name], many[name][0], err_msg=name)
-
-
 @pytest.mark.parametrize("fit_name", ["fit_ior", "fit_nk"])
 def test_indices_are_fitted_relative_to_n_i_and_scaled_after(fit_name):
     """The reflectance depends on the index only through n / n_i, so the fits solve for
     the relative index and scale it by n_i afterwards: the same curve fitted from a medium
-    of index 1.5 gives 1.5 times the values and error bars of the fit from vacuum, to the
-    bit, with the same correlations, steps and flags."""
+    of index 1.5 gives 1.5 times the values and error bars of the fit from vacuum (to
+    rounding: the starts scale with n_i), with the same steps and flags."""
     rng = np.random.default_rng(4)
     curve = _curves(0.338 / 1.5, 2.549 / 1.5) + rng.normal(0, 1e-3, THETA.size)
     fit = getattr(ff, fit_name)
     vacuum = fit(THETA, curve, sigma=1e-3)
     medium = fit(THETA, curve, sigma=1e-3, n_i=1.5)
-    np.testing.assert_array_equal(medium.values, 1.5 * vacuum.values)
-    np.testing.assert_array_equal(medium.stderr, 1.5 * vacuum.stderr)
-    np.testing.assert_array_equal(medium.covariance, (1.5 * 1.5) * vacuum.covariance)
-    for name in ("correlation", "rms", "chi2_dof", "condition", "num_steps", "converged"):
+    np.testing.assert_allclose(medium.values, 1.5 * vacuum.values, rtol=1e-10)
+    np.testing.assert_allclose(medium.stderr, 1.5 * vacuum.stderr, rtol=1e-7)
+    np.testing.assert_allclose(medium.covariance, (1.5 * 1.5) * vacuum.covariance, rtol=1e-7)
+    for name in ("correlation", "rms", "chi2_dof", "condition"):
+        np.testing.assert_allclose(getattr(medium, name), getattr(vacuum, name), rtol=1e-7)
+    for name in ("num_steps", "converged", "misfit", "ambiguous", "poorly_determined"):
         np.testing.assert_array_equal(getattr(medium, name), getattr(vacuum, name), name)
     if fit_name == "fit_nk":  # and the scaled fit is the fit: the truth, seen from n_i = 1.5
         np.testing.assert_allclose(medium.values, [0.338, 2.549], rtol=2e-2)
 
 
 def test_bad_members_of_a_batch_stop_at_their_first_step():
-    """A curve with bad data is replaced by a harmless one (R = 1/2 at normal incidence)
-    and started from the index that fits it exactly, whatever the grid of starts made of
-    the bad data: it costs the batch one step."""
-    from fresnel_fit import _fit
-
+    """A curve with bad data gets zero weights (its residuals and gradient vanish): it costs
+    the batch one step, and is reported with its problem."""
     good = _curves(0.338, 2.549)
     r = np.stack([good, good, good])
     r[1, 5] = np.nan
     theta = np.stack([THETA, THETA, THETA])
     theta[2, 3] = 95.0
-    data = np.stack([theta, r, np.ones_like(r)], axis=1)
-    scalars = np.zeros((3, len(_fit._INPUT_SCALARS) + 2))
-    scalars[:, :2] = 1.0  # n_i, f90
-    scalars[:, _fit._IN["step_cap"]] = 256
-    columns = _fit._columns(2)
-    with jax.enable_x64(True):
-        rows = np.asarray(
-            _fit._solve_batch("conductor", "unpolarized", _fit._DEFAULT_SOLVER, 256, data, scalars)
-        )
-    steps = rows[:, columns["num_steps"][0]]
-    assert steps[0] > 1 and (steps[1:] <= 1).all(), steps
-    assert rows[1:, columns["problem"][0]].tolist() == [1, 2]
+    fit = ff.fit_nk(theta, r)
+    assert fit.num_steps[0] > 1 and (fit.num_steps[1:] <= 1).all(), fit.num_steps
+    assert list(fit.message[1:]) == [
+        "not fitted: non-finite theta_deg or R",
+        "not fitted: theta_deg outside [0, 90]",
+    ]
+    assert fit.converged[0] and not fit.converged[1:].any()

@@ -14,7 +14,7 @@ import json, sys
 import numpy as np
 import jax
 import fresnel_fit as ff
-from fresnel_fit import _fit
+from fresnel_fit.fit import _batch
 
 theta = np.arange(0.0, 90.0, 1.0)
 c = np.cos(np.radians(theta))
@@ -23,12 +23,15 @@ materials = [(0.338, 2.549), (0.059, 3.32), (0.958, 6.69), (3.18, 3.33), (1.5168
 r = np.stack([np.asarray(ff.conductor(c, *materials[i % 5])) for i in range(40)])
 r = r + rng.normal(0, 1e-3, r.shape)
 used = set()
-solve = _fit._solve_batch
-def recording(*args):
-    devices = args[4].devices() if hasattr(args[4], "devices") else {jax.devices()[0]}
-    used.update(str(d) for d in devices)
-    return solve(*args)
-_fit._solve_batch = recording
+program = _batch._program
+def recording(setup):
+    run = program(setup)
+    def wrapped(curves):
+        leaf = curves.R
+        used.update(str(d) for d in (leaf.devices() if hasattr(leaf, "devices") else {jax.devices()[0]}))
+        return run(curves)
+    return wrapped
+_batch._program = recording
 fit = ff.fit_nk(theta, r, sigma=1e-3)
 json.dump({"devices": jax.device_count(), "used": sorted(used),
            "values": fit.values.tolist(), "stderr": fit.stderr.tolist(),
@@ -59,4 +62,6 @@ def test_two_devices_split_the_batch_and_agree_bit_for_bit():
 
 
 def test_single_device_needs_no_sharding():
-    assert ff._fit.batch_sharding(40) is None  # this process has one device
+    from fresnel_fit.fit import _batch
+
+    assert _batch.batch_sharding(40) is None  # this process has one device

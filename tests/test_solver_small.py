@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from fresnel_fit._solver import SMALL, small_all, small_any, small_dot, small_max, small_sum
+from fresnel_fit.fit._solver import SMALL, small_all, small_any, small_dot, small_max, small_sum
 
 values = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
@@ -42,7 +42,7 @@ def test_the_solvers_default_norm_is_optimistixs_max_norm():
     import optimistix as optx
 
     from fresnel_fit import SmallLevenbergMarquardt
-    from fresnel_fit._solver import max_norm
+    from fresnel_fit.fit._solver import max_norm
 
     for x in (
         jnp.array([0.3, -2.0]),

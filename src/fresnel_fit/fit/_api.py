@@ -123,8 +123,11 @@ def _arrays(
 
 
 def _per_curve(value: Any, batch: tuple[int, ...], name: str) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.size == 1:
+        array = array.reshape(())
     try:
-        return np.broadcast_to(np.asarray(value, dtype=np.float64), batch).copy()
+        return np.broadcast_to(array, batch).copy()
     except ValueError:
         raise ValueError(
             f"{name}: shape {np.shape(value)} does not match the batch, shape {batch}"
@@ -280,10 +283,17 @@ def p_value(solution: Solution) -> np.ndarray:
     return np.where(solution.dof > 0, scipy.special.gammaincc(dof / 2, chi2 / 2), np.nan)
 
 
+def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
+    """chi-squared improbably large, or residual signs in improbably long runs (a test that
+    needs no sigma): each at MISFIT_P."""
+    runs_p = scipy.special.ndtr(solution.runs_z)
+    return (np.nan_to_num(p, nan=1.0) < MISFIT_P) | (runs_p < MISFIT_P)
+
+
 def _search(setup: Setup, curves: Curve) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
     """Solve every curve, then the risky ones again from their other basins."""
     solution = _batch.solve(setup, curves)
-    misfit = np.nan_to_num(p_value(solution), nan=1.0) < MISFIT_P
+    misfit = _misfit(solution, p_value(solution))
     risky = _batch.at_risk(solution, misfit)
     owners, starts = _batch.alternative_starts(solution, risky)
     if owners.size == 0:
@@ -307,15 +317,20 @@ def _result(
     fitted = problem == 0
     converged = fitted & (best.code == 0) & np.all(np.isfinite(best.values), axis=-1)
     p = p_value(best)
-    misfit = fitted & (np.nan_to_num(p, nan=1.0) < MISFIT_P)
+    misfit = fitted & _misfit(best, p)
     alternatives = np.empty(flat, dtype=object)
-    for i in range(flat):
+    alternatives[:] = [[] for _ in range(flat)]
+    searched = np.bincount(owner, minlength=flat) > 1
+    for i in np.flatnonzero(searched):
         alternatives[i] = _alternatives(setup, pool, owner, best_row[i], i)
     ambiguous = fitted & np.array([len(a) > 0 for a in alternatives], bool)
     poorly = ~fitted | (best.vague != 0)
-    message = np.empty(flat, dtype=object)
-    reason = np.empty(flat, dtype=object)
-    for i in range(flat):
+    # the words of a clean fit are common to all: only the others are written one by one
+    message = np.full(flat, "converged", dtype=object)
+    reason = np.full(flat, "", dtype=object)
+    clean = fitted & (best.code == 0) & ~misfit & ~ambiguous & ~poorly
+    clean &= np.all(np.isfinite(best.values), axis=-1)
+    for i in np.flatnonzero(~clean):
         message[i], reason[i] = _words(setup, best, p[i], i, misfit[i], alternatives[i])
     values = np.where(fitted[:, None], best.values, np.nan)
 
@@ -407,10 +422,17 @@ def _words(
         message = "converged"
     reasons = [text for bit, text in enumerate(VAGUE) if int(best.vague[i]) >> bit & 1]
     if misfit:
+        evidence = []
+        if np.nan_to_num(p, nan=1.0) < MISFIT_P:
+            evidence.append(f"chi2/dof = {best.chi2_dof[i]:.3g} (p = {p:.2g})")
+        if scipy.special.ndtr(best.runs_z[i]) < MISFIT_P:
+            evidence.append(
+                f"the residuals run in long stretches of one sign (z = {best.runs_z[i]:.2g})"
+            )
         reasons.insert(
             0,
-            f"chi2/dof = {best.chi2_dof[i]:.3g} (p = {p:.2g}): the model does not "
-            "describe these data; try a free scale, another model, or check sigma",
+            " and ".join(evidence) + ": the model does not describe these data; try a free "
+            "scale, another model, or check sigma",
         )
     if alternatives:
         names = [name for name in setup.free if name not in NUISANCE]

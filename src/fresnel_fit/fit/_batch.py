@@ -84,7 +84,7 @@ def _solve_chunk(setup: Setup, curves: Curve) -> Solution:
     size = curves.R.shape[0]
     sharding = batch_sharding(size)
     if sharding is None:
-        return jax.tree_util.tree_map(np.asarray, program(curves))  # type: ignore[no-any-return]
+        return jax.device_get(program(curves))  # type: ignore[no-any-return]
     inputs = jax.tree_util.tree_map(
         lambda a: jax.make_array_from_callback(a.shape, sharding, lambda i: a[i]), curves
     )

@@ -135,6 +135,7 @@ class Solution(NamedTuple):
     basin: Any  # the basin of the start
     basin_starts: Any  # (basins, free) each basin's best scored start, internal z
     basin_scores: Any  # (basins,) their scores (inf for an empty basin)
+    runs_z: Any  # the residual signs' runs statistic (see _runs_z): << 0 for a misfit
     upper_95: Any  # (P,) one-sided 95 % upper limit where consistent with the bound, else NaN
     twin_z: Any  # (free,) the model's twin of the solution, internal z (the solution: none)
     twin_delta: Any  # delta chi2 of the twin over the solution (inf: none)
@@ -468,7 +469,32 @@ def _summary(
         condition=jnp.where(jnp.isfinite(condition), condition, jnp.inf),
         vague=vague,
         upper_95=upper_95,
+        runs_z=_runs_z(r.reshape(curve.R.shape), curve.weight > 0),
     )
+
+
+def _runs_z(residual: Array, used: Array) -> Array:
+    """The Wald-Wolfowitz runs statistic of the residuals' signs along each row, as a
+    z-score (Wald & Wolfowitz 1940, Ann. Math. Stat. 11, 147). A model that describes the
+    data leaves residuals whose signs change at random (z ~ N(0, 1)); one that does not
+    leaves long runs of one sign (z << 0), whatever sigma is, so this tests a fit where
+    chi-squared cannot (sigma unknown or wrong). 0 where too few points to test."""
+    rows = residual.reshape(-1, residual.shape[-1])
+    kept = used.reshape(-1, used.shape[-1])
+    positive = rows > 0
+    index = jnp.where(kept, jnp.arange(rows.shape[-1]), -1)
+    previous = jax.lax.cummax(index, axis=1)  # the last used point up to and at j
+    previous = jnp.concatenate([jnp.full((rows.shape[0], 1), -1), previous[:, :-1]], axis=1)
+    before = jnp.take_along_axis(positive, jnp.maximum(previous, 0), axis=1)
+    changes = jnp.sum(kept & (previous >= 0) & (before != positive))
+    n_plus = jnp.sum(kept & positive)
+    n = jnp.sum(kept)
+    n_minus = n - n_plus
+    runs = changes + kept.shape[0]  # each row's first used point starts a run
+    mean = 2.0 * n_plus * n_minus / jnp.maximum(n, 1) + kept.shape[0]
+    variance = (mean - 1) * (mean - 2) / jnp.maximum(n - 1, 1)
+    ok = (n >= 10) & (variance > 0)
+    return jnp.where(ok, (runs - mean) / jnp.sqrt(jnp.where(ok, variance, 1.0)), 0.0)
 
 
 #: Delta chi2 of a one-sided 95 % upper limit (the 90 % two-sided quantile of chi2 with one
