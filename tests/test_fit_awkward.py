@@ -1,0 +1,575 @@
+"""Issue 19's awkward data, through the API: every example gives the right answer or an
+honest flag (``misfit``, ``ambiguous``, ``poorly_determined``, or an error), never a
+confident wrong answer.
+
+Truths come from the package's own exact model (``ff.conductor``, which is ``dielectric``
+at k = 0) and the library's measured indices; every noise draw is seeded. "Right" means
+every parameter within 3 standard errors of the truth (a parameter on its bound, k = 0, may
+instead lie below its 95 % upper limit). "Flagged" means misfit, ambiguous, poorly
+determined or not converged.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import fresnel_fit as ff
+
+SIGMA = 1e-3
+FULL = np.arange(0.0, 90.0, 2.0)  # 0, 2, ..., 88 degrees: the 45 angles of data/synthetic
+NEAR = np.arange(0.0, 21.0, 1.0)  # near normal: 0-20 degrees, 21 angles
+TIR = np.arange(0.0, 90.0, 5.0)  # 0, 5, ..., 85 degrees: 18 angles
+METAL_ANGLES = np.linspace(1.0, 14.0, 8)  # the issue's near-normal metal: 8 angles, 1-14 deg
+
+# Library values (ff.materials, Johnson & Christy for the metals, Malitson for silica,
+# Hale & Querry for water; water's k of 2e-9 is dropped: a dielectric).
+GOLD_550 = ff.materials.load("gold").at(550.0)  # (0.4241, 2.4721)
+SILICA_550 = ff.materials.load("fused silica").at(550.0)[0]  # 1.4599
+WATER = ff.materials.load("water").at(589.0)[0]  # 1.3324
+CHROMIUM_450 = ff.materials.load("chromium").at(450.0)  # (2.323, 3.135)
+GLASS = ff.materials.load("bk7").at(587.6)[0]  # N-BK7 at the helium d line: 1.5168
+# TiO2 is not in the library: rutile, ordinary ray, at 450 nm from DeVore's dispersion
+# formula (J. R. DeVore, JOSA 41, 416 (1951)): n**2 = 5.913 + 0.2441 / (lambda**2 - 0.0803),
+# lambda in um; 2.8126.
+TIO2_450 = math.sqrt(5.913 + 0.2441 / (0.45**2 - 0.0803))
+NEAR_NORMAL_METAL = (1.33, 6.03)  # the issue's example, literal
+SILVER_LIKE = (0.062, 7.35)  # the issue's example (sigma 0.029), literal
+
+# name: (n, k, angles, sigma, seed) of the near-normal examples. Chromium's sigma of 0.01
+# and the metal's 0.003 are those of the issue's error bars (6.87 +- 0.045, 29.18 +- 0.23);
+# the seeds are ones on which today's fits give the issue's wrong answers (see the tests'
+# comments), except the metal's: today's fits flag it poorly determined.
+NEAR_NORMAL = {
+    "water": (WATER, 0.0, NEAR, SIGMA, 30),
+    "tio2": (TIO2_450, 0.0, NEAR, SIGMA, 31),
+    "chromium": (*CHROMIUM_450, NEAR, 0.01, 30),
+    "metal": (*NEAR_NORMAL_METAL, METAL_ANGLES, 0.003, 33),
+}
+
+
+# --- data ----------------------------------------------------------------------------------
+def reflectance(theta_deg, n, k=0.0, n_i=1.0):
+    """The exact unpolarised reflectance from the package's own model, in float64."""
+    with jax.enable_x64(True):
+        c = np.cos(np.radians(np.asarray(theta_deg, dtype=np.float64)))
+        return np.asarray(ff.conductor(c, n, k, n_i=n_i))
+
+
+def noisy(theta_deg, n, k=0.0, *, seed, n_i=1.0, sigma=SIGMA, scale=1.0, replicates=None):
+    """``scale * R + N(0, sigma)``, seeded; ``replicates`` curves stacked on a leading axis."""
+    rng = np.random.default_rng(seed)
+    r = scale * reflectance(theta_deg, n, k, n_i)
+    shape = r.shape if replicates is None else (replicates, *r.shape)
+    return r + rng.normal(0.0, sigma, shape)
+
+
+def scale_error_data():
+    """Gold at 550 nm and fused silica, full range, every R times 0.97 (the issue's 3 %)."""
+    gold = noisy(FULL, *GOLD_550, seed=1, scale=0.97)
+    silica = noisy(FULL, SILICA_550, seed=2, scale=0.97)
+    return gold, silica
+
+
+def near_normal_data(name):
+    """(theta, R, sigma) of a near-normal example."""
+    n, k, theta, sigma, seed = NEAR_NORMAL[name]
+    return theta, noisy(theta, n, k, seed=seed, sigma=sigma), sigma
+
+
+def padded_pair(theta, r, mate_theta, mate_r, *, first=True, pad_theta=0.0, pad_r=0.0):
+    """Two curves (both at ``SIGMA``) on one angle axis, the shorter padded with points of
+    ``sigma = inf`` at ``pad_theta``, ``pad_r``; returns the arrays and the first's row."""
+    length = max(theta.size, mate_theta.size)
+    th = np.full((2, length), pad_theta)
+    rr = np.full((2, length), pad_r)
+    sg = np.full((2, length), np.inf)
+    i, j = (0, 1) if first else (1, 0)
+    th[i, : theta.size], rr[i, : theta.size], sg[i, : theta.size] = theta, r, SIGMA
+    th[j, : mate_theta.size], rr[j, : mate_theta.size] = mate_theta, mate_r
+    sg[j, : mate_theta.size] = SIGMA
+    return th, rr, sg, i
+
+
+def batch_data():
+    """Water at 0-20 degrees, and a full-range glass curve to share its batch."""
+    water = noisy(NEAR, WATER, seed=3)
+    glass = noisy(FULL, GLASS, seed=4)
+    return water, glass
+
+
+def tir_examples():
+    """name: (n, n_i, R) for glass -> air and air -> a medium of index 0.165, 18 angles."""
+    return {
+        "glass->air": (1.0, 1.5, noisy(TIR, 1.0, n_i=1.5, seed=5)),
+        "air->0.165": (0.165, 1.0, noisy(TIR, 0.165, seed=6)),
+    }
+
+
+def random_tir_curves(count=50):
+    """Half glass-like -> air (n = 1, n_i in [1.2, 2]), half air -> n in [0.1, 0.9]."""
+    rng = np.random.default_rng(19)
+    half = count // 2
+    n_i = np.concatenate([rng.uniform(1.2, 2.0, half), np.ones(count - half)])
+    n = np.concatenate([np.ones(half), rng.uniform(0.1, 0.9, count - half)])
+    r = np.stack([reflectance(TIR, a, 0.0, b) for a, b in zip(n, n_i, strict=True)])
+    return n, n_i, r + rng.normal(0.0, SIGMA, r.shape)
+
+
+def few_angle_data(m, replicates=8):
+    """Silver-like data at m angles from 30 to 80 degrees, sigma 0.029 (the issue's)."""
+    theta = np.linspace(30.0, 80.0, m)
+    return theta, noisy(theta, *SILVER_LIKE, seed=40 + m, sigma=0.029, replicates=replicates)
+
+
+def k_zero_data(replicates=20):
+    """Noisy full-range glass: k consistent with 0."""
+    return noisy(FULL, GLASS, seed=7, replicates=replicates)
+
+
+# --- judging -------------------------------------------------------------------------------
+def flagged(fit):
+    """Where a fit says that it is not to be read as a precise answer."""
+    return (
+        np.asarray(fit.misfit)
+        | np.asarray(fit.ambiguous)
+        | np.asarray(fit.poorly_determined)
+        | ~np.asarray(fit.converged)
+    )
+
+
+def _upper(fit, name):
+    try:
+        return np.asarray(fit.upper_limit(name))
+    except (KeyError, ValueError):  # a parameter that cannot have one
+        return np.full(np.shape(fit[name]), np.nan)
+
+
+def right(fit, truth, sigmas=3.0):
+    """Every parameter of ``truth`` within ``sigmas`` standard errors of its true value
+    (a true value on the bound 0 may instead lie below the 95 % upper limit)."""
+    ok = np.ones(np.shape(fit.rms), dtype=bool)
+    for name, value in truth.items():
+        close = np.abs(fit[name] - value) <= sigmas * fit.error(name)
+        on_bound = np.asarray(value) == 0.0
+        if on_bound.any():
+            upper = _upper(fit, name)
+            close |= on_bound & np.isfinite(upper) & (upper >= value)
+        ok &= close
+    return ok
+
+
+def record_right(record, truth, sigmas=3.0):
+    """``right`` for a record (one dict of ``records()`` / ``fit_measurements``)."""
+    for name, value in truth.items():
+        if name not in record:
+            return False
+        err = record.get(f"{name}_stderr")
+        err = np.nan if err is None else err
+        close = abs(record[name] - value) <= sigmas * err
+        upper = record.get(f"{name}_upper_95")
+        if value == 0.0 and upper is not None and np.isfinite(upper):
+            close = close or upper >= value
+        if not close:
+            return False
+    return True
+
+
+def record_flagged(record):
+    return bool(
+        record["misfit"]
+        or record["ambiguous"]
+        or record["poorly_determined"]
+        or not record["converged"]
+    )
+
+
+def alternatives(fit, index=()):
+    """The list of alternative minima of one curve (``index`` into the batch)."""
+    alts = np.asarray(fit.alternatives, dtype=object)[index]
+    if isinstance(alts, np.ndarray):  # a 0-d object array holding the list
+        alts = alts.item()
+    return list(alts)
+
+
+def write_csv(path, theta, r, sigma=None, n_i=None):
+    """A measurement file holding exactly these floats (repr round-trips)."""
+    lines = ["# written by tests/test_fit_awkward.py"]
+    if n_i is not None:
+        lines.append(f"# n_i={n_i!r}")
+    lines.append("theta_deg,R" + (",sigma" if sigma is not None else ""))
+    for i, (t, x) in enumerate(zip(theta, r, strict=True)):
+        row = f"{float(t)!r},{float(x)!r}"
+        if sigma is not None:
+            row += f",{float(np.broadcast_to(sigma, np.shape(theta))[i])!r}"
+        lines.append(row)
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
+
+
+# --- a 3 % detector normalisation error ----------------------------------------------------
+def test_a_3_percent_scale_error_is_a_misfit_not_a_confident_answer():
+    # Today: gold n = 0.5437 +- 0.0022 (truth 0.4241), silica 1.4332 +- 0.0010 (truth
+    # 1.4599), chi2/dof 20 and 30, converged and unflagged.
+    gold, silica = scale_error_data()
+    for fit in (ff.fit_nk(FULL, gold, sigma=SIGMA), ff.fit_ior(FULL, silica, sigma=SIGMA)):
+        assert bool(fit.misfit), (fit.values, fit.chi2_dof)
+        assert fit.p_value < 1e-3 and fit.chi2_dof > 5  # today's fits: chi2/dof 20, 30
+
+
+def test_free_scale_recovers_the_truth_and_the_scale():
+    # An independent fit of these data with a free scale: within 1 sigma of the truth
+    # (scale 0.9693 +- 0.0010, 0.9706 +- 0.0008), p = 0.72 and 0.60.
+    gold, silica = scale_error_data()
+    fits = {
+        "gold": (
+            ff.fit_nk(FULL, gold, sigma=SIGMA, free_scale=True),
+            dict(zip("nk", GOLD_550, strict=True)),
+        ),
+        "silica": (ff.fit_ior(FULL, silica, sigma=SIGMA, free_scale=True), {"n": SILICA_550}),
+    }
+    for name, (fit, truth) in fits.items():
+        assert "scale" in fit.names, name
+        assert right(fit, {**truth, "scale": 0.97}), (name, fit.values, fit.stderr)
+        assert abs(fit["scale"] - 0.97) <= 3 * fit.error("scale")
+        assert not fit.misfit and fit.converged, (name, fit.chi2_dof)
+        # an independent multi-start fit of these data: correlation condition number 503
+        # (gold), 3.9 (silica), below the 1e3 of poorly_determined
+        assert not fit.poorly_determined, (name, fit.reason)
+        (record,) = fit.records()
+        assert record["scale"] == pytest.approx(float(fit["scale"]))
+        assert record["scale_stderr"] == pytest.approx(float(fit.error("scale")))
+
+
+# --- near-normal data ----------------------------------------------------------------------
+@pytest.mark.parametrize("name", list(NEAR_NORMAL))
+def test_near_normal_fits_are_right_or_flagged(name):
+    # Today (fit_ior, unflagged): water n = 0.7485 (its twin; 88 % of 300 draws land there),
+    # TiO2 0.3690 +- 0.0002 (chi2/dof 294) for 2.81. fit_nk flags all four poorly determined.
+    n, k, *_ = NEAR_NORMAL[name]
+    theta, r, sigma = near_normal_data(name)
+    fits = {"fit_nk": (ff.fit_nk(theta, r, sigma=sigma), {"n": n, "k": k})}
+    if k == 0.0:
+        fits["fit_ior"] = (ff.fit_ior(theta, r, sigma=sigma), {"n": n})
+    for how, (fit, truth) in fits.items():
+        assert right(fit, truth) or flagged(fit), (how, fit.values, fit.stderr, fit.reason)
+
+
+def test_near_normal_water_is_ambiguous_with_its_twin():
+    # Near normal incidence R depends on n almost only through ((n - n_i) / (n + n_i))**2,
+    # the same for n and n_i**2 / n: an independent fit puts the twin's minimum within
+    # delta chi2 = 0.4 of the truth's (noise-free), far inside the 4 of `ambiguous`.
+    # Today: n = 0.7485 +- 0.0011, converged, unflagged.
+    theta, r, sigma = near_normal_data("water")
+    fit = ff.fit_ior(theta, r, sigma=sigma)
+    assert fit.ambiguous, (fit["n"], fit.chi2_dof)
+    alts = alternatives(fit)
+    best = float(fit["n"])
+    twins = [a for a in alts if abs(a["n"] - 1.0 / best) < 0.01 / best]  # n_i = 1
+    assert twins, (best, alts)
+    chi2_best = float(fit.chi2_dof) * (int(fit.num_points) - 1)
+    assert all(-1e-6 <= a["chi2"] - chi2_best < 4 for a in alts), (chi2_best, alts)
+    # one of the two is the truth
+    assert min(abs(best - WATER), abs(twins[0]["n"] - WATER)) < 0.01
+    # the record says so too
+    (record,) = fit.records()
+    assert record["ambiguous"] is True and len(record["alternatives"]) == len(alts)
+
+
+def test_near_normal_tio2_finds_the_index_not_its_twin():
+    # The twin 1/2.81 misses these angles by delta chi2 = 5600 (an independent fit, noise
+    # free): a fit that searches both sides of n = n_i finds 2.81 and has nothing to be
+    # ambiguous about. Today: 0.3690 +- 0.0002, chi2/dof 294, unflagged.
+    theta, r, sigma = near_normal_data("tio2")
+    fit = ff.fit_ior(theta, r, sigma=sigma)
+    assert right(fit, {"n": TIO2_450}) and not fit.ambiguous, (fit["n"], fit.chi2_dof)
+    assert not fit.misfit
+
+
+@pytest.mark.parametrize("name", ["chromium", "metal"])
+def test_auto_never_reports_a_confident_dielectric_for_a_near_normal_metal(tmp_path, name):
+    # Today, chromium at 450 nm (sigma 0.01): the conductor fit ends on k = 0, so auto
+    # reports "dielectric n = 6.937 +- 0.046", unflagged. A conductor fits these data at
+    # least as well as any dielectric (the dielectric is the conductor at k = 0).
+    n, k, *_ = NEAR_NORMAL[name]
+    theta, r, sigma = near_normal_data(name)
+    data = ff.read_measurements(write_csv(tmp_path / f"{name}.csv", theta, r, sigma))
+    (record,) = ff.fit_measurements([data], model="auto")
+    assert record["model"] != "dielectric" or record["ambiguous"], record
+    if record["model"] == "conductor":
+        assert record_right(record, {"n": n, "k": k}) or record_flagged(record), record
+    assert record["reason"], record  # auto says why it chose
+
+
+# --- batch independence --------------------------------------------------------------------
+@pytest.mark.parametrize("fit_name", ["fit_ior", "fit_nk"])
+def test_a_curve_fits_alone_as_it_does_in_a_padded_batch(fit_name):
+    # Today (fit_ior): water alone n = 1.3312, beside the glass 0.7517, both "converged".
+    fit = getattr(ff, fit_name)
+    water, glass = batch_data()
+    alone = fit(NEAR, water, sigma=SIGMA)
+    theta, r, sigma, i = padded_pair(NEAR, water, FULL, glass)
+    batch = fit(theta, r, sigma=sigma)
+    _assert_same_fit(alone, batch, i)
+
+
+def _assert_same_fit(alone, batch, i):
+    np.testing.assert_allclose(batch.values[i], alone.values, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(batch.stderr[i], alone.stderr, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(batch.chi2_dof[i], alone.chi2_dof, rtol=1e-12)
+    assert int(batch.num_points[i]) == int(alone.num_points)  # padding is not data
+    for flag in ("misfit", "ambiguous", "poorly_determined", "converged"):
+        assert bool(getattr(batch, flag)[i]) == bool(getattr(alone, flag)), flag
+    ours, theirs = alternatives(batch, i), alternatives(alone)
+    assert len(ours) == len(theirs)
+    for a, b in zip(ours, theirs, strict=True):
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+@settings(
+    max_examples=6,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    n=st.floats(0.3, 3.0),
+    top=st.floats(10.0, 60.0),
+    seed=st.integers(0, 2**31),
+    mate=st.floats(1.3, 2.5),
+    pad_theta=st.sampled_from([0.0, 45.0, 90.0]),
+    pad_r=st.sampled_from([0.0, 0.5, 1.0]),
+    first=st.booleans(),
+    fit_name=st.sampled_from(["fit_ior", "fit_nk"]),
+)
+def test_batch_independence_property(n, top, seed, mate, pad_theta, pad_r, first, fit_name):
+    """Whatever the curve, its batch-mate, its place in the batch and what the padding
+    holds, a padded batch fits each curve as it fits alone (fixed shapes: 21 angles padded
+    to 45, so that the examples share their compiled programs)."""
+    fit = getattr(ff, fit_name)
+    theta = np.linspace(0.0, top, NEAR.size)
+    r = noisy(theta, n, seed=seed)
+    alone = fit(theta, r, sigma=SIGMA)
+    th, rr, sg, i = padded_pair(
+        theta, r, FULL, noisy(FULL, mate, seed=seed + 1), first=first, pad_theta=pad_theta,
+        pad_r=pad_r,
+    )  # fmt: skip
+    _assert_same_fit(alone, fit(th, rr, sigma=sg), i)
+
+
+# --- total internal reflection -------------------------------------------------------------
+@pytest.mark.parametrize("how", ["fit_nk", "fit_ior", "auto"])
+@pytest.mark.parametrize("example", ["glass->air", "air->0.165"])
+def test_total_internal_reflection_is_fitted_right_or_flagged_misfit(tmp_path, example, how):
+    # Today (fit_nk, converged, unflagged): glass -> air n = 1.0148 +- 0.0003 after one
+    # step, chi2/dof 191 (1.1 at the truth); air -> 0.165: n = 0.1839 +- 0.0004 after one
+    # step, chi2/dof 2e4 (fit_ior: 0.1849, 1.9e4). An independent multi-start fit finds
+    # both within 2 sigma of the truth, chi2/dof 1.08 and 1.01.
+    n, n_i, r = tir_examples()[example]
+    if how == "auto":
+        data = ff.read_measurements(write_csv(tmp_path / "tir.csv", TIR, r, SIGMA, n_i=n_i))
+        (record,) = ff.fit_measurements([data], model="auto")
+        assert record["n_i"] == n_i
+        truth = {"n": n, "k": 0.0} if record["model"] == "conductor" else {"n": n}
+        if not record["misfit"]:  # then right, with a sane chi2/dof (16 dof)
+            assert record_right(record, truth) and record["chi2_dof"] < 3, record
+        return
+    fit = getattr(ff, how)(TIR, r, n_i=n_i, sigma=SIGMA)
+    truth = {"n": n, "k": 0.0} if how == "fit_nk" else {"n": n}
+    if not fit.misfit:  # then right, with a sane chi2/dof (16 dof)
+        assert right(fit, truth) and fit.chi2_dof < 3, (fit.values, fit.stderr, fit.chi2_dof)
+
+
+def test_random_tir_curves_never_give_an_unflagged_bad_fit():
+    # Today: 41 of these 50 fits are unflagged with chi2/dof > 10. An independent
+    # multi-start fit finds every one of them within 3 sigma, chi2/dof < 3.
+    n, n_i, r = random_tir_curves()
+    fit = ff.fit_nk(np.broadcast_to(TIR, r.shape), r, n_i=n_i, sigma=SIGMA)
+    bad = ~flagged(fit) & ~(fit.chi2_dof <= 10)
+    assert not bad.any(), (
+        f"{bad.sum()} of {(~flagged(fit)).sum()} unflagged fits have chi2/dof > 10: "
+        f"n = {fit['n'][bad]}, truth {n[bad]}, n_i {n_i[bad]}"
+    )
+    # ... and the flags are not raised instead of fitting: most of them are found
+    good = right(fit, {"n": n, "k": np.zeros_like(n)}) & ~fit.misfit
+    assert good.mean() >= 0.8, f"{good.sum()} of {good.size} fits right and not misfit"
+
+
+# --- few angles ----------------------------------------------------------------------------
+@pytest.mark.parametrize("m", [3, 4, 5, 6])
+def test_few_angle_fits_are_not_reported_as_precise(m):
+    # Today: in 5 of these 32 draws of silver-like data (truth 0.062 + 7.35i, sigma 0.029)
+    # n = 0.50001 +- 2e-5, k = 0 +- 1e-5, unflagged: n = sin 30 deg puts the first angle on
+    # the kink of total internal reflection, and R = 1 beyond it.
+    theta, r = few_angle_data(m)
+    fit = ff.fit_nk(np.broadcast_to(theta, r.shape), r, sigma=0.029)
+    # Fewer than 4 p = 8 points for p = 2: poorly determined by the count alone.
+    assert fit.poorly_determined.all(), fit.reason
+    for reason in np.asarray(fit.reason).ravel():
+        assert "point" in str(reason).lower(), reason  # says why: too few points
+    assert (right(fit, dict(zip("nk", SILVER_LIKE, strict=True))) | flagged(fit)).all()
+
+
+def test_three_angle_dielectric_fit_is_poorly_determined():
+    theta = np.array([10.0, 40.0, 70.0])
+    fit = ff.fit_ior(theta, noisy(theta, GLASS, seed=8), sigma=SIGMA)
+    assert fit.poorly_determined and "point" in str(fit.reason).lower(), fit.reason
+
+
+# --- constant and absurd reflectance -------------------------------------------------------
+def test_constant_reflectance_is_a_misfit_never_a_precise_k():
+    # Today: R = 0.5 at the 18 angles gives k = 2.118 +- 0.020 (chi2/dof 540), converged,
+    # unflagged. No index gives R = 0.5 at every angle (R -> 1 at grazing incidence).
+    r = np.full(TIR.size, 0.5)
+    for fit in (ff.fit_nk(TIR, r, sigma=SIGMA), ff.fit_ior(TIR, r, sigma=SIGMA)):
+        assert fit.misfit or not fit.converged, (fit.values, fit.stderr, fit.chi2_dof)
+
+
+def test_absurd_reflectance_is_an_error_or_a_misfit():
+    # Today: R = 1e6 at every angle "converged", chi2/dof 1e18 (poorly determined).
+    r = np.full(TIR.size, 1e6)
+    for fit_name in ("fit_nk", "fit_ior"):
+        try:
+            fit = getattr(ff, fit_name)(TIR, r, sigma=SIGMA)
+        except ValueError as error:
+            assert "R" in str(error), error  # names the offending input
+            continue
+        assert fit.misfit or not fit.converged, (fit_name, fit.values, fit.chi2_dof)
+
+
+# --- k consistent with 0 -------------------------------------------------------------------
+def test_k_consistent_with_zero_is_an_upper_limit_from_the_profile_likelihood():
+    # Today: k gets a symmetric error bar: draw 13 has k = 0.069 +- 0.016 (a "4 sigma"
+    # absorption) where fixing k = 0 raises chi2 by 3.67 only.
+    r = k_zero_data()
+    free = ff.fit_nk(FULL, r, sigma=SIGMA)
+    dielectric = ff.fit_ior(FULL, r, sigma=SIGMA)
+    m = FULL.size
+    # chi2 rise of fixing k at its bound: the dielectric fit against the free one
+    rise = dielectric.chi2_dof * (m - 1) - free.chi2_dof * (m - 2)
+    consistent = rise < 4
+    assert consistent.sum() >= 15, rise  # a chi2(1) variable is below 4 in 95 % of draws
+    upper = free.upper_limit("k")
+    np.testing.assert_array_equal(np.asarray(free.k_upper_95), upper)
+    assert np.all(np.isfinite(upper[consistent])) and np.all(
+        upper[consistent] >= free["k"][consistent]
+    )
+    assert np.all(np.isnan(upper[~consistent]))
+    assert np.all(upper[consistent] < 1.0)  # glass: a limit, not a value
+    # the limit is where the profile chi2 has risen by 2.71 from the best fit
+    for i in np.flatnonzero(consistent)[:3]:
+        held = ff.fit_nk(FULL, r[i], sigma=SIGMA, fixed={"k": float(upper[i])})
+        delta = held.chi2_dof * (m - 1) - free.chi2_dof[i] * (m - 2)
+        assert delta == pytest.approx(2.71, abs=0.05), (i, upper[i], delta)
+    # a metal's k is far from its bound: no upper limit
+    gold = ff.fit_nk(FULL, noisy(FULL, *GOLD_550, seed=9), sigma=SIGMA)
+    assert np.isnan(gold.upper_limit("k")) and np.isfinite(gold.error("k"))
+    for record, limit in zip(free.records(), upper, strict=True):
+        assert "k_upper_95" in record
+        if np.isfinite(limit):
+            assert record["k_upper_95"] == pytest.approx(float(limit))
+
+
+# --- ambiguity statistics ------------------------------------------------------------------
+STATISTICS_CASES = {  # name: (fit, truth); seeds 100 + position
+    "water": (ff.fit_ior, {"n": WATER}),
+    "tio2": (ff.fit_ior, {"n": TIO2_450}),
+    "gold": (ff.fit_nk, dict(zip("nk", GOLD_550, strict=True))),
+    "chromium": (ff.fit_nk, dict(zip("nk", CHROMIUM_450, strict=True))),
+}
+
+
+def test_unflagged_near_normal_fits_are_rarely_far_from_the_truth():
+    """Over 240 near-normal replicates (water, TiO2, gold, chromium at 0-20 degrees), at
+    most 1 % of the fits that are not flagged lie more than 3 sigma from the truth (the
+    Gaussian rate is 0.3 %). One call per material."""
+    replicates = 60
+    unflagged, far, summary = 0, 0, {}
+    for j, (name, (fit_fn, truth)) in enumerate(STATISTICS_CASES.items()):
+        n, k = truth["n"], truth.get("k", 0.0)
+        r = noisy(NEAR, n, k, seed=100 + j, replicates=replicates)
+        fit = fit_fn(np.broadcast_to(NEAR, r.shape), r, sigma=SIGMA)
+        ok = ~flagged(fit)
+        wrong = ok & ~right(fit, truth)
+        unflagged += ok.sum()
+        far += wrong.sum()
+        summary[name] = (int(ok.sum()), int(wrong.sum()))
+    assert far <= 0.01 * unflagged, f"(unflagged, > 3 sigma) per material: {summary}"
+    # The flags are not raised everywhere: TiO2's index is determined by these data (its
+    # twin misses by delta chi2 = 5600; an independent multi-start fit leaves all 60
+    # unflagged and within 3 sigma, and finds each of water's 60 ambiguous).
+    assert summary["tio2"][0] >= 0.9 * replicates, summary
+
+
+# --- a user-defined model ------------------------------------------------------------------
+def _rough_dielectric(cos_theta, n, g):
+    """A dielectric with a Debye-Waller roughness factor, R = R_F exp(-g cos**2), with
+    g = (4 pi h / lambda)**2 for an rms height h: a plain JAX function of the user's."""
+    import jax.numpy as jnp
+
+    return ff.dielectric(cos_theta, n) * jnp.exp(-g * cos_theta**2)
+
+
+def _rough_model():
+    return ff.Model.from_function(
+        _rough_dielectric,
+        parameters=(
+            ff.Parameter("n", transform="log", lower=0.0, starts=(1.2, 1.6, 2.5)),
+            ff.Parameter("g", transform="square", lower=0.0, starts=(0.0, 0.1)),
+        ),
+        name="rough dielectric",
+    )
+
+
+def test_a_user_defined_model_fits_noise_free_data_to_1e_8():
+    model = _rough_model()
+    truth = (GLASS, 0.05)  # g = 0.05: h = 10 nm at 550 nm
+    with jax.enable_x64(True):
+        c = np.cos(np.radians(FULL))
+        clean = np.asarray(_rough_dielectric(c, *truth))
+    fit = ff.fit(model, FULL, clean)
+    assert fit.names == ("n", "g") and fit.model == "rough dielectric"
+    assert fit.converged, fit.message
+    np.testing.assert_allclose(fit.values, truth, rtol=1e-8)
+    # and in a batch, with sigma given, from the noisy data within their error bars (an
+    # independent fit of these draws: 68 % and 70 % within 1 sigma, none beyond 2.8 sigma,
+    # correlation condition number 21)
+    rng = np.random.default_rng(10)
+    r = clean + rng.normal(0.0, SIGMA, (100, FULL.size))
+    fit = ff.fit(model, np.broadcast_to(FULL, r.shape), r, sigma=SIGMA)
+    assert fit.converged.all() and not fit.poorly_determined.any()
+    z = np.abs(fit.values - np.array(truth)) / fit.stderr
+    assert np.all(z < 4), z.max(axis=0)
+    within = np.mean(z < 1, axis=0)
+    assert np.all(np.abs(within - 0.68) <= 0.12), within
+    assert np.mean(fit.misfit) <= 0.05
+
+
+# --- fixed parameters ----------------------------------------------------------------------
+def test_fixing_k_at_zero_gives_the_dielectric_fit():
+    r = noisy(FULL, GLASS, seed=11)
+    held = ff.fit_nk(FULL, r, sigma=SIGMA, fixed={"k": 0.0})
+    dielectric = ff.fit_ior(FULL, r, sigma=SIGMA)
+    # conductor at k = 0 is the dielectric: the same fit, its dof those of one parameter
+    np.testing.assert_allclose(held["n"], dielectric["n"], rtol=1e-9)
+    np.testing.assert_allclose(held.error("n"), dielectric.error("n"), rtol=1e-6)
+    np.testing.assert_allclose(held.chi2_dof, dielectric.chi2_dof, rtol=1e-9)
+    assert "k" in held.fixed and "n" not in held.fixed
+    assert held["k"] == 0.0 and np.isnan(held.error("k"))
+    (record,) = held.records()
+    assert record["k"] == 0.0 and (record["k_stderr"] is None or np.isnan(record["k_stderr"]))
+    # a metal's n with its k held at the library value
+    gold = noisy(FULL, *GOLD_550, seed=12)
+    held = ff.fit_nk(FULL, gold, sigma=SIGMA, fixed={"k": GOLD_550[1]})
+    assert right(held, {"n": GOLD_550[0]}) and held["k"] == GOLD_550[1]
+    with pytest.raises((ValueError, KeyError), match="kappa"):
+        ff.fit_nk(FULL, gold, sigma=SIGMA, fixed={"kappa": 1.0})  # names the unknown one
