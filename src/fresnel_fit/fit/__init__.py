@@ -11,6 +11,7 @@ from ._api import fit_f0 as fit_f0
 from ._api import fit_ior as fit_ior
 from ._api import fit_nk as fit_nk
 from ._api import solve as solve
+from ._measurements import fit_measurements as fit_measurements
 from ._model import CONDUCTOR as CONDUCTOR
 from ._model import DIELECTRIC as DIELECTRIC
 from ._model import SCHLICK as SCHLICK
@@ -33,6 +34,7 @@ __all__ = [
     "Solution",
     "fit",
     "fit_f0",
+    "fit_measurements",
     "fit_ior",
     "fit_nk",
     "solve",
