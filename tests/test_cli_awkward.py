@@ -184,9 +184,12 @@ def test_a_file_fits_the_same_with_a_longer_file_beside_it(capsys, tmp_path, mod
     _, both, _ = _json(capsys, w, g, "--model", model)
     a, b = alone["water.csv"], both["water.csv"]
     assert a.keys() == b.keys()
+    # a poorly determined fit stops where its valley is flat to the data: the same point to
+    # rounding of the longer sums, not to the bit (see test_fit_awkward)
+    rel = 1e-6 if a["poorly_determined"] else 1e-12
     for key in a:
         if isinstance(a[key], float):
-            assert b[key] == pytest.approx(a[key], rel=1e-12, abs=0.0), key
+            assert b[key] == pytest.approx(a[key], rel=rel, abs=0.0), key
         elif key != "alternatives":
             assert b[key] == a[key], key
     assert len(a["alternatives"]) == len(b["alternatives"])

@@ -54,7 +54,10 @@ def test_models_and_outputs_written(capsys, tmp_path, model, key):
     status, out, _ = _run(
         capsys, DATA / "glass_noisy.csv", "--model", model, "--out", out_csv, "--plot", png
     )
-    assert status == 0 and "glass_noisy.csv" in out
+    # Schlick is an approximation: with sigma given it is a misfit of a glass's curve, said
+    # and failing the run; the exact dielectric is not
+    assert status == (1 if model == "schlick" else 0) and "glass_noisy.csv" in out
+    assert ("misfit" in out) == (model == "schlick"), out
     text = out_csv.read_text().splitlines()
     assert key in text[0].split(",") and len(text) == 2
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -245,7 +245,8 @@ def _fit_command(args: argparse.Namespace) -> int:
         _print_table(records)
     if args.plot is not None:
         _plot(args.plot, records, [c for d in todo for c in d.curves])
-    return 0 if all(r["converged"] for r in records) else 1
+    # a fit that did not converge, or whose model does not describe its data, fails the run
+    return 0 if all(r["converged"] and not r["misfit"] for r in records) else 1
 
 
 def _csv_row(record: dict[str, Any]) -> dict[str, Any]:

@@ -432,7 +432,7 @@ def _words(
         reasons.insert(
             0,
             " and ".join(evidence) + ": the model does not describe these data; try a free "
-            "scale, another model, or check sigma",
+            "scale (free_scale=True, --free-scale), another model, or check sigma",
         )
     if alternatives:
         names = [name for name in setup.free if name not in NUISANCE]

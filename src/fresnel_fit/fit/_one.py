@@ -441,8 +441,12 @@ def _summary(
     singular = jnp.any(jnp.isnan(covariance))
     stderr = jnp.where(singular | ~(variance >= 0), jnp.inf, jnp.sqrt(jnp.abs(variance)))
     correlation = covariance / (stderr[:, None] * stderr[None, :])
+    # A parameter with a zero error bar (data fitted exactly, sigma not given) is exactly
+    # determined: correlation 1 with itself, 0 with the others, not 0 / 0; and every
+    # parameter's correlation with itself is 1, not its rounding.
     exact = (stderr == 0)[:, None] | (stderr == 0)[None, :]
     correlation = jnp.where(exact, eye, correlation)
+    correlation = jnp.where((eye > 0) & jnp.isfinite(stderr)[:, None], 1.0, correlation)
     condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
     vague = _vague(setup, values_free, stderr, condition, m, dof)
     diff = jnp.where(
