@@ -2,9 +2,10 @@
 
 Prints the figures that the tests assert bounds on, so that they can be quoted:
 
-    python benchmarks/accuracy.py
+    python benchmarks/accuracy.py [--doc MD]
 """
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fresnel_fit as ff  # noqa: E402
+from _harness import add_doc_argument, doc_block  # noqa: E402
 from helpers import hard_cases, reference_with_tolerance  # noqa: E402
 
 THETA = np.arange(0.0, 90.0, 1.0)
@@ -88,5 +90,8 @@ def fit_report() -> None:
 
 
 if __name__ == "__main__":
-    hard_case_report()
-    fit_report()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_doc_argument(parser)
+    with doc_block(parser.parse_args().doc, "accuracy"):
+        hard_case_report()
+        fit_report()

@@ -16,7 +16,7 @@ noise sigma = 1e-3) it measures, in one process:
   "trf" with bounds n > 0, k >= 0, both from the start (n, k) = (1, 1), with a numpy
   complex128 residual.
 
-    python benchmarks/bench_fit.py [--curves 10000] [--scipy-curves 10000]
+    python benchmarks/bench_fit.py [--curves 10000] [--scipy-curves 10000] [--doc MD]
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import jax
 import numpy as np
 
 import fresnel_fit as ff
+from _harness import add_doc_argument, doc_block, numpy_conductor
 
 MATERIALS = [
     (0.338, 2.549),
@@ -45,14 +46,6 @@ MATERIALS = [
     (1.5168, 0.0),
     (2.417, 0.0),
 ]  # Au, Ag, Al, Cr, Au, Au, BK7, diamond
-
-
-def numpy_conductor(c, n, k):
-    index = n + 1j * k
-    n_cos_t = np.sqrt(index * index - (1 - c * c))
-    r_s = (c - n_cos_t) / (c + n_cos_t)
-    r_p = (index * index * c - n_cos_t) / (index * index * c + n_cos_t)
-    return 0.5 * (np.abs(r_s) ** 2 + np.abs(r_p) ** 2)
 
 
 def make_curves(count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -158,7 +151,13 @@ def main() -> None:
         action="store_true",
         help="only the warm single-fit latency, with jax_cpu_enable_async_dispatch=False",
     )
+    add_doc_argument(parser)
     args = parser.parse_args()
+    with doc_block(None if args.synchronous_only else args.doc, "bench_fit"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
     if args.synchronous_only:
         jax.config.update("jax_cpu_enable_async_dispatch", False)  # before JAX's first use
     rng = np.random.default_rng(0)

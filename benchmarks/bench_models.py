@@ -5,7 +5,7 @@ same process on the same inputs, by a plain numpy implementation of the same for
 textbook one; numpy float64, and complex128 for the conductor). Prints ns/eval and the ratio
 numpy / fresnel-fit (> 1: fresnel-fit is faster).
 
-    python benchmarks/bench_models.py [--size 1000000] [--repeat 20]
+    python benchmarks/bench_models.py [--size 1000000] [--repeat 20] [--doc MD]
 """
 
 from __future__ import annotations
@@ -22,14 +22,16 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fresnel_fit as ff  # noqa: E402
-from fresnel_fit._bench import (  # noqa: E402
-    best_time,
+from _harness import (  # noqa: E402
+    add_doc_argument,
+    doc_block,
     numpy_conductor,
     numpy_dielectric,
     numpy_schlick,
 )
+from fresnel_fit._bench import best_time  # noqa: E402
 
-N, K, N_I = 0.338, 2.549, 1.0  # gold at 550 nm
+N, K = ff.materials.load("gold").at(550.0)
 N_GLASS = 1.5
 
 
@@ -37,7 +39,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=1_000_000)
     parser.add_argument("--repeat", type=int, default=20)
+    add_doc_argument(parser)
     args = parser.parse_args()
+    with doc_block(args.doc, "bench_models"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
 
     rng = np.random.default_rng(0)
     cos64 = rng.random(args.size)

@@ -13,7 +13,7 @@ In one process, on the same inputs:
   and 10**7 (from memory): the memory-bound floor;
 * with --million, the peak resident memory of fitting 10**6 curves of 91 angles.
 
-    python benchmarks/bench_scale.py [--curves 100000] [--scipy-curves 2000] [--million]
+    python benchmarks/bench_scale.py [--curves 100000] [--scipy-curves 2000] [--million] [--doc MD]
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import fresnel_fit as ff
-from fresnel_fit._bench import best_time, numpy_conductor
+from _harness import add_doc_argument, doc_block, mitsuba_problem, numpy_conductor
+from fresnel_fit._bench import best_time
 
 THETA = np.linspace(0.0, 90.0, 91)
 
@@ -104,22 +105,21 @@ def conductor_against_mitsuba(rng: np.random.Generator) -> None:
         conductor(cos, n, k).block_until_ready()
 
     print("evaluation, 10^6 angles, float32")
-    try:
-        dr = importlib.import_module("drjit")
-        mi = importlib.import_module("mitsuba")
-        mi.set_variant("llvm_ad_rgb")
-        c_mi, eta = mi.Float(np.asarray(cos)), mi.Complex2f(float(n), float(k))
-
-        def theirs() -> None:
-            out = mi.fresnel_conductor(c_mi, eta)
-            dr.eval(out)
-            dr.sync_thread()
-
-    except Exception as error:  # the optional peer
-        reason = str(error).splitlines()[0][:80] if str(error) else type(error).__name__
+    problem = mitsuba_problem()
+    if problem is not None:  # the optional peer
         print(f"  exact conductor       {best_time(ours, 20) / cos.size * 1e9:6.2f} ns/eval")
-        print(f"  Mitsuba not run ({reason})")
+        print(f"  Mitsuba not run ({problem})")
         return
+    dr = importlib.import_module("drjit")
+    mi = importlib.import_module("mitsuba")
+    mi.set_variant("llvm_ad_rgb")
+    c_mi, eta = mi.Float(np.asarray(cos)), mi.Complex2f(float(n), float(k))
+
+    def theirs() -> None:
+        out = mi.fresnel_conductor(c_mi, eta)
+        dr.eval(out)
+        dr.sync_thread()
+
     (t_ours, m_ours), (t_theirs, m_theirs) = timed_alternating(ours, theirs, 10)
     print(f"  exact conductor       {t_ours / cos.size * 1e9:6.2f} ns/eval")
     print(
@@ -186,7 +186,13 @@ def main() -> None:
     parser.add_argument("--curves", type=int, default=100_000)
     parser.add_argument("--scipy-curves", type=int, default=2_000)
     parser.add_argument("--million", action="store_true")
+    add_doc_argument(parser)
     args = parser.parse_args()
+    with doc_block(args.doc, "bench_scale"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
     rng = np.random.default_rng(0)
     data, sigma, truth, near = make_curves(args.curves, rng)
 

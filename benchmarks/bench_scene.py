@@ -6,7 +6,7 @@ conductor with s and p, the TIR branch and, for rgb scenes, spectral integration
 jitted, float32, over --angles values of cos theta, in the same process. Prints ms per
 call, ns per angle and surface, and the ratio.
 
-    python benchmarks/bench_scene.py [--angles 1000000] [--repeat 10]
+    python benchmarks/bench_scene.py [--angles 1000000] [--repeat 10] [--doc MD]
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import fresnel_fit as ff
+from _harness import add_doc_argument, doc_block
 from fresnel_fit._bench import best_time
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
@@ -27,7 +28,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--angles", type=int, default=1_000_000)
     parser.add_argument("--repeat", type=int, default=10)
+    add_doc_argument(parser)
     args = parser.parse_args()
+    with doc_block(args.doc, "bench_scene"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
     cos = jnp.asarray(np.random.default_rng(0).random(args.angles), jnp.float32)
     print(f"scene evaluators: {args.angles:,} angles, float32, best of {args.repeat}")
     header = f"{'scene':22} {'surfaces':>8} {'compiled ms':>12} {'everything ms':>14} {'ratio':>7}"

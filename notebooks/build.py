@@ -188,8 +188,8 @@ worst = max(rows, key=lambda r: r[1])""",
         "md",
         """## What each step costs
 
-Each model, jitted, over 10⁶ angles in float32 (best of a few runs; `fresnel-fit bench` does
-this properly, with peers).""",
+Each model, jitted, over 10⁶ angles in float32 (best of a few runs; `fresnel-fit bench` times
+them properly on this machine, and `benchmarks/accuracy_cost.py` beside their peers).""",
     ),
     (
         "code",

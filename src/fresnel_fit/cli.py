@@ -585,8 +585,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser(
         "bench",
-        help="what accuracy costs in time: every model's error and speed, with peers",
-        description=(_bench.__doc__ or "").split("\n\n")[0],
+        help="time the library's models on this machine",
+        description="Time each of the library's models, jitted, in float32 and float64 on "
+        "this machine, beside the scene planner's cost table. The comparison with peers is "
+        "benchmarks/accuracy_cost.py in the source tree.",
     )
     _bench.add_arguments(bench)
     bench.set_defaults(run=_bench_command)
