@@ -8,14 +8,18 @@ import fresnel_fit as ff
 from fresnel_fit.cli import main
 
 
-def test_table_prints_schlick_and_exact(capsys):
+def test_table_prints_schlick_and_exact_for_library_materials(capsys):
     assert main(["table", "--theta-deg", "0", "85"]) == 0
     out = capsys.readouterr().out
     glass = out.split("gold:")[0]
     c85 = math.cos(math.radians(85))
-    exact, approx = float(ff.dielectric(c85, 1.5)), float(ff.schlick(c85, 0.04))
+    n, _ = ff.materials.load("bk7").at(550.0)
+    f0 = float(ff.f0_from_ior(n))
+    exact, approx = float(ff.dielectric(c85, n)), float(ff.schlick(c85, f0))
     assert f"85.00  {exact:9.6f}  {approx:9.6f}" in glass
-    assert "F0 = 0.040000" in glass and "gold: n = 0.338 + 2.549i" in out
+    assert f"F0 = {f0:.6f}" in glass
+    gold_n, gold_k = ff.materials.load("gold").at(550.0)
+    assert f"gold: n = {gold_n:g} + {gold_k:g}i at 550 nm" in out
 
 
 @pytest.mark.parametrize("bad", ["91", "-1", "nan"])

@@ -90,10 +90,10 @@ def plot_error_atlas(path: str | os.PathLike[str]) -> dict[str, float]:
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
 
+    from . import materials
     from ._approx import f82_tint_from_nk, schlick_f82
     from ._dielectric import dielectric
     from ._error import schlick_error
-    from ._named import NAMED_550
     from ._pbr import f0_from_ior
     from ._schlick import schlick
 
@@ -126,15 +126,17 @@ def plot_error_atlas(path: str | os.PathLike[str]) -> dict[str, float]:
         right.pcolormesh(n_m, k_m, np.maximum(metal_maps[model], 1e-6), norm=norm, shading="auto")
         right.set(xlabel="n", ylabel="k")
         right.set_title(f"{titles[model]}: max |R - R_exact| over 0-90 degrees")
-        for m in NAMED_550.values():
+        for name in materials.names():
+            m = materials.load(name)
+            n, k = m.at(550.0)
             if m.kind == "dielectric":
-                left.axvline(m.n, color="w", lw=0.8, ls="--")
-                left.text(m.n, 2, f" {m.name}", color="w", rotation=90, fontsize=7)
+                left.axvline(n, color="w", lw=0.8, ls="--")
+                left.text(n, 2, f" {m.name}", color="w", rotation=90, fontsize=7)
             else:
-                right.plot(m.n, m.k, "o", color="w", mec="k", ms=4)
+                right.plot(n, k, "o", color="w", mec="k", ms=4)
                 right.annotate(
                     m.name,
-                    (m.n, m.k),
+                    (n, k),
                     xytext=(3, 3),
                     textcoords="offset points",
                     color="w",

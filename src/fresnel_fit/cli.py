@@ -15,22 +15,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import materials
 from ._conductor import conductor
 from ._fit import CONDITION_LIMIT, MODELS, FitResult, fit_f0, fit_ior, fit_nk
 from ._pbr import f0_from_ior
 from ._schlick import schlick
 from .io import MeasurementError, Measurements, load_nk_csv, read_measurements, write_results
 
-# Demonstration materials for `fresnel-fit table`: (name, n, k, source).
-TABLE_MATERIALS = (
-    ("glass", 1.5, 0.0, "crown glass, n = 1.5"),
-    (
-        "gold",
-        0.338,
-        2.549,
-        "Au at 550 nm, Yakubovsky et al., Opt. Express 25, 25574 (2017), refractiveindex.info",
-    ),
-)
+#: Library materials shown by `fresnel-fit table`, at TABLE_WAVELENGTH_NM.
+TABLE_MATERIALS = ("bk7", "gold")
+TABLE_WAVELENGTH_NM = 550.0
 TABLE_ANGLES_DEG = (0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0, 85.0, 89.0)
 
 
@@ -44,11 +38,16 @@ def _table(args: argparse.Namespace) -> int:
         raise UsageError("--theta-deg: angles must lie in [0, 90] degrees")
     cos_theta = np.cos(np.radians(theta))
     with jax.enable_x64(True):
-        for name, n, k, source in TABLE_MATERIALS:
+        for name in TABLE_MATERIALS:
+            material = materials.load(name)
+            n, k = material.at(TABLE_WAVELENGTH_NM)
             f0 = float(f0_from_ior(n, k))
             approx = np.asarray(schlick(cos_theta, f0))
             exact = np.asarray(conductor(cos_theta, n, k))
-            print(f"{name}: n = {n} + {k}i ({source}); F0 = {f0:.6f}")
+            print(
+                f"{material.name}: n = {n:g} + {k:g}i at {TABLE_WAVELENGTH_NM:g} nm "
+                f"({material.reference}); F0 = {f0:.6f}"
+            )
             print(f"  {'theta_deg':>9}  {'exact':>9}  {'schlick':>9}  {'schlick-exact':>13}")
             for t, e, s in zip(theta, exact, approx, strict=True):
                 print(f"  {t:9.2f}  {e:9.6f}  {s:9.6f}  {s - e:+13.6f}")
@@ -450,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     table = commands.add_parser(
-        "table", help="Schlick against exact reflectance for glass and gold"
+        "table", help="Schlick against exact reflectance for BK7 glass and gold"
     )
     table.add_argument(
         "--theta-deg",
@@ -596,8 +595,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _materials_command(args: argparse.Namespace) -> int:
-    from . import materials
-
     rows: list[dict[str, Any]] = []
     for name in materials.names():
         m = materials.load(name)
@@ -631,7 +628,6 @@ def _hex(rgb_linear: np.ndarray) -> str:
 
 
 def _rgb_command(args: argparse.Namespace) -> int:
-    from . import materials
     from ._colour import renderer_error, rgb_f0, rgb_f82_tint
 
     if args.material is not None:
