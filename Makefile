@@ -23,13 +23,13 @@ lint: $(STAMP)  ## ruff (lint + format check) and mypy on src/
 	$(BIN)/ruff format --check src tests benchmarks notebooks data
 	$(BIN)/mypy
 
-bench: $(STAMP)  ## speed benchmarks (figures, not assertions)
-	$(BIN)/python benchmarks/bench_models.py
-	$(BIN)/python benchmarks/bench_fit.py
-	$(BIN)/python benchmarks/accuracy.py
-	$(BIN)/python benchmarks/bench_scene.py
+bench: $(STAMP)  ## benchmarks with their peers (figures, not assertions) -> docs/performance.md
+	$(BIN)/python benchmarks/bench_models.py --doc docs/performance.md
+	$(BIN)/python benchmarks/bench_fit.py --doc docs/performance.md
+	$(BIN)/python benchmarks/accuracy.py --doc docs/performance.md
+	$(BIN)/python benchmarks/bench_scene.py --doc docs/performance.md
 	DRJIT_LIBLLVM_PATH=$${DRJIT_LIBLLVM_PATH:-/usr/lib/x86_64-linux-gnu/libLLVM-19.so} \
-	  $(BIN)/fresnel-fit bench --png docs/accuracy_cost.png --readme README.md
+	  $(BIN)/python benchmarks/accuracy_cost.py --png docs/accuracy_cost.png --doc docs/performance.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .hypothesis

@@ -49,6 +49,24 @@ def test_bench_has_no_options_that_write_files(capsys):
     assert exit_info.value.code == 2
 
 
+def _documented_costs() -> dict[str, float]:
+    """The float32 column of the accuracy-cost table in docs/performance.md."""
+    start, end = _harness.markers("accuracy_cost")
+    text = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    block = text[text.index(start) : text.index(end)]
+    costs = {}
+    for key, label in _harness.MODELS.items():
+        rows = [line for line in block.splitlines() if line[:36].strip() == label]
+        assert len(rows) == 1, label
+        costs[key] = float(rows[0][36:].split()[len(_harness.MATERIALS)])
+    return costs
+
+
+def test_the_planners_cost_table_is_the_documented_one():
+    documented = _documented_costs()
+    assert {key: documented[key] for key in MODEL_COST_NS} == MODEL_COST_NS
+
+
 def test_accuracy_cost_writes_its_block_and_plot_and_nothing_else(tmp_path):
     """A small run of the script: every row, errors against exact, PNG and the docs block."""
     doc = tmp_path / "performance.md"

@@ -21,7 +21,7 @@ accuracy wanted::
 :meth:`Scene.plan` chooses for each surface the cheapest model whose largest error against
 the exact reflectance over the surface's angle range (0.25 degree steps, every channel, s
 and p when polarisation is on) meets its tolerance, in the order of their measured cost
-(``fresnel-fit bench``): Schlick, Schlick with best-fit F0, F82-tint, exact dielectric
+(:data:`MODEL_COST_NS`): Schlick, Schlick with best-fit F0, F82-tint, exact dielectric
 (no absorption), exact conductor. It says which effects are on and why: the s/p split, the
 total-internal-reflection branch, absorption, spectral integration (exact RGB integrates
 81 wavelengths; approximations carry 3 channels). :meth:`Scene.compile` returns a jitted
@@ -57,14 +57,15 @@ from ._schlick import best_f0, schlick_weight
 
 __all__ = ["MODEL_COST_NS", "Plan", "Scene", "SceneError", "Surface"]
 
-#: ns/eval of each model's float32 evaluator over 10**6 angles on the 2-core development
-#: machine (``fresnel-fit bench``): the order in which models are tried.
+#: ns per evaluation of each model's float32 evaluator over 10**6 angles: the float32 column
+#: of the accuracy-cost table in docs/performance.md (``benchmarks/accuracy_cost.py``; a test
+#: keeps the two equal). Only the order is used: the planner tries the cheapest model first.
 MODEL_COST_NS = {
-    "schlick": 0.52,
-    "schlick_fit": 0.52,
-    "f82": 0.68,
-    "dielectric": 1.85,
-    "conductor": 2.88,
+    "schlick": 0.22,
+    "schlick_fit": 0.25,
+    "f82": 0.39,
+    "dielectric": 1.09,
+    "conductor": 1.12,
 }
 EFFECTS = ("tir", "absorption", "polarization", "spectral")
 SCENE_KEYS = {
