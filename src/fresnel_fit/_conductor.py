@@ -42,9 +42,9 @@ parallelogram law ``|c g - sin**2|**2 + |c g + sin**2|**2 = 2 (c**2 M + sin**4)`
     R = |1 - eta**2|**2 W**2 (W A) / (D_s**2 D_q)
 
 a quotient of products of sums of terms >= 0: two square roots and one division an angle,
-the count of the renderers' short form (:func:`short_form_sp`), and 7 instructions
-fewer in the float32 loop than the mean of the two quotients above. The scale ``t``
-cancels; it keeps the products of four factors in range (its bounds are in ``_terms``).
+the count of the renderers' short form (:func:`short_form_sp`), and fewer operations than
+the mean of the two quotients above. The scale ``t`` cancels; it keeps the products of four
+factors in range (its bounds are in ``_terms``).
 
 Edge cases: R = 0 at every angle when ``n == n_i`` and ``k == 0``; R = 1 at grazing
 incidence otherwise; NaN for ``n <= 0``, ``k < 0`` or ``n_i <= 0``. Gradients are finite
@@ -115,8 +115,8 @@ def _relative_index(n: Array, k: Array, n_i: Array) -> tuple[Array, Array, Array
     """``(Re(1 - eta**2), Re(eta**2), Im(eta**2))`` for ``eta = (n + ik) / n_i``.
 
     ``1 - eta**2`` is formed from ``n_i - n``, exact to rounding near index matching. One
-    division by ``n_i**2``, the rest multiplications: in a fit the divisions of these
-    per-curve scalars (and of their tangents) each became a kernel of their own.
+    division by ``n_i**2``, the rest multiplications: in a fit each division of these
+    per-curve scalars (and of their tangents) is a kernel of its own.
     """
     inv_n_i2 = 1 / (n_i * n_i)
     d = ((n_i - n) * (n_i + n) + k * k) * inv_n_i2
@@ -148,9 +148,9 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     # products below neither vanish nor underflow at g = 0 (their smallest there, in
     # float32: ~1e-35), and R = 1 there exactly. Elsewhere W**2 >= 3e-8 in
     # float32 (at the angle next to the critical one, where R is ill-conditioned), so the
-    # floor moves it by at most 5e-7 of itself and Re g by half that. The product by 2 t**2
-    # becomes a multiply-add; a select of 1 where w = 0 cost two operations between the two
-    # roots, the loop's critical path (3 % of the time).
+    # floor moves it by at most 5e-7 of itself and Re g by half that. With the product by
+    # 2 t**2 the floor is one multiply-add, where a select of 1 at w = 0 would add operations
+    # between the two roots, the loop's critical path.
     eps = float(np.finfo(c.dtype).eps)
     floor = jnp.where((b_eta == 0) & (a_eta <= 1), eps * eps, 0)
     w = modulus + jnp.abs(g2_re)  # 2 max(Re g, Im g)**2
@@ -161,7 +161,7 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     # >= 0, so without cancellation. D_s vanishes only at index-matched grazing incidence;
     # wherever the index is matched (numerator 0, R = 0) 1 is added to both, so that they
     # are >= 1 (W underflows there too). An addition of 0 elsewhere, fused into the
-    # multiply-add: a select of 1 compiled to a branch in the loop.
+    # multiply-add (a select of 1 would compile to a branch in the loop).
     one = matched.astype(c.dtype)
     den_s = (big_w * (c2 + modulus) + one) + c * u2
     w_a = big_w * (c2 * modulus + s2 * s2) + one  # t sqrt(2w) A, A = c**2 M + sin**4

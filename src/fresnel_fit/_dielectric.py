@@ -79,8 +79,8 @@ def stable_difference_of_c2(c2: Array, one_minus_eta2: Array, eta2: Array) -> Ar
     """:func:`stable_difference` for ``sin**2 = 1 - cos**2`` (as rounded), without a choice
     per angle: ``(c2 - h) + low`` with per-material ``(h, low) = (1 - eta**2, 0)`` or
     ``(1, eta**2)``, which gives either form to the bit (``c2 - 1`` is ``-(1 - c2)``
-    exactly). Two operations an angle: a per-material choice between two expressions
-    compiled to a branch inside the conductor's loop.
+    exactly). Two operations an angle and no branch: a per-material choice between two
+    expressions would compile to a branch inside the conductor's loop.
     """
     first = _first_form(one_minus_eta2, eta2)
     return (c2 - jnp.where(first, one_minus_eta2, 1)) + jnp.where(first, 0, eta2)

@@ -61,8 +61,8 @@ def clamp_cos(cos_theta: Array) -> Array:
     Inside ``[0, 1]`` (ends included) the value and its unit gradient pass through
     unchanged; outside, the clamped value has zero gradient. NaN stays NaN (both
     comparisons are false for it). ``jnp.clip`` would halve the gradient at the ends; and
-    in Schlick's float32 loop these two wheres compile to 2 vector instructions, where
-    ``where(inside, x, jnp.clip(x, 0, 1))`` took 8.
+    these two wheres compile to one max and one min that keep NaN, where
+    ``where(inside, x, jnp.clip(x, 0, 1))`` compiles to several times as many instructions.
     """
     c = jnp.where(cos_theta < 0, 0, cos_theta)
     return jnp.where(c > 1, 1, c)
