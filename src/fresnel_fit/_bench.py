@@ -96,6 +96,7 @@ def evaluators() -> dict[str, tuple[Evaluator, Callable[[dict[str, float]], tupl
     }
 
 
+@functools.cache
 def timed_parameters(key: str) -> dict[str, float]:
     """The parameters of the material ``key`` is timed on (:data:`TIMED_ON`)."""
     n, k = materials.load(TIMED_ON.get(key, TIMED_ON_DEFAULT)).at(WAVELENGTH_NM)
