@@ -7,8 +7,6 @@ import sys
 
 import numpy as np
 
-import fresnel_fit as ff
-
 CODE = """
 import json, sys
 import numpy as np
@@ -28,7 +26,8 @@ def recording(setup):
     run = program(setup)
     def wrapped(curves):
         leaf = curves.R
-        used.update(str(d) for d in (leaf.devices() if hasattr(leaf, "devices") else {jax.devices()[0]}))
+        devices = leaf.devices() if hasattr(leaf, "devices") else {jax.devices()[0]}
+        used.update(str(d) for d in devices)
         return run(curves)
     return wrapped
 _batch._program = recording

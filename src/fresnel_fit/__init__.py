@@ -36,8 +36,8 @@ from .fit import SmallLevenbergMarquardt as SmallLevenbergMarquardt
 from .fit import Solution as Solution
 from .fit import fit as fit
 from .fit import fit_f0 as fit_f0
-from .fit import fit_measurements as fit_measurements
 from .fit import fit_ior as fit_ior
+from .fit import fit_measurements as fit_measurements
 from .fit import fit_nk as fit_nk
 from .fit import solve as solve
 from .io import MeasurementError as MeasurementError
@@ -75,8 +75,8 @@ __all__ = [
     "f82_tint_from_nk",
     "fit",
     "fit_f0",
-    "fit_measurements",
     "fit_ior",
+    "fit_measurements",
     "fit_nk",
     "gulbrandsen_nk",
     "gulbrandsen_rg",

@@ -34,8 +34,8 @@ __all__ = [
     "Solution",
     "fit",
     "fit_f0",
-    "fit_measurements",
     "fit_ior",
+    "fit_measurements",
     "fit_nk",
     "solve",
 ]

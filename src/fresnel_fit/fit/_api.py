@@ -287,7 +287,8 @@ def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
     """chi-squared improbably large, or residual signs in improbably long runs (a test that
     needs no sigma): each at MISFIT_P."""
     runs_p = scipy.special.ndtr(solution.runs_z)
-    return (np.nan_to_num(p, nan=1.0) < MISFIT_P) | (runs_p < MISFIT_P)
+    misfit: np.ndarray = (np.nan_to_num(p, nan=1.0) < MISFIT_P) | (runs_p < MISFIT_P)
+    return misfit
 
 
 def _search(setup: Setup, curves: Curve) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
@@ -363,7 +364,7 @@ def _result(
 
 
 def _alternatives(
-    setup: Setup, pool: Solution, owner: np.ndarray, best: int, i: int
+    setup: Setup, pool: Solution, owner: np.ndarray, best: Any, i: Any
 ) -> list[dict[str, float]]:
     """The other minima of curve ``i`` within AMBIGUOUS_DELTA of its best, distinct from it
     and from each other, best first."""
@@ -374,7 +375,7 @@ def _alternatives(
     rows = [j for j in rows if pool.code[j] == 0 and np.isfinite(pool.sse[j])]
     rows.sort(key=lambda j: float(pool.sse[j]))
     free = [setup.model.names.index(name) for name in setup.free]
-    found: list[int] = []
+    found: list[Any] = []
     out = []
     for j in rows:
         delta = (pool.sse[j] - pool.sse[best]) / unit
@@ -391,7 +392,7 @@ def _alternatives(
     return out
 
 
-def _same(pool: Solution, a: int, b: int, free: list[int]) -> bool:
+def _same(pool: Solution, a: Any, b: Any, free: list[int]) -> bool:
     """Whether two solutions are one minimum: every free parameter within half an error bar
     (of the better) or 1e-4 relative of each other."""
     va, vb = pool.values[a][free], pool.values[b][free]
@@ -405,7 +406,7 @@ def _words(
     setup: Setup,
     best: Solution,
     p: float,
-    i: int,
+    i: Any,
     misfit: bool,
     alternatives: list[dict[str, float]],
 ) -> tuple[str, str]:
@@ -565,4 +566,4 @@ def solve(
     pool = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, others)
     bad = (pool.code != 0) | ~jnp.isfinite(pool.sse)
     best = jnp.argmin(jnp.where(bad, jnp.inf, pool.sse))
-    return jax.tree_util.tree_map(lambda a: a[best], pool)
+    return Solution(*(a[best] for a in pool))

@@ -19,7 +19,6 @@ import functools
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
@@ -135,8 +134,8 @@ def solve(setup: Setup, curves: Curve) -> Solution:
             members = queue[begin : begin + size]
             index = np.resize(members, size)  # a short chunk repeats its members
             chunk = Curve(*(a[index] for a in curves))
-            part = _solve_chunk(setup, chunk)
-            part = {k: v[: members.size] for k, v in part._asdict().items()}
+            solved = _solve_chunk(setup, chunk)
+            part = {k: v[: members.size] for k, v in solved._asdict().items()}
             if not result:
                 result.update({k: np.zeros((flat, *v.shape[1:]), v.dtype) for k, v in part.items()})
             taken[members] += part["num_steps"]
@@ -172,18 +171,20 @@ def _trade_off(correlation: np.ndarray) -> np.ndarray:
     if correlation.shape[-1] < 2:
         return np.zeros(correlation.shape[:-2])
     r = np.abs(correlation[..., 0, 1])
-    return np.where(np.isfinite(r), r, 1.0)
+    out: np.ndarray = np.where(np.isfinite(r), r, 1.0)
+    return out
 
 
 # --- the search of other basins -------------------------------------------------------------
 def at_risk(solution: Solution, misfit: np.ndarray) -> np.ndarray:
     """Curves whose data may not single out the minimum found."""
-    return (solution.problem == 0) & (
+    risky: np.ndarray = (solution.problem == 0) & (
         misfit
         | (solution.vague != 0)
         | (solution.twin_delta < TWIN_GATE)
         | (solution.num_points < FEW_POINTS)
     )
+    return risky
 
 
 def alternative_starts(solution: Solution, risky: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +205,7 @@ def alternative_starts(solution: Solution, risky: np.ndarray) -> tuple[np.ndarra
 
 def restart(curves: Curve, owners: np.ndarray, starts: np.ndarray, max_steps: int) -> Curve:
     """The curves ``owners``, to be solved from ``starts``."""
-    picked = jax.tree_util.tree_map(lambda a: np.asarray(a)[owners], curves)
+    picked = Curve(*(np.asarray(a)[owners] for a in curves))
     return picked._replace(
         start=starts,
         given=np.ones(owners.size, bool),
@@ -232,7 +233,3 @@ def pick(
     steps = np.bincount(owner, weights=pool.num_steps, minlength=flat).astype(np.int64)
     best = best._replace(num_steps=steps)
     return best, pool, owner, best_row
-
-
-def as_jax(curves: Curve) -> Curve:
-    return jax.tree_util.tree_map(jnp.asarray, curves)

@@ -60,7 +60,7 @@ def fit_measurements(
             groups.setdefault(data.polarization, []).append((order, data, curve))
             order += 1
     records: list[dict[str, Any] | None] = [None] * order
-    options = {
+    options: dict[str, Any] = {
         "free_scale": free_scale,
         "free_theta_offset": free_theta_offset,
         "max_steps": max_steps,
@@ -180,6 +180,7 @@ def predicted_reflectance(record: dict[str, Any]) -> Callable[[np.ndarray], np.n
             cos = jnp.cos(jnp.deg2rad(jnp.clip(jnp.asarray(theta), 0.0, 90.0)))
             model_params = {k: jnp.asarray(v) for k, v in params.items() if k not in NUISANCE}
             r = base.reflectance(cos, model_params, jnp.asarray(record["n_i"]), polarization)
-            return np.asarray(r) * params.get(SCALE.name, 1.0)
+            out: np.ndarray = np.asarray(r) * params.get(SCALE.name, 1.0)
+            return out
 
     return evaluate

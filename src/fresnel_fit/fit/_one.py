@@ -199,7 +199,8 @@ def _predict_q_jvp(
 
     # One evaluation gives both: below K_FLOOR the floored value differs from the exact one
     # by about dR/dkappa * K_FLOOR**2, below float64's resolution of R.
-    return jax.jvp(floored, primals, tangents)  # type: ignore[no-any-return]
+    value, tangent = jax.jvp(floored, primals, tangents)
+    return value, tangent
 
 
 def q_of_z(setup: Setup, z: Array) -> Array:
@@ -327,7 +328,8 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
 
     def residuals(z: Array, _: Any) -> Array:
         model_r = _predict_q(setup, q_of_z(setup, z), clean, cos)
-        return ((model_r - clean.R) * clean.weight).reshape(-1)
+        weighted: Array = ((model_r - clean.R) * clean.weight).reshape(-1)
+        return weighted
 
     lower, upper = zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
     options = {

@@ -118,7 +118,10 @@ class FitResult:
     @property
     def flagged(self) -> np.ndarray:
         """Misfit, ambiguous, poorly determined or not converged: not a precise answer."""
-        return self.misfit | self.ambiguous | self.poorly_determined | ~self.converged
+        flagged: np.ndarray = np.asarray(
+            self.misfit | self.ambiguous | self.poorly_determined | ~self.converged
+        )
+        return flagged
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Fitted value of the named parameter: ``result["n"]``."""
