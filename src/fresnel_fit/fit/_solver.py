@@ -61,10 +61,9 @@ def _small_reduce(
     """Reduce all of ``x`` with the binary ``op``, unrolled when it has at most SMALL
     elements, else with ``full`` (the jnp reduction).
 
-    On the CPU every reduction in a program costs each call of it: XLA gives the values of
-    its reducer computation buffers of their own, and the runtime allocates a descriptor
-    for each at every execution (about 0.5 us a reduction on the development machine), and a
-    reduction ends a fused kernel. A fit reduces many vectors of two elements.
+    On the CPU every reduction in a program costs each call of it (its reducer's buffers
+    are allocated at every execution) and ends a fused kernel; a fit reduces many vectors of
+    two elements, which elementwise operations fuse instead.
     """
     flat = x.reshape(-1)
     if flat.size == 0 or flat.size > SMALL:
@@ -115,7 +114,7 @@ class _State(eqx.Module):
     Few arrays, because on the CPU every array a solve's loop carries costs each call of a
     compiled fit: a buffer to initialise before the loop and often one to copy in it, each
     a kernel of its own, and kernels that can all run at once make XLA:CPU's runtime hand
-    some of them to another thread (a few tens of us on the development machine).
+    some of them to another thread (see docs/performance.md).
     """
 
     residual: Array  # flattened residuals at y
@@ -185,9 +184,7 @@ def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any
     an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
     own; ``jacfwd``'s batched tangents would split it into twice the kernels, each costing
     compile and launch time. The products are matrix products, exact in any batch layout,
-    packed into one array for the solver's state. (The same array as one product of ``[J,
-    r]`` with itself has fewer kernels in the loop, but the one-curve fit ran 16-21 us slower
-    with it, measured interleaved on the development machine.)
+    packed into one array for the solver's state.
     """
 
     def evaluate(z: Array) -> tuple[Array, Any]:
@@ -338,9 +335,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     deferred_start
         Evaluate the residuals and Jacobian at the start in the first iteration of the
         solve's loop instead of in ``init``. The compiled solve then holds one copy of
-        that evaluation instead of two: the fit programs, which use it, compile in 1.1
-        instead of 1.7 s (one curve) and 2.1 instead of 2.6 s (a batch), and run as fast
-        (measured on the development machine); the results are the same. optimistix's
+        that evaluation instead of two (a third less to compile, the same results and
+        speed: docs/performance.md). optimistix's
         ``max_steps`` and ``stats["num_steps"]`` then count that first iteration as a
         step: ``state.steps`` counts the steps taken either way.
     ill_conditioned, ill_ftol
