@@ -356,7 +356,7 @@ def _result(
         converged=shaped(converged),
         poorly_determined=shaped(poorly),
         ambiguous=shaped(ambiguous),
-        alternatives=shaped(alternatives),
+        alternatives=alternatives[0] if batch == () else shaped(alternatives),
         upper_95=shaped(np.where(fitted[:, None], best.upper_95, np.nan)),
         message=shaped(message),
         reason=shaped(reason),

@@ -94,9 +94,8 @@ def _solve_chunk(setup: Setup, curves: Curve) -> Solution:
 
     def assemble(*parts: Any) -> np.ndarray:
         shape = (size, *parts[0].shape[1:])
-        whole = jax.make_array_from_single_device_arrays(
-            shape, _like(sharding, len(shape)), list(parts)
-        )
+        # PartitionSpec("batch") splits the leading axis of an array of any rank
+        whole = jax.make_array_from_single_device_arrays(shape, sharding, list(parts))
         if jax.process_count() > 1:
             from jax.experimental import multihost_utils
 
@@ -104,11 +103,6 @@ def _solve_chunk(setup: Setup, curves: Curve) -> Solution:
         return np.asarray(whole)
 
     return jax.tree_util.tree_map(assemble, *pieces)  # type: ignore[no-any-return]
-
-
-def _like(sharding: jax.sharding.NamedSharding, ndim: int) -> jax.sharding.NamedSharding:
-    del ndim  # PartitionSpec("batch") splits the leading axis of any rank
-    return sharding
 
 
 def _chunk_size(flat: int, limit: int) -> int:

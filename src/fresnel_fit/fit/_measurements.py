@@ -147,7 +147,10 @@ def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> dict[str, 
             f"{max(delta, 0):.3g} (<= 4): dielectric"
         )
         return {**dielectric, "k_upper_95": upper, "reason": _join(dielectric["reason"], why)}
-    alternative = {"n": dielectric["n"], "k": 0.0, "chi2": None}
+    m = conductor["num_points"]
+    dof = m - 2 - sum(name in conductor for name in NUISANCE)
+    chi2 = conductor["chi2_dof"] * dof if conductor["chi2_dof"] is not None else dof
+    alternative = {"n": dielectric["n"], "k": 0.0, "chi2": chi2 + delta}
     why = (
         f"auto: ambiguous: a dielectric n = {dielectric['n']:.4g} and a conductor "
         f"n = {conductor['n']:.4g}, {k} fit these data alike (delta chi2 = {delta:.3g} <= 4)"

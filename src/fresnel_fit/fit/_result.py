@@ -79,7 +79,8 @@ class FitResult:
     ambiguous, alternatives
         Other minima within delta chi2 < 4 of the best, which the data cannot tell apart
         from it: per curve a list of ``{name: value, ..., "chi2": chi2}`` (``chi2`` in units
-        of sigma**2, or of the residual variance without absolute sigma).
+        of sigma**2, or of the residual variance without absolute sigma); for one curve the
+        list itself, for a batch an object array of lists.
     upper_95
         Shape ``batch + (p,)``: for ``k`` consistent with 0, its 95 % upper limit from the
         profile likelihood; NaN otherwise.
@@ -166,7 +167,9 @@ class FitResult:
                 converged=bool(self.converged[index]),
                 poorly_determined=bool(self.poorly_determined[index]),
                 ambiguous=bool(self.ambiguous[index]),
-                alternatives=list(self.alternatives[index]),
+                alternatives=list(
+                    self.alternatives if self.batch_shape == () else self.alternatives[index]
+                ),
                 reason=str(self.reason[index]),
                 message=str(self.message[index]),
             )
