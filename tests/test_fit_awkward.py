@@ -192,6 +192,8 @@ def record_flagged(record):
 
 def alternatives(fit, index=()):
     """The list of alternative minima of one curve (``index`` into the batch)."""
+    if isinstance(fit.alternatives, list):  # a single curve's
+        return list(fit.alternatives)
     alts = np.asarray(fit.alternatives, dtype=object)[index]
     if isinstance(alts, np.ndarray):  # a 0-d object array holding the list
         alts = alts.item()

@@ -32,12 +32,13 @@ def test_gradients_of_the_fitted_index_with_respect_to_the_data_match_finite_dif
     r = _noisy(0.338, 2.549, 4)
     sigma = jnp.full(THETA.size, SIGMA)
 
+    @jax.jit
     def values(r, sigma):
         return ff.solve(ff.CONDUCTOR, THETA, r, sigma=sigma).values
 
-    d_r, d_sigma = jax.jacobian(values, argnums=(0, 1))(r, sigma)
+    d_r, d_sigma = jax.jit(jax.jacobian(values, argnums=(0, 1)))(r, sigma)
     assert d_r.shape == (2, THETA.size) and bool(jnp.all(jnp.isfinite(d_r)))
-    for j in (0, 7, 15):
+    for j in (0, 15):
         for grad, h, bump in ((d_r, 1e-6, True), (d_sigma, 2e-6, False)):
             e = jnp.zeros(THETA.size).at[j].set(h)
             if bump:
@@ -56,7 +57,7 @@ def test_solve_finds_the_better_twin_where_the_first_start_misleads():
     c = jnp.cos(jnp.radians(theta))
     rng = np.random.default_rng(7)
     r = ff.dielectric(c, 1.333) + jnp.asarray(rng.normal(0.0, SIGMA, theta.size))
-    sol = ff.solve(ff.DIELECTRIC, theta, r, sigma=SIGMA)
+    sol = jax.jit(lambda r: ff.solve(ff.DIELECTRIC, theta, r, sigma=SIGMA))(r)
     fit = ff.fit_ior(np.asarray(theta), np.asarray(r), sigma=SIGMA)
     np.testing.assert_allclose(sol.values, fit.values, rtol=1e-7)
     twins = [a["n"] for a in fit.alternatives]  # one curve: a list

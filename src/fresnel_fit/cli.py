@@ -249,8 +249,15 @@ def _fit_command(args: argparse.Namespace) -> int:
 
 
 def _csv_row(record: dict[str, Any]) -> dict[str, Any]:
-    """A record as one CSV row: lists (alternatives, fixed) as JSON text."""
-    return {k: json.dumps(v) if isinstance(v, list) else v for k, v in record.items()}
+    """A record as one CSV row, its lists in cells without commas: ``fixed`` as names
+    separated by spaces, ``alternatives`` as ``n=0.749 chi2=3.1; ...``."""
+    row = dict(record)
+    row["fixed"] = " ".join(record.get("fixed", ()))
+    row["alternatives"] = "; ".join(
+        " ".join(f"{k}={v:.6g}" for k, v in a.items() if v is not None)
+        for a in record.get("alternatives", ())
+    )
+    return row
 
 
 def _plot(path: str, records: list[dict[str, Any]], curves: list[Any]) -> None:

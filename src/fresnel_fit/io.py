@@ -302,7 +302,9 @@ def _group(
 FIT_RESULT_COLUMNS = (
     "file", "n_i", "polarization", "model", "n_stderr", "k_stderr", "rms", "chi2_dof",
     "condition", "num_points", "num_steps", "converged", "poorly_determined", "message",
-    "reason", "f0", "f0_stderr",
+    "reason", "f0", "f0_stderr", "f90", "f90_stderr", "fixed", "p_value", "misfit",
+    "ambiguous", "alternatives", "n_upper_95", "k_upper_95", "scale", "scale_stderr",
+    "theta_offset_deg", "theta_offset_deg_stderr",
 )  # fmt: skip
 _META = re.compile(r"^#\s*([A-Za-z_]+)\s*=\s*(.*)$")
 

@@ -19,6 +19,7 @@ import functools
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
@@ -45,8 +46,16 @@ def _compiler_options() -> dict[str, Any]:
 
 @functools.lru_cache(maxsize=64)
 def _program(setup: Setup) -> Any:
-    """The jitted, vmapped fit of a chunk of curves for ``setup``."""
-    fn = jax.vmap(functools.partial(solve_curve, setup))
+    """The jitted fit of a chunk of curves for ``setup``: vmapped, except for a chunk of one
+    curve, whose unbatched program is smaller and compiles sooner."""
+    one = functools.partial(solve_curve, setup)
+
+    def fn(curves: Curve) -> Solution:
+        if curves.R.shape[0] == 1:
+            solution = one(Curve(*(a[0] for a in curves)))
+            return Solution(*(jnp.expand_dims(a, 0) for a in solution))
+        return jax.vmap(one)(curves)
+
     jitted = jax.jit(fn, compiler_options=_compiler_options())
 
     def run(curves: Curve) -> Solution:
