@@ -5,7 +5,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fresnel_fit._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt, unit_ratio
+from fresnel_fit._safe import (
+    as_float,
+    clamp_cos,
+    clamp_unit,
+    constant_where,
+    pin,
+    safe_div,
+    safe_sqrt,
+    unit_ratio,
+)
 
 
 def test_safe_sqrt_gradient_at_zero_and_below():
@@ -77,3 +86,20 @@ def test_unit_ratio_clips_pins_and_keeps_the_formula_gradient():
     grads = jax.grad(lambda n, d: ratio(n, d), argnums=(0, 1))(num, den)
     assert all(np.isfinite(np.asarray(g)) for g in grads)
     assert float(grads[1]) == 0.0
+
+
+def test_constant_where_drops_a_derivative_of_rounding_and_costs_nothing():
+    def one(x):  # 1 in real arithmetic; its derivative, 1 / x - sqrt(x)**2 / x**2, rounding
+        return jnp.sqrt(x) ** 2 / x
+
+    x = jnp.asarray(3.0)
+    assert float(jax.grad(one)(x)) != 0.0  # the failure being guarded against
+    assert float(jax.grad(lambda x: one(constant_where(x > 2, x)))(x)) == 0.0
+    assert float(jax.grad(lambda x: constant_where(x > 4, x) ** 2)(x)) == 6.0  # mask off
+    xs = jnp.linspace(0.5, 4.0, 8)
+    np.testing.assert_array_equal(constant_where(xs > 2, xs), xs)
+    # no select left in the compiled value, an array or a scalar broadcast to the mask
+    for x_of in (lambda v: v, lambda v: v[0]):
+        program = jax.jit(lambda v, x_of=x_of: 2 * constant_where(v > 2, x_of(v)))
+        assert "select" not in program.lower(xs).compile().as_text()
+        np.testing.assert_array_equal(program(xs), 2 * jnp.broadcast_to(x_of(xs), xs.shape))

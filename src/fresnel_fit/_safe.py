@@ -18,6 +18,7 @@ __all__ = [
     "as_float",
     "clamp_cos",
     "clamp_unit",
+    "constant_where",
     "pin",
     "safe_div",
     "safe_sqrt",
@@ -86,6 +87,23 @@ def pin(mask: Array, value: ArrayLike, r: Array) -> Array:
     the formula is kept rather than replaced by zero. ``r`` must be finite where ``mask``.
     """
     return r + jax.lax.stop_gradient(jnp.where(mask, value - r, 0))
+
+
+def constant_where(mask: Array, x: Array) -> Array:
+    """``x``, with zero derivative where ``mask``.
+
+    For the inputs of a formula whose result does not depend on them where ``mask`` holds
+    (R = 1 under total internal reflection, whatever the angle and the real indices), so
+    that the formula's derivative there, rounding alone, is not propagated. The value is
+    ``x`` everywhere: XLA folds the select of ``x`` with itself, so this costs nothing
+    unless a derivative is taken. ``x`` is broadcast to the mask's shape first: a select of
+    two broadcasts of one scalar (what ``jnp.where`` makes of it) is not folded, and it
+    stays in the program with the comparison behind ``mask``. One ``where`` suffices, as
+    nothing here can fail; what ``x`` is computed from needs finite derivatives where
+    ``mask`` (they are multiplied by the zero).
+    """
+    x = jnp.broadcast_to(x, jnp.broadcast_shapes(jnp.shape(mask), jnp.shape(x)))
+    return jnp.where(mask, jax.lax.stop_gradient(x), x)
 
 
 @jax.custom_jvp
