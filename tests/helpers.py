@@ -29,27 +29,49 @@ def _mp(x: float) -> mpmath.mpf:
     return mpmath.mpf(float(x))  # exact: every float64 (and float32) is an mpf
 
 
+def _reference_sp_mp(cos_theta_i, n, k, n_i) -> tuple[mpmath.mpf, mpmath.mpf]:
+    """Textbook (R_s, R_p) as mpmath numbers (call within ``mpmath.workdps``); ``k`` may be
+    an mpf (finer than any float)."""
+    c, n_i_ = _mp(cos_theta_i), _mp(n_i)
+    index = mpmath.mpc(_mp(n), k if isinstance(k, mpmath.mpf) else _mp(k))
+    sin2 = 1 - c * c
+    n_cos_t = mpmath.sqrt(index * index - n_i_ * n_i_ * sin2)  # N cos(theta_t)
+    if mpmath.im(n_cos_t) < 0:  # the decaying (k >= 0) root
+        n_cos_t = -n_cos_t
+    den_s = n_i_ * c + n_cos_t
+    den_p = index * index * c + n_i_ * n_cos_t
+    if den_s == 0 or den_p == 0:  # index-matched grazing incidence: R = 0 by convention
+        return mpmath.mpf(0), mpmath.mpf(0)
+    r_s = (n_i_ * c - n_cos_t) / den_s
+    r_p = (index * index * c - n_i_ * n_cos_t) / den_p
+    return abs(r_s) ** 2, abs(r_p) ** 2
+
+
+def _pick(r_s, r_p, polarization: str):
+    return {"s": r_s, "p": r_p, "unpolarized": (r_s + r_p) / 2}[polarization]
+
+
 def reference_sp(cos_theta_i: float, n: float, k: float, n_i: float) -> tuple[float, float]:
     """Textbook (R_s, R_p) at 60 digits for the inputs exactly as given."""
     with mpmath.workdps(DPS):
-        c, n_i_ = _mp(cos_theta_i), _mp(n_i)
-        index = mpmath.mpc(_mp(n), _mp(k))
-        sin2 = 1 - c * c
-        n_cos_t = mpmath.sqrt(index * index - n_i_ * n_i_ * sin2)  # N cos(theta_t)
-        if mpmath.im(n_cos_t) < 0:  # the decaying (k >= 0) root
-            n_cos_t = -n_cos_t
-        den_s = n_i_ * c + n_cos_t
-        den_p = index * index * c + n_i_ * n_cos_t
-        if den_s == 0 or den_p == 0:  # index-matched grazing incidence: R = 0 by convention
-            return 0.0, 0.0
-        r_s = (n_i_ * c - n_cos_t) / den_s
-        r_p = (index * index * c - n_i_ * n_cos_t) / den_p
-        return float(abs(r_s) ** 2), float(abs(r_p) ** 2)
+        r_s, r_p = _reference_sp_mp(cos_theta_i, n, k, n_i)
+        return float(r_s), float(r_p)
 
 
 def reference(cos_theta_i, n, k, n_i, polarization="unpolarized") -> float:
     r_s, r_p = reference_sp(cos_theta_i, n, k, n_i)
     return {"s": r_s, "p": r_p, "unpolarized": 0.5 * (r_s + r_p)}[polarization]
+
+
+def reference_k_slope(cos_theta_i, n, n_i, polarization="unpolarized") -> float:
+    """dR/dk at k = 0 from above, as the textbook formula's one-sided difference quotient
+    (R(k = h) - R(0)) / h with h = 1e-30, at 60 digits (its error is of relative order h
+    where the slope is not itself of order 1 / h, away from the critical angle)."""
+    with mpmath.workdps(DPS):
+        h = mpmath.mpf("1e-30")
+        up = _pick(*_reference_sp_mp(cos_theta_i, n, h, n_i), polarization)
+        at = _pick(*_reference_sp_mp(cos_theta_i, n, 0.0, n_i), polarization)
+        return float((up - at) / h)
 
 
 def critical_cos(n: float, n_i: float, dtype) -> float | None:

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fresnel_fit as ff
-from helpers import reference, smooth_points
+from helpers import critical_cos, reference, reference_k_slope, smooth_points
 
 POLARIZATIONS = ("unpolarized", "s", "p")
 
@@ -48,6 +48,69 @@ def test_total_internal_reflection_is_exactly_one(polarization):
         argnums=(0, 1, 2),
     )(jnp.cos(theta[1:]), 1.0, 1.5)
     assert all(np.all(np.asarray(g) == 0) for g in grads)
+
+
+#: Lossless media of lower index (n, n_i): much lower (where the conductor's rounding under
+#: total internal reflection was largest), half, water and glass to air, close to matching.
+TIR_MEDIA = ((0.01, 1.0), (0.05, 1.0), (0.5, 1.0), (1.0, 1.33), (1.0, 1.5), (0.999, 1.0))
+
+
+def _beyond_the_critical_angle(n: float, n_i: float, dtype) -> np.ndarray:
+    """Cosines from grazing to within 1e-10 (float64) or 1e-6 (float32) of the critical
+    cosine, relative, rounded to ``dtype``: a few hundred ulps or more inside."""
+    crit = critical_cos(float(dtype(n)), float(dtype(n_i)), np.float64)
+    closest = 1e-10 if dtype == np.float64 else 1e-6
+    u = np.concatenate([np.geomspace(closest, 1, 60), np.random.default_rng(5).random(200)])
+    return np.unique((crit * (1 - u)).astype(dtype))
+
+
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_conductor_total_internal_reflection_is_exactly_one(dtype, polarization):
+    """k = 0, n < n_i, beyond the critical angle: R = 1 exactly, as the reference gives, and
+    its derivatives in cos, n and n_i exactly 0, as ff.dielectric's. Without the pin and the
+    dropped derivatives, float32 R was off by up to 8e-7 at a third of such points, and
+    dR/dcos was -107 at cos = 0.99994, n = 0.01 (p); float64 dR/dcos reached 1e4."""
+
+    rows = []
+    for n, n_i in TIR_MEDIA:
+        c = _beyond_the_critical_angle(n, n_i, dtype)
+        if n == 0.01:
+            c = np.append(c, dtype(0.99994))
+        rows += [(x, dtype(n), dtype(n_i)) for x in c]
+    c, n, n_i = (np.array(col, dtype) for col in zip(*rows, strict=True))
+    want = [reference(float(x), float(y), 0.0, float(z), polarization) for x, y, z in rows]
+    assert want == [1.0] * len(rows)  # the reference is exactly 1 there too
+
+    def f(c, n, n_i):
+        return ff.conductor(c, n, jnp.zeros_like(c), n_i=n_i, polarization=polarization)
+
+    got = f(c, n, n_i)
+    grads = jax.vmap(jax.grad(f, argnums=(0, 1, 2)))(c, n, n_i)
+    for i in np.flatnonzero(np.asarray(got) != 1)[:1]:
+        raise AssertionError(f"R = {got[i]} at cos = {c[i]}, n = {n[i]}, n_i = {n_i[i]}")
+    for name, g in zip(("cos", "n", "n_i"), grads, strict=True):
+        for i in np.flatnonzero(np.asarray(g) != 0)[:1]:
+            raise AssertionError(f"d/d{name} = {g[i]} at cos = {c[i]}, n = {n[i]}, n_i = {n_i[i]}")
+
+
+@pytest.mark.parametrize("polarization", POLARIZATIONS)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_conductor_derivative_in_k_at_zero_is_the_references(dtype, polarization):
+    """dR/dk at k = 0 is the reference's one-sided derivative: negative under total internal
+    reflection (absorption in the evanescent wave lowers R linearly in k), which the zero
+    derivatives in cos, n and n_i there leave alone; 0 below the critical angle."""
+    rtol = 1e-5 if dtype == np.float32 else 1e-12
+    beyond = [(0.3, 1.0, 1.5), (0.5, 0.05, 1.0), (0.7, 0.5, 1.0), (0.99994, 0.01, 1.0)]
+    below = [(0.9, 1.0, 1.5), (0.5, 1.5, 1.0), (0.2, 0.5, 0.4)]
+    c, n, n_i = (np.array(col, dtype) for col in zip(*(beyond + below), strict=True))
+    got = jax.vmap(
+        jax.grad(lambda c, n, k, n_i: ff.conductor(c, n, k, n_i=n_i, polarization=polarization), 2)
+    )(c, n, np.zeros_like(c), n_i)
+    for i, (x, y, z) in enumerate(zip(c, n, n_i, strict=True)):
+        want = reference_k_slope(float(x), float(y), float(z), polarization)
+        assert (want < -0.1) == (i < len(beyond))
+        assert float(got[i]) == pytest.approx(want, rel=rtol, abs=1e-12), (x, y, z)
 
 
 def test_cos_is_clamped():

@@ -47,9 +47,12 @@ fewer in the float32 loop than the mean of the two quotients above. The scale ``
 cancels; it keeps the products of four factors in range (its bounds are in ``_terms``).
 
 Edge cases: R = 0 at every angle when ``n == n_i`` and ``k == 0``; R = 1 at grazing
-incidence otherwise; NaN for ``n <= 0``, ``k < 0`` or ``n_i <= 0``. Gradients are finite
-at every point; where the exact derivative is unbounded (``k -> 0`` exactly at the critical
-angle, where R depends on ``sqrt(k)``) the guarded root contributes zero.
+incidence otherwise; at ``k = 0`` and ``n < n_i``, R = 1 exactly at and beyond the critical
+angle, with zero derivative in ``cos``, ``n`` and ``n_i`` there (``dR/dk`` is the exact
+one-sided derivative: absorption lowers R linearly in ``k`` under total internal
+reflection); NaN for ``n <= 0``, ``k < 0`` or ``n_i <= 0``. Gradients are finite at every
+point; where the exact derivative is unbounded (``k -> 0`` exactly at the critical angle,
+where R depends on ``sqrt(k)``) the guarded root contributes zero.
 """
 
 from __future__ import annotations
@@ -69,7 +72,16 @@ from ._dielectric import (
     stable_difference,
     stable_difference_of_c2,
 )
-from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_div, safe_sqrt, unit_ratio
+from ._safe import (
+    as_float,
+    clamp_cos,
+    clamp_unit,
+    constant_where,
+    pin,
+    safe_div,
+    safe_sqrt,
+    unit_ratio,
+)
 
 __all__ = ["conductor"]
 
@@ -100,7 +112,7 @@ _N_MIN = 2.0**20
 class _Terms(NamedTuple):
     """The real quantities of the homogeneous form (module docstring), for one evaluation."""
 
-    grazing: Array  # cos theta_i == 0
+    pinned: Array  # R known exactly: 1 at grazing incidence and under TIR (0 where matched)
     matched: Array  # n + ik == n_i exactly (R = 0 at every angle)
     valid: Array  # n > 0, k >= 0, n_i > 0
     n_num: Array  # |1 - eta**2|**2
@@ -126,14 +138,13 @@ def _relative_index(n: Array, k: Array, n_i: Array) -> tuple[Array, Array, Array
 def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     c = clamp_cos(cos_theta_i)
     d, a_eta, b_eta = _relative_index(n, k, n_i)
-    # sin**2 = 1 - c**2 rounds by at most half an ulp of 1, less than one ulp of cos moves
-    # it, so R stays within its inputs' rounding ((1 - c)(1 + c) costs two more operations).
     c2 = c * c
-    s2 = 1 - c2
     g2_re = stable_difference_of_c2(c2, d, a_eta)  # Re(g**2); Im(g**2) = b_eta
-    modulus = safe_sqrt(g2_re * g2_re + b_eta * b_eta)  # |g|**2
     n_num = d * d + b_eta * b_eta  # |1 - eta**2|**2
     matched = n_num == 0
+    # Within a few decades of underflow the products below leave the dtype's range: NaN
+    # there, never a wrong number.
+    in_range = matched | (n_num >= _N_MIN * float(np.finfo(c.dtype).tiny))
     # The scale t of (W, U) cancels from R (so it carries no gradient). It keeps the products
     # of four factors below in range: in float32 from |1 - eta**2| ~ 1e-16 (index matching)
     # to ~1e12 (radio-frequency metals) and down to |eta| ~ 3e-10 (a medium of much lower
@@ -142,17 +153,28 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     eta2_abs = jnp.sqrt(a_eta * a_eta + b_eta * b_eta)
     t2 = jax.lax.stop_gradient(1 / (root_n * (1 + root_n) ** 2 * jnp.minimum(eta2_abs, 1)))
     two_t2, two_t = 2 * t2, 2 * jnp.sqrt(t2)
-    # W**2 = 2 t**2 w and U2 = 2 t U, with Re g = U / sqrt(2 w). w = 0 only where g = 0: at
-    # the critical angle of a lossless medium of lower index (k = 0, eta <= 1), where U = 0
-    # and R does not depend on W. For such media eps**2 is added to W**2, so that the
-    # products below neither vanish nor underflow at g = 0 (their smallest there, in
-    # float32: ~1e-35), and R = 1 there exactly. Elsewhere W**2 >= 3e-8 in
-    # float32 (at the angle next to the critical one, where R is ill-conditioned), so the
-    # floor moves it by at most 5e-7 of itself and Re g by half that. The product by 2 t**2
-    # becomes a multiply-add; a select of 1 where w = 0 cost two operations between the two
-    # roots, the loop's critical path (3 % of the time).
     eps = float(np.finfo(c.dtype).eps)
-    floor = jnp.where((b_eta == 0) & (a_eta <= 1), eps * eps, 0)
+    floor = jnp.where((b_eta == 0) & (a_eta <= 1), eps * eps, 0)  # see w2 below
+    # Total internal reflection: a lossless medium of lower index at and beyond the critical
+    # angle (Re g**2 <= 0 as computed). R = 1 there whatever cos, n and n_i, so they carry no
+    # derivative there (the formula's is rounding alone). k keeps its exact one-sided
+    # derivative (R = 1 - O(k)): it enters through Im eta**2 only, the derivatives of
+    # 1 - eta**2 and Re eta**2 in k being 0 at k = 0.
+    total = (b_eta == 0) & (d > 0) & (g2_re <= 0)
+    c, c2, g2_re, a_eta, n_num = (constant_where(total, x) for x in (c, c2, g2_re, a_eta, n_num))
+    # sin**2 = 1 - c**2 rounds by at most half an ulp of 1, less than one ulp of cos moves
+    # it, so R stays within its inputs' rounding ((1 - c)(1 + c) costs two more operations).
+    s2 = 1 - c2
+    modulus = safe_sqrt(g2_re * g2_re + b_eta * b_eta)  # |g|**2
+    # W**2 = 2 t**2 w and U2 = 2 t U, with Re g = U / sqrt(2 w). w = 0 only where g = 0: at
+    # the critical angle of a lossless medium of lower index and at index-matched grazing
+    # incidence, where U = 0 and R (pinned) does not depend on W. For lossless media with
+    # eta <= 1 the floor eps**2 is added to W**2, so that the products below neither vanish
+    # nor underflow at g = 0 (their smallest there, in float32: ~1e-35) and the
+    # derivatives, divided by them, stay finite. Elsewhere W**2 >= 3e-8 in float32 (at the
+    # angle next to the critical one, where R is ill-conditioned), so the floor moves it by
+    # at most 5e-7 of itself and Re g by half that. The product by 2 t**2 becomes a
+    # multiply-add; a select between the two roots would sit on the loop's critical path.
     w = modulus + jnp.abs(g2_re)  # 2 max(Re g, Im g)**2
     w2 = two_t2 * w + floor
     u2 = jnp.where(g2_re >= 0, w * two_t, b_eta * two_t)
@@ -163,16 +185,19 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     # are >= 1 (W underflows there too). An addition of 0 elsewhere, fused into the
     # multiply-add: a select of 1 compiled to a branch in the loop.
     one = matched.astype(c.dtype)
-    den_s = (big_w * (c2 + modulus) + one) + c * u2
+    # c U2 = 0 exactly where R is 1 exactly (0 where matched): at grazing incidence, and
+    # under total internal reflection, where U2 = 0 (Im eta**2 = 0 beyond the critical
+    # angle, g = 0 at it); U2 > 0 everywhere else, and where c U2 underflows R is 1 to
+    # rounding. Formed once, it is both the pin's test and a term of both denominators: as
+    # many operations as c * sin**2 and two multiply-adds, so the pin costs none (R_s
+    # alone, one: a multiply and an add for a multiply-add).
+    c_u2 = c * u2
+    den_s = (big_w * (c2 + modulus) + one) + c_u2
     w_a = big_w * (c2 * modulus + s2 * s2) + one  # t sqrt(2w) A, A = c**2 M + sin**4
-    den_q = w_a + (c * s2) * u2
+    den_q = w_a + s2 * c_u2
     q = (c2 * a_eta - s2) ** 2 + (c2 * b_eta) ** 2  # |eta**2 c**2 - sin**2|**2
-    # Within a few decades of underflow the products below leave the dtype's range: NaN
-    # there, never a wrong number.
-    tiny = float(np.finfo(c.dtype).tiny)
-    in_range = matched | (n_num >= _N_MIN * tiny)
     return _Terms(
-        grazing=c == 0,
+        pinned=c_u2 <= 0,
         matched=matched,
         valid=(n > 0) & (k >= 0) & (n_i > 0) & in_range,
         n_num=n_num,
@@ -185,9 +210,10 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
 
 
 def _ratio(t: _Terms, num: Array, den: Array) -> Array:
-    """``num / den`` clipped to ``[0, 1]``, 1 at grazing incidence, NaN for invalid input."""
+    """``num / den`` clipped to ``[0, 1]``; 1 at grazing incidence and under total internal
+    reflection; NaN for invalid input."""
     unmatched = (~t.matched).astype(den.dtype)  # R = 0, not 1, at index-matched grazing
-    return jnp.where(t.valid, unit_ratio(num, den, t.grazing, unmatched), jnp.nan)
+    return jnp.where(t.valid, unit_ratio(num, den, t.pinned, unmatched), jnp.nan)
 
 
 @jax.jit
