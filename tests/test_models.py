@@ -374,7 +374,11 @@ def test_unpolarized_conductor_is_the_mean_of_s_and_p(c, n, k, n_i):
     """The unpolarised form (the parallelogram law: 1 + R_p / R_s = 2 W A / D_q) against the
     mean of R_s and R_p, which are computed from the squared denominators instead."""
     r_s, r_p = (float(ff.conductor(c, n, k, n_i=n_i, polarization=p)) for p in ("s", "p"))
-    assert float(ff.conductor(c, n, k, n_i=n_i)) == pytest.approx(0.5 * (r_s + r_p), abs=1e-14)
+    r = float(ff.conductor(c, n, k, n_i=n_i))
+    beyond_range = n == n_i and 0 < k < 1e-150 * n_i  # the documented NaN, in all three
+    assert r == pytest.approx(0.5 * (r_s + r_p), abs=1e-14) or (
+        beyond_range and np.isnan([r, r_s, r_p]).all()
+    )
 
 
 @settings(max_examples=300, deadline=None)
@@ -407,7 +411,7 @@ def test_conductor_at_zero_k_is_dielectric(c, n, n_i):
 def test_normal_incidence_is_f0_and_schlick_is_exact_there(n, k, n_i):
     f0 = float(ff.f0_from_ior(n, k, n_i=n_i))
     r = float(ff.conductor(1.0, n, k, n_i=n_i))
-    # the documented NaN beyond the form's range (unless k**2 underflows: then matched, R = 0)
+    # the documented NaN beyond the form's range
     beyond_range = n == n_i and 0 < k < 1e-150 * n_i
     assert r == pytest.approx(f0, abs=1e-14) or (beyond_range and np.isnan(r))
     assert float(ff.schlick(1.0, f0)) == f0
@@ -458,6 +462,22 @@ def test_conductor_is_nan_where_the_index_is_matched_beyond_its_range():
     assert np.all(np.isfinite(ff.conductor(c, one, np.float32(1e-12))))
     assert np.isnan(ff.conductor(0.5, 1.0, 1e-153))  # float64: below ~1e-151
     assert float(ff.conductor(0.0, 1.0, 1e-140)) == 1.0
+
+
+def test_conductor_is_nan_where_the_index_is_matched_but_for_an_underflowing_k():
+    """n = n_i and k so small that |1 - eta**2|**2 underflows to 0: beyond the range, NaN as
+    documented, not the 0 of an exactly matched index, which was returned (with NaN
+    derivatives) where the reference is 1: R ~ 1 for cos below ~ sqrt(2 k / n_i)."""
+    cases = [(0.0, 1e-300, np.float64), (1e-200, 1e-300, np.float64)]
+    cases += [(0.0, 1e-30, np.float32), (1e-20, 1e-30, np.float32)]
+    for c, k, dtype in cases:
+        c, k = dtype(c), dtype(k)
+        assert reference(float(c), 1.0, float(k), 1.0) == pytest.approx(1.0, abs=1e-4)
+        for pol in POLARIZATIONS:
+            assert np.isnan(ff.conductor(c, dtype(1.0), k, polarization=pol)), (c, k, pol)
+    assert np.all(np.isnan(ff.conductor(jnp.asarray([1e-150, 1e-140, 0.5]), 1.0, 1e-300)))
+    for n in (1.0, 1.5):  # matched exactly: 0
+        np.testing.assert_array_equal(ff.conductor(jnp.asarray([0.0, 0.5]), n, 0.0, n_i=n), 0.0)
 
 
 def test_conductor_float32_holds_for_a_medium_of_much_lower_index():

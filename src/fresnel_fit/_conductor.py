@@ -103,9 +103,9 @@ def conductor_unpolarized(cos_theta_i: Array, n: Array, k: Array, n_i: Array) ->
     return result
 
 
-#: |1 - eta**2|**2 below this many times the dtype's smallest normal number (other than 0)
-#: is outside the homogeneous form's range (|1 - eta**2| < 1e-16 in float32, 1e-151 in
-#: float64, with n == n_i to the last bit): its result is NaN there.
+#: |1 - eta**2|**2 below this many times the dtype's smallest normal number is outside the
+#: homogeneous form's range (|1 - eta**2| < 1e-16 in float32, 1e-151 in float64, with
+#: n == n_i to the last bit), 0 included unless the index is matched exactly: NaN there.
 _N_MIN = 2.0**20
 
 
@@ -141,7 +141,9 @@ def _terms(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> _Terms:
     c2 = c * c
     g2_re = stable_difference_of_c2(c2, d, a_eta)  # Re(g**2); Im(g**2) = b_eta
     n_num = d * d + b_eta * b_eta  # |1 - eta**2|**2
-    matched = n_num == 0
+    # Matched exactly, not where |1 - eta**2|**2 underflows to 0: with n = n_i and k = 1e-300
+    # (float64) R is about 1 below cos ~ 1e-150, not the 0 of a matched index.
+    matched = (n == n_i) & (k == 0)
     # Within a few decades of underflow the products below leave the dtype's range: NaN
     # there, never a wrong number.
     in_range = matched | (n_num >= _N_MIN * float(np.finfo(c.dtype).tiny))
@@ -335,8 +337,9 @@ def conductor(
         ``k = 0`` it equals :func:`dielectric`, total internal reflection included. NaN for
         ``n <= 0``, ``k < 0`` or ``n_i <= 0``, and beyond the range of the form evaluated:
         where the index is matched to within ``|1 - (n + ik)**2 / n_i**2| < 1e-16`` in
-        float32 (``1e-151`` in float64) but not exactly, and where ``|n + ik| / n_i`` is
-        below ``3e-10`` in float32 (``1e-77`` in float64).
+        float32 (``1e-151`` in float64) but not exactly (``n == n_i`` with ``k > 0``,
+        however small, included), and where ``|n + ik| / n_i`` is below ``3e-10`` in
+        float32 (``1e-77`` in float64).
 
     Notes
     -----
