@@ -400,10 +400,13 @@ def test_s_reflects_at_least_as_much_as_p(c, n, n_i):
 @settings(max_examples=300, deadline=None)
 @given(c=cosines, n=indices, n_i=st.floats(0.5, 3.0))
 def test_conductor_at_zero_k_is_dielectric(c, n, n_i):
+    # Beside the critical angle R has an infinite slope: there the two forms agree within
+    # the dielectric's change under a move of cos by a few ulps (as the hard cases allow).
+    near = [c * (1 - 4e-16), c, min(c * (1 + 4e-16), 1.0)]
     for pol in POLARIZATIONS:
-        assert float(ff.conductor(c, n, 0.0, n_i=n_i, polarization=pol)) == pytest.approx(
-            float(ff.dielectric(c, n, n_i=n_i, polarization=pol)), abs=1e-13
-        )
+        conductor = float(ff.conductor(c, n, 0.0, n_i=n_i, polarization=pol))
+        dielectric = [float(ff.dielectric(x, n, n_i=n_i, polarization=pol)) for x in near]
+        assert min(dielectric) - 1e-13 <= conductor <= max(dielectric) + 1e-13, (pol, dielectric)
 
 
 @settings(max_examples=200, deadline=None)
