@@ -298,7 +298,6 @@ def _conductor_basin(params: Mapping[str, Array], n_i: Array) -> Array:
 
 #: Relative indices n / n_i of the F0 family of conductor starts.
 _FAMILY_N = np.geomspace(0.03, 10.0, 24)
-FAMILY_SIZE = _FAMILY_N.size
 
 
 def _f0_family(theta_deg: Array, reflectance: Array, weight: Array, n_i: Array) -> Array:
