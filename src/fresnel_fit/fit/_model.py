@@ -11,7 +11,8 @@ Each parameter is fitted in an internal coordinate ``z`` that keeps it in its do
 * ``"square"``: ``z = p**2 >= 0``, kept by projection, for a quantity the reflectance depends
   on evenly (``k``: conjugating the index leaves ``|r|`` unchanged). In ``p`` itself the
   minimum at ``p = 0`` is degenerate and a solver crawls towards it; in ``p**2`` it is a
-  regular point that a projected step lands on;
+  regular point that a projected step lands on. (Not under total internal reflection,
+  where ``R = 1 - O(|k|)``: there fits in ``k**2`` approach ``k = 0`` in many steps.)
 * ``"sin2"``: ``p = lower + (upper - lower) sin(z)**2``, a bounded quantity (F0) whose ends
   are reached at finite ``z``;
 * ``"identity"``: ``z = p``, with ``[lower, upper]`` kept by projection.
