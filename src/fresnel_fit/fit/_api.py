@@ -78,6 +78,22 @@ def _free(model: Model, fixed: Mapping[str, Any]) -> tuple[str, ...]:
     return free
 
 
+def _setup_for(
+    model: Model,
+    fixed: Mapping[str, Any],
+    bounds: Mapping[str, Any] | None,
+    free_scale: bool,
+    free_theta_offset: bool,
+    polarization: str,
+    solver: Any,
+    max_steps: int,
+) -> Setup:
+    """What a fit of ``model`` with these options is compiled for (one per request)."""
+    effective = _model_for(model, bounds, free_scale, free_theta_offset)
+    free = _free(effective, fixed)
+    return _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
+
+
 # --- the data -------------------------------------------------------------------------------
 def _arrays(
     theta_deg: Any, R: Any, sigma: Any, polarization: str
@@ -259,9 +275,9 @@ def fit(
     Computed in float64 whatever the caller's JAX settings, which are left unchanged.
     """
     fixed = dict(fixed or {})
-    effective = _model_for(model, bounds, free_scale, free_theta_offset)
-    free = _free(effective, fixed)
-    setup = _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
+    setup = _setup_for(
+        model, fixed, bounds, free_scale, free_theta_offset, polarization, solver, max_steps
+    )
     theta, r, weight, batch = _arrays(theta_deg, R, sigma, polarization)
     absolute = (sigma is not None) if absolute_sigma is None else absolute_sigma
     if int(max_steps) < 1:
@@ -529,9 +545,9 @@ def solve(
     if polarization not in POLARIZATIONS:
         raise ValueError(f"polarization must be one of {POLARIZATIONS}, got {polarization!r}")
     fixed = dict(fixed or {})
-    effective = _model_for(model, None, free_scale, free_theta_offset)
-    free = _free(effective, fixed)
-    setup = _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
+    setup = _setup_for(
+        model, fixed, None, free_scale, free_theta_offset, polarization, solver, max_steps
+    )
     r = jnp.asarray(R)
     dtype = jnp.result_type(r.dtype, jnp.float32)
     theta = jnp.asarray(theta_deg, dtype)
@@ -542,7 +558,7 @@ def solve(
     )
     values = [
         jnp.asarray(fixed[p.name] if p.name in fixed else (p.default or 0.0), dtype)
-        for p in effective.parameters
+        for p in setup.model.parameters
     ]
     curve = Curve(
         theta_deg=theta,
@@ -551,7 +567,7 @@ def solve(
         n_i=jnp.asarray(n_i, dtype),
         absolute=jnp.asarray(sigma is not None),
         fixed=jnp.stack(values),
-        start=jnp.zeros(len(free), dtype),
+        start=jnp.zeros(len(setup.free), dtype),
         given=jnp.asarray(False),
         damping=jnp.zeros((), dtype),
         step_cap=jnp.asarray(jnp.inf, dtype),

@@ -141,6 +141,13 @@ def solve(setup: Setup, curves: Curve) -> Solution:
             part = {k: v[: members.size] for k, v in solved._asdict().items()}
             if not result:
                 result.update({k: np.zeros((flat, *v.shape[1:]), v.dtype) for k, v in part.items()})
+            # a resumed curve keeps the basins its first round scored: its later rounds
+            # start from where it stopped, and the search of other basins needs the first
+            resumed = taken[members] > 0
+            for k in ("basin", "basin_starts", "basin_scores"):
+                part[k] = np.where(
+                    resumed.reshape(-1, *[1] * (part[k].ndim - 1)), result[k][members], part[k]
+                )
             taken[members] += part["num_steps"]
             part["num_steps"] = taken[members]
             for k, v in part.items():
