@@ -39,7 +39,7 @@ FEW_POINTS = 12
 _CAPPED = tuple(RESULT_NAMES.index(n) for n in ("max_steps_reached", "nonlinear_max_steps_reached"))
 
 
-def _compiler_options() -> dict[str, Any]:
+def compiler_options() -> dict[str, Any]:
     """XLA:CPU's classic emitter compiles these loops of small kernels in about half the time
     of the fusion emitters, at the same speed; other backends keep their defaults."""
     return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
@@ -113,8 +113,8 @@ class _Program:
         self.setup = setup
         #: (columns, shape, dtype) of each Solution field, recorded when traced
         self.layout: list[tuple[slice, tuple[int, ...], Any]] = []
-        self._jitted = self._jit(_compiler_options())
-        options = _compiler_options()
+        self._jitted = self._jit(compiler_options())
+        options = compiler_options()
         self._single = self._jit({**options, **_SINGLE_OPTIONS} if options else options)
 
     def _jit(self, options: dict[str, Any]) -> Any:

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ._batch import compiler_options
 from ._one import Curve, Setup, Solution, _checked, _predict_q, _summary, q_of_z
 from ._solver import residual_and_normal
 
@@ -101,7 +102,10 @@ def _bounds(setup: Setup) -> tuple[np.ndarray, np.ndarray]:
 class Joint(NamedTuple):
     own: Array  # (N, own) internal z of each curve's own parameters
     shared: Array  # (G, shared) internal z of each group's shared parameters
+    blocks: tuple[Array, ...]  # each curve's normal blocks at (own, shared): see _blocks
+    stale: Array  # () the blocks and sse are not yet those of (own, shared)
     damping: Array  # (G,)
+    growth: Array  # (G,) the factor of the damping's next increase (Nielsen's nu)
     sse: Array  # (G,) the group's chi-squared at (own, shared)
     done: Array  # (G,) converged or stalled
     steps: Array  # ()
@@ -145,6 +149,32 @@ def _step(
     return d_own, d_shared
 
 
+def _predicted(blocks: tuple[Array, ...], d_own: Array, d_shared: Array) -> Array:
+    """Each curve's decrease of chi-squared that the linearised residuals predict for the
+    step ``(d_own, d_shared)``: ``-(2 g^T d + d^T J^T J d)``."""
+    a, b, c, g_own, g_shared, _ = blocks
+    gd = jnp.sum(g_own * d_own, -1) + jnp.sum(g_shared * d_shared, -1)
+    quadratic = (
+        jnp.einsum("ni,nij,nj->n", d_own, a, d_own)
+        + 2 * jnp.einsum("ni,nij,nj->n", d_own, b, d_shared)
+        + jnp.einsum("ni,nij,nj->n", d_shared, c, d_shared)
+    )
+    predicted: Array = -(2 * gd + quadratic)
+    return predicted
+
+
+def _damping(state: Joint, better: Array, gain: Array) -> tuple[Array, Array]:
+    """Nielsen's update of the damping (H. B. Nielsen, IMM-REP-1999-05): after a step
+    taken, by ``max(1/3, 1 - (2 gain - 1)**3)`` (down quickly where the linear model
+    predicted the decrease well); after a step refused, up by a factor that doubles with
+    each refusal in a row."""
+    shrink = jnp.maximum(1 / 3, 1 - (2 * jnp.clip(gain, 0, 1) - 1) ** 3)
+    damping = jnp.where(
+        better, jnp.maximum(state.damping * shrink, 1e-15), state.damping * state.growth
+    )
+    return damping, jnp.where(better, 2.0, state.growth * 2)
+
+
 @functools.lru_cache(maxsize=16)
 def _joint_program(plan: Plan) -> Any:
     """The jitted joint solve of a padded batch of curves (every curve and group at once)."""
@@ -169,48 +199,75 @@ def _joint_program(plan: Plan) -> Any:
         clean, cos = jax.vmap(per_curve)(curves)
         total = functools.partial(jax.ops.segment_sum, segment_ids=group, num_segments=plan.groups)
 
+        def blocks_at(own: Array, shared: Array) -> tuple[Array, ...]:
+            z = _assemble(plan, own, shared[group])
+            return _blocks(plan, jax.vmap(normal)(clean, cos, z))
+
         def group_sse(own: Array, shared: Array) -> Array:
             z = _assemble(plan, own, shared[group])
             return total(jax.vmap(sse)(clean, cos, z))
 
+        def refreshed(state: Joint) -> Joint:
+            """The normal blocks and chi-squared at the current point, where a step was
+            taken (or at the start): a refused step costs one evaluation of the residuals,
+            not of the Jacobian, and the Jacobian is compiled once, inside the loop."""
+            blocks = blocks_at(state.own, state.shared)
+            sse = total(blocks[-1])
+            done = state.done | ~jnp.isfinite(sse)
+            return state._replace(blocks=blocks, sse=sse, stale=jnp.asarray(False), done=done)
+
         def body(state: Joint) -> Joint:
-            z = _assemble(plan, state.own, state.shared[group])
-            blocks = _blocks(plan, jax.vmap(normal)(clean, cos, z))
-            d_own, d_shared = _step(plan, blocks, group, state.damping)
+            state = jax.lax.cond(state.stale, refreshed, lambda state: state, state)
+            d_own, d_shared = _step(plan, state.blocks, group, state.damping)
             own = jnp.clip(state.own + d_own, lower[o], upper[o])
             shared = jnp.clip(state.shared + d_shared, lower[s], upper[s])
             new = group_sse(own, shared)
             better = jnp.isfinite(new) & (new < state.sse) & ~state.done
+            taken = (own - state.own, (shared - state.shared)[group])
+            predicted = total(_predicted(state.blocks, *taken))
+            damping, growth = _damping(state, better, (state.sse - new) / predicted)
             small = state.sse - new <= JOINT_RTOL * state.sse
-            damping = jnp.where(better, jnp.maximum(state.damping / 3, 1e-15), state.damping * 4)
-            done = state.done | (better & small) | (damping > DAMPING_CAP)
-            return Joint(
+            return state._replace(
                 own=jnp.where(better[group][:, None], own, state.own),
                 shared=jnp.where(better[:, None], shared, state.shared),
+                stale=jnp.any(better),
                 damping=damping,
+                growth=growth,
                 sse=jnp.where(better, new, state.sse),
-                done=done,
+                done=state.done | (better & small) | (damping > DAMPING_CAP),
                 steps=state.steps + 1,
             )
 
         def going(state: Joint) -> Array:
             return jnp.any(~state.done) & (state.steps < max_steps)
 
-        start = group_sse(own, shared)
         empty = jax.ops.segment_sum(jnp.ones_like(group), group, num_segments=plan.groups) == 0
+        f, n = own.dtype, own.shape[0]
+        sizes = (len(o), len(s))
         state = Joint(
             own=own,
             shared=shared,
-            damping=jnp.full(plan.groups, JOINT_DAMPING, own.dtype),
-            sse=start,
-            done=empty | ~jnp.isfinite(start),
+            blocks=tuple(
+                jnp.zeros((n, *shape), f)
+                for shape in ((sizes[0],) * 2, sizes, (sizes[1],) * 2, sizes[:1], sizes[1:], ())
+            ),
+            stale=jnp.asarray(True),
+            damping=jnp.full(plan.groups, JOINT_DAMPING, f),
+            growth=jnp.full(plan.groups, 2.0, f),
+            sse=jnp.full(plan.groups, jnp.inf, f),
+            done=empty,
             steps=jnp.zeros((), jnp.int32),
         )
         state = jax.lax.while_loop(going, body, state)
         z = _assemble(plan, state.own, state.shared[group])
         return state, jax.vmap(sse)(clean, cos, z)
 
-    return jax.jit(run)
+    return _jit(run)
+
+
+def _jit(fn: Callable[..., Any]) -> Any:
+    options = compiler_options()
+    return jax.jit(fn, compiler_options=options) if options else jax.jit(fn)
 
 
 # --- the summary ----------------------------------------------------------------------------
@@ -255,13 +312,15 @@ def _summary_program(plan: Plan) -> Any:
 
         return jax.vmap(one)(z, r, scaled, clean, m), problem, m
 
-    return jax.jit(run)
+    return _jit(run)
 
 
 # --- the driver -----------------------------------------------------------------------------
 def padded_size(size: int) -> int:
-    """The next power of two: few shapes compiled."""
-    return 1 << max(size - 1, 0).bit_length()
+    """The next of 1, 2, 3, 4, 6, 8, 12, ... (powers of two and 1.5 times them): few shapes
+    compiled, and at most a third of the work spent on padding."""
+    power = 1 << max(size - 1, 0).bit_length()
+    return 3 * power // 4 if power >= 4 and 3 * power // 4 >= size else power
 
 
 def _hold(plan: Plan, curves: Curve, group: np.ndarray, shared_z: np.ndarray) -> Curve:

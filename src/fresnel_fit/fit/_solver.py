@@ -288,12 +288,17 @@ def _scaled_condition(a: Array) -> Array:
     return jnp.where(jnp.isfinite(norm), norm, jnp.inf)
 
 
+#: The largest matrix that :func:`small_inverse` inverts by unrolled elimination.
+UNROLLED_INVERSE = 4
+
+
 def small_inverse(a: Array) -> Array:
     """Inverse of a small symmetric positive (semi-)definite matrix (inf/NaN if singular).
 
-    Closed form for p <= 2; above, Gauss-Jordan elimination unrolled on the matrix scaled
-    to unit diagonal (stable without pivoting for such matrices), so that no LAPACK call is
-    compiled per batch member.
+    Closed form for p <= 2; up to UNROLLED_INVERSE, Gauss-Jordan elimination unrolled on the
+    matrix scaled to unit diagonal (stable without pivoting for such matrices), so that no
+    LAPACK call is compiled per batch member; above, LAPACK's LU on that scaled matrix (the
+    unrolled form's O(p**2) operations would dominate the compile time).
     """
     p = a.shape[0]
     if p == 1:
@@ -305,6 +310,9 @@ def small_inverse(a: Array) -> Array:
         return jnp.stack(rows) / det
     d = jnp.sqrt(diagonal(a))
     scale = d[:, None] * d[None, :]
+    if p > UNROLLED_INVERSE:
+        lapack: Array = jnp.linalg.inv(a / scale) / scale
+        return lapack
     left = [row for row in a / scale]
     right = [row for row in jnp.eye(p, dtype=a.dtype)]
     for i in range(p):
