@@ -136,20 +136,29 @@ def nk_bands(
     with jax.enable_x64(True):
         w = jnp.asarray(wavelength_nm, jnp.float64)
         held = {name: jnp.asarray(v, jnp.float64) for name, v in coefficients.items()}
+        vector = jnp.asarray([coefficients[name] for name in free], jnp.float64)
+        values, jac = jax.device_get(_nk_and_jacobian(model, tuple(free))(w, held, vector))
+    if not free:
+        zero = np.zeros_like(values[0])
+        return values[0], zero, values[1], zero
+    variance = np.einsum("awi,ij,awj->aw", jac, covariance, jac)
+    error = np.sqrt(np.maximum(variance, 0.0))
+    return values[0], error[0], values[1], error[1]
 
+
+@functools.lru_cache(maxsize=32)
+def _nk_and_jacobian(model: Dispersion, free: tuple[str, ...]) -> Any:
+    """(n, k) at the wavelengths and their Jacobian ``(2, wavelengths, free)`` with respect
+    to the free coefficients, jitted once per model."""
+
+    def run(w: jax.Array, held: dict[str, jax.Array], vector: jax.Array) -> Any:
         def nk(vector: jax.Array) -> jax.Array:
             params = held | {name: vector[i] for i, name in enumerate(free)}
             return jnp.stack(model.nk(w, params))
 
-        vector = jnp.asarray([coefficients[name] for name in free], jnp.float64)
-        values = np.asarray(nk(vector))
-        if not free:
-            zero = np.zeros_like(values[0])
-            return values[0], zero, values[1], zero
-        jac = np.asarray(jax.jacfwd(nk)(vector))  # (2, wavelengths, p)
-    variance = np.einsum("awi,ij,awj->aw", jac, covariance, jac)
-    error = np.sqrt(np.maximum(variance, 0.0))
-    return values[0], error[0], values[1], error[1]
+        return nk(vector), jax.jacfwd(nk)(vector)
+
+    return jax.jit(run)
 
 
 # --- the data -------------------------------------------------------------------------------
@@ -387,20 +396,27 @@ def _predicted(
     wavelength: np.ndarray,
 ) -> np.ndarray:
     """The fitted reflectance of every curve, in the layout of ``batch["R"]``."""
-    engine = as_model(model)
     scale = result["scale"] if "scale" in result.names else np.ones(len(wavelength))
     with jax.enable_x64(True):
         params = {name: jnp.asarray(v) for name, v in coefficients.items()}
         theta = jnp.clip(jnp.asarray(batch["theta_deg"]), 0.0, 90.0)
-        cos = jnp.cos(jnp.deg2rad(theta))
-
-        def one(c: jax.Array, n_i: jax.Array, w: jax.Array) -> jax.Array:
-            return engine.reflectance(c, params, n_i, batch["polarization"], w)
-
-        r = jax.vmap(one)(cos, jnp.asarray(batch["n_i"], jnp.float64), jnp.asarray(wavelength))
+        n_i = jnp.asarray(batch["n_i"], jnp.float64)
+        program = _reflectance_program(model, batch["polarization"])
+        r = program(jnp.cos(jnp.deg2rad(theta)), params, n_i, jnp.asarray(wavelength))
     shape = (-1,) + (1,) * (np.ndim(batch["R"]) - 1)
     out: np.ndarray = np.asarray(r) * np.asarray(scale).reshape(shape)
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _reflectance_program(model: Dispersion, polarization: str) -> Any:
+    """The model's reflectance of every curve (one per wavelength), jitted once per model."""
+    engine = as_model(model)
+
+    def one(c: jax.Array, params: Any, n_i: jax.Array, w: jax.Array) -> jax.Array:
+        return engine.reflectance(c, params, n_i, polarization, w)
+
+    return jax.jit(jax.vmap(one, in_axes=(0, None, 0, 0)))
 
 
 # --- the entry point ------------------------------------------------------------------------
