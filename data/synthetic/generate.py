@@ -33,6 +33,28 @@ MATERIALS = {
     "chromium": {550.0: (3.18, 3.33)},
 }
 
+
+def _spectrum(dispersion: ff.dispersion.Dispersion, params: dict, wavelengths: np.ndarray) -> dict:
+    """wavelength_nm -> (n, k) of a published dispersion formula."""
+    with jax.enable_x64(True):
+        index = np.asarray(dispersion(wavelengths, params))
+    return {
+        float(w): (float(x.real), float(x.imag)) for w, x in zip(wavelengths, index, strict=True)
+    }
+
+
+#: Schott's catalogue Sellmeier coefficients of N-BK7 (C in um**2).
+N_BK7 = {"B1": 1.03961212, "C1": 0.00600069867, "B2": 0.231792344, "C2": 0.0200179144,
+         "B3": 1.01046945, "C3": 103.560653}  # fmt: skip
+# multi-wavelength files for dispersion fits: N-BK7 from Schott's formula, gold from Rakić's
+# Drude-Lorentz model (Appl. Opt. 37, 5271 (1998), ff.dispersion.RAKIC)
+MATERIALS["glass_spectral"] = _spectrum(
+    ff.dispersion.Sellmeier(3), N_BK7, np.arange(400.0, 701.0, 15.0)
+)
+MATERIALS["gold_rakic"] = _spectrum(
+    ff.dispersion.DrudeLorentz(5), ff.dispersion.RAKIC["gold"], np.arange(400.0, 1001.0, 30.0)
+)
+
 # file name, material, polarised?, noisy?, n_i, angles
 FILES = [
     ("glass_clean.csv", "glass", False, False, 1.0, ANGLES),
@@ -47,6 +69,8 @@ FILES = [
     ("aluminium_sp_noisy.csv", "aluminium", True, True, 1.0, ANGLES),
     ("chromium_noisy.csv", "chromium", False, True, 1.0, ANGLES),
     ("gold_near_normal_noisy.csv", "gold", False, True, 1.0, np.arange(0.0, 13.0, 1.0)),
+    ("glass_spectral_noisy.csv", "glass_spectral", False, True, 1.0, ANGLES),
+    ("gold_rakic_spectral_noisy.csv", "gold_rakic", False, True, 1.0, ANGLES),
 ]
 
 

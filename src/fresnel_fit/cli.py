@@ -313,7 +313,10 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
         print(f"{summary['file']}: {found.model.name} dispersion")
         for name, value in found.coefficients.items():
             err = found.stderr[name]
-            print(f"  {name} = {_format_value(value, err if math.isfinite(err) else None)}")
+            if name not in found.free:
+                print(f"  {name} = {value:.6g} (held)")
+            else:
+                print(f"  {name} = {_format_value(value, err if math.isfinite(err) else None)}")
         chi2 = "n/a" if summary["chi2_dof"] is None else f"{summary['chi2_dof']:.3g}"
         print(f"  chi2/dof = {chi2}, AIC = {found.aic:.1f}, BIC = {found.bic:.1f}")
         if found.reason:
