@@ -1,8 +1,10 @@
 """Dispersion fitting speed: one Drude–Lorentz fit of a whole spectrum against scipy.
 
 A 41-wavelength x 91-angle file (300-1000 nm, 0-90 degrees, unpolarised, Gaussian noise
-sigma = 1e-3) of a three-oscillator Drude–Lorentz metal (Rakić's gold: his Drude term and
-first three oscillators, ``eps_inf`` = 1, ``wp_eV`` held at 9.03), in one process:
+sigma = 1e-3) of a three-oscillator Drude–Lorentz metal built on Rakić's gold (his Drude term,
+``wp_eV`` = 9.03 held, ``eps_inf`` = 1, his oscillators at 2.97 and 4.30 eV and one at 2.4 eV,
+all three where the data see them: his oscillators at 0.42 and 0.83 eV lie far below the
+data's 1.24-4.13 eV, where only their sum is determined), in one process:
 
 * the reflectance stage of ``ff.fit_dispersion`` alone: the engine's one joint solve of the
   11 shared coefficients over the 3731 points (``ff.fit(as_model(DrudeLorentz(3)), ...,
@@ -37,7 +39,11 @@ from fresnel_fit.io import Curve, Measurements
 d = ff.dispersion
 MODEL = d.DrudeLorentz(3)
 GOLD = d.RAKIC["gold"]
-TRUTH = {name: GOLD[name] for name in MODEL.names}
+TRUTH = {name: GOLD[name] for name in ("eps_inf", "wp_eV", "f0", "gamma0_eV")} | {
+    "f1": 0.03, "omega1_eV": 2.4, "gamma1_eV": 0.5,
+    "f2": GOLD["f3"], "omega2_eV": GOLD["omega3_eV"], "gamma2_eV": GOLD["gamma3_eV"],
+    "f3": GOLD["f4"], "omega3_eV": GOLD["omega4_eV"], "gamma3_eV": GOLD["gamma4_eV"],
+}  # fmt: skip
 THETA = np.linspace(0.0, 90.0, 91)
 WAVELENGTHS = np.linspace(300.0, 1000.0, 41)
 SIGMA = 1e-3
