@@ -6,6 +6,7 @@ inputs (float32 unless the caller enables x64 and passes float64).
 
 from . import dispersion as dispersion
 from . import materials as materials
+from . import stack as stack
 from ._approx import f82_tint_from_nk as f82_tint_from_nk
 from ._approx import gulbrandsen_nk as gulbrandsen_nk
 from ._approx import gulbrandsen_rg as gulbrandsen_rg
@@ -51,6 +52,11 @@ from .io import read_measurements as read_measurements
 from .io import write_results as write_results
 from .scene import Scene as Scene
 from .scene import SceneError as SceneError
+from .stack import StackAmplitudes as StackAmplitudes
+from .stack import ellipsometry as ellipsometry
+from .stack import stack_amplitudes as stack_amplitudes
+from .stack import stack_reflectance as stack_reflectance
+from .stack import stack_transmittance as stack_transmittance
 
 __version__ = "0.1.0"
 
@@ -69,11 +75,13 @@ __all__ = [
     "SceneError",
     "SmallLevenbergMarquardt",
     "Solution",
+    "StackAmplitudes",
     "conductor",
     "critical_angle",
     "dielectric",
     "diffuse_color",
     "dispersion",
+    "ellipsometry",
     "energy_split",
     "f0_from_ior",
     "f82_tint_from_nk",
@@ -101,5 +109,9 @@ __all__ = [
     "schlick_f82",
     "solve",
     "spectral_reflectance",
+    "stack",
+    "stack_amplitudes",
+    "stack_reflectance",
+    "stack_transmittance",
     "write_results",
 ]

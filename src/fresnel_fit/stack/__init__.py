@@ -1,0 +1,30 @@
+"""Thin films and layer stacks: amplitudes, R, T, ellipsometry, and stack descriptions.
+
+``_waves`` (the normal wavevector component and admittances, with the branch that decays),
+``_coherent`` (the normalised transfer matrix: amplitudes of a coherent stack),
+``_incoherent`` (thick layers by intensities), ``_models`` (the public R, T and amplitudes),
+``_ellipsometry`` (psi, Delta and the conversions to tmm and pyElli). docs/stacks.md gives the
+conventions, the formulation and the validation.
+"""
+
+from ._ellipsometry import ellipsometry as ellipsometry
+from ._ellipsometry import from_pyelli as from_pyelli
+from ._ellipsometry import from_tmm as from_tmm
+from ._ellipsometry import to_pyelli as to_pyelli
+from ._ellipsometry import to_tmm as to_tmm
+from ._models import StackAmplitudes as StackAmplitudes
+from ._models import stack_amplitudes as stack_amplitudes
+from ._models import stack_reflectance as stack_reflectance
+from ._models import stack_transmittance as stack_transmittance
+
+__all__ = [
+    "StackAmplitudes",
+    "ellipsometry",
+    "from_pyelli",
+    "from_tmm",
+    "stack_amplitudes",
+    "stack_reflectance",
+    "stack_transmittance",
+    "to_pyelli",
+    "to_tmm",
+]

@@ -1,0 +1,64 @@
+"""The normal component of the wavevector in every medium of a stack, and its admittances.
+
+With the ambient's real index ``n_0`` and ``sin(theta_0)`` conserved along the stack
+(Snell's law), each medium ``j`` of index ``N_j = n_j + i k_j`` carries
+
+    g_j = N_j cos(theta_j) = sqrt(N_j**2 - n_0**2 sin**2(theta_0))
+
+(the normal wavevector in units of ``2 pi / lambda``), the root with ``Im g_j >= 0``: the wave
+that decays away from the interface it leaves, in an absorbing medium (``k > 0``) and in an
+evanescent one (a lossless medium beyond its critical angle, ``g_j**2 < 0``, where
+``g_j = +i sqrt(-g_j**2)``). Where ``g_j**2`` is real and positive ``g_j > 0``. The
+admittances are ``Y_s = g`` and ``Y_p = g / N**2`` (the ratio of tangential fields of a
+forward wave, up to a constant that cancels).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import Array
+
+from .._safe import safe_div, safe_sqrt
+
+__all__ = ["admittances", "normal_components"]
+
+
+def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
+    """``g_j`` (module docstring) for ``index`` of shape ``(..., M)``; ``cos_theta_0`` and the
+    real ``n_0`` of shape ``(...)``.
+
+    ``Re g**2`` is formed from whichever of ``(n - n_0)(n + n_0) - k**2 + n_0**2 cos**2`` and
+    ``n**2 - k**2 - n_0**2 sin**2`` cancels less (as ``stable_difference`` chooses for one
+    interface), and the root in real arithmetic in its stable form (the larger part from
+    ``sqrt((|g**2| + |Re g**2|) / 2)``, the other by division), so that ``Im g >= 0`` holds to
+    the bit (``jnp.sqrt`` of ``-1 - 0j`` is ``-1j``). A medium of the ambient's index gets
+    ``g = n_0 cos`` exactly: the root's derivative, infinite at ``g = 0``, would be guarded to
+    zero at grazing incidence.
+    """
+    c = cos_theta_0[..., None]
+    n0 = n_0[..., None]
+    n, k = jnp.real(index), jnp.imag(index)
+    c2 = c * c
+    s2 = (1 - c) * (1 + c)
+    first = (n - n0) * (n + n0) - k * k
+    second = (n - k) * (n + k)
+    re = jnp.where(jnp.abs(first) <= jnp.abs(second), first + (n0 * n0) * c2, second - n0 * n0 * s2)
+    im = 2 * n * k
+    modulus = safe_sqrt(re * re + im * im)
+    big = safe_sqrt(0.5 * (modulus + jnp.abs(re)))
+    small = safe_div(im, 2 * big)
+    u = jnp.where(re >= 0, big, small)
+    v = jnp.where(re >= 0, small, big)
+    # Im g < 0 only for gain (k < 0), outside the domain: the other root, so that the
+    # exponentials of the recursion still decay (the result is NaN there anyway).
+    flip = v < 0
+    u, v = jnp.where(flip, -u, u), jnp.where(flip, -v, v)
+    matched = (n == n0) & (k == 0)
+    u = jnp.where(matched, n0 * c, u)
+    v = jnp.where(matched, 0, v)
+    return jnp.asarray(u + 1j * v)
+
+
+def admittances(g: Array, index: Array) -> Array:
+    """``(Y_s, Y_p) = (g, g / N**2)`` stacked on a new leading axis of length 2."""
+    return jnp.stack([g, g / (index * index)])
