@@ -32,8 +32,8 @@ def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
     interface), and the root in real arithmetic in its stable form (the larger part from
     ``sqrt((|g**2| + |Re g**2|) / 2)``, the other by division), so that ``Im g >= 0`` holds to
     the bit (``jnp.sqrt`` of ``-1 - 0j`` is ``-1j``). A medium of the ambient's index gets
-    ``g = n_0 cos`` exactly: the root's derivative, infinite at ``g = 0``, would be guarded to
-    zero at grazing incidence.
+    ``g = n_0 cos`` exactly, with the derivatives of the root (below): the root's own, infinite
+    at ``g = 0``, would be guarded to zero at grazing incidence.
     """
     c = cos_theta_0[..., None]
     n0 = n_0[..., None]
@@ -53,9 +53,14 @@ def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
     # exponentials of the recursion still decay (the result is NaN there anyway).
     flip = v < 0
     u, v = jnp.where(flip, -u, u), jnp.where(flip, -v, v)
+    # Where N = n_0 exactly, g = n_0 cos plus the first order of g**2 - n_0**2 cos**2 =
+    # (n - n_0)(n + n_0) - k**2 + 2ink: the value n_0 cos exactly and the root's derivatives
+    # in n, k, n_0 (1 / cos, i / cos, -sin**2 / cos), those of the angle finite at grazing
+    # incidence; there the index derivatives are infinite and contribute zero (the guard).
     matched = (n == n0) & (k == 0)
-    u = jnp.where(matched, n0 * c, u)
-    v = jnp.where(matched, 0, v)
+    two_g = 2 * n0 * c
+    u = jnp.where(matched, n0 * c + safe_div(first, two_g), u)
+    v = jnp.where(matched, safe_div(im, two_g), v)
     return jnp.asarray(u + 1j * v)
 
 

@@ -1,0 +1,434 @@
+"""Layer stacks against tmm (coh_tmm, inc_tmm, ellips), a 50-digit single-interface reference,
+the single-interface models, finite differences and physical invariants.
+
+Every case is evaluated at 16 points, padded to one number of media with zero-thickness
+layers (``stack_cases.MEDIA``), through one jitted function and one jitted gradient, in
+float64 under ``jax.enable_x64`` (and float32 where said).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mpmath
+import numpy as np
+import pytest
+import tmm
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import fresnel_fit as ff
+from fresnel_fit.stack._waves import normal_components
+from stack_cases import (
+    CASES,
+    INCOHERENT_CASES,
+    POINTS,
+    Case,
+    tmm_coherent,
+    tmm_ellipsometry,
+    tmm_incoherent,
+)
+
+tmm.tmm_core.opacity_warning = True  # tmm prints once when it clamps an opaque layer's phase
+
+#: float64 agreement with tmm (the issue's bound).
+TMM_ATOL = 1e-10
+
+
+@jax.jit
+def _everything(c, wl, n, d):
+    """Amplitudes, R, T (s, p) and psi, Delta in one program per shape."""
+    amp = ff.stack_amplitudes(c, wl, n, d)
+    r = [ff.stack_reflectance(c, wl, n, d, polarization=p) for p in ("s", "p")]
+    t = [ff.stack_transmittance(c, wl, n, d, polarization=p) for p in ("s", "p")]
+    psi, delta = ff.ellipsometry(c, wl, n, d)
+    return amp, r, t, psi, delta
+
+
+def _arrays(case: Case, dtype=np.float64):
+    cdtype = np.complex128 if dtype == np.float64 else np.complex64
+    n, d = case.padded()
+    return (
+        case.cos.astype(dtype),
+        case.wavelength_nm.astype(dtype),
+        n.astype(cdtype),
+        d.astype(dtype),
+    )
+
+
+def _unpadded(case: Case):
+    n = np.broadcast_to(np.array(case.n, complex), (POINTS, len(case.n)))
+    d = np.broadcast_to(np.array(case.d, float), (POINTS, len(case.d)))
+    return case.cos, case.wavelength_nm, n, d
+
+
+def _evaluate(case: Case, dtype=np.float64):
+    amp, r, t, psi, delta = _everything(*_arrays(case, dtype))
+    return amp, [np.asarray(x) for x in r], [np.asarray(x) for x in t], psi, delta
+
+
+# --- against tmm ---------------------------------------------------------------------------
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_coherent_stacks_match_tmm(case):
+    with jax.enable_x64(True):
+        amp, r, t, _, _ = _evaluate(case)
+        for j, (pol, r_amp, t_amp) in enumerate((("s", amp.r_s, amp.t_s), ("p", amp.r_p, amp.t_p))):
+            ref = tmm_coherent(case, pol)
+            np.testing.assert_allclose(np.asarray(r_amp), ref["r"], rtol=0, atol=TMM_ATOL)
+            np.testing.assert_allclose(r[j], ref["R"], rtol=0, atol=TMM_ATOL)
+            np.testing.assert_allclose(t[j], ref["T"], rtol=0, atol=TMM_ATOL)
+            if np.max(np.abs(ref["t"])) < 1e-12:
+                # an opaque layer, whose phase tmm clamps at Im(delta) = 35 (|t| about 1e-15):
+                # here t decays with the layer (1e-37 for 1 um of tungsten)
+                assert np.all(np.abs(np.asarray(t_amp)) < 1e-15)
+            else:
+                np.testing.assert_allclose(np.asarray(t_amp), ref["t"], rtol=0, atol=TMM_ATOL)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_ellipsometry_matches_tmm(case):
+    with jax.enable_x64(True):
+        _, _, _, psi, delta = _evaluate(case)
+        psi_tmm, delta_tmm = ff.stack.to_tmm(psi, delta)
+        ref_psi, ref_delta = tmm_ellipsometry(case)
+        np.testing.assert_allclose(psi_tmm, ref_psi, rtol=0, atol=TMM_ATOL)
+        turn = np.angle(np.exp(1j * (delta_tmm - ref_delta)))  # the same angle mod 2 pi
+        np.testing.assert_allclose(turn, 0, atol=TMM_ATOL)
+        back_psi, back_delta = ff.stack.from_tmm(ref_psi, ref_delta)
+        np.testing.assert_allclose(np.angle(np.exp(1j * np.radians(back_delta - delta))), 0,
+                                   atol=TMM_ATOL)  # fmt: skip
+        np.testing.assert_allclose(back_psi, psi, atol=1e-9)
+
+
+@pytest.mark.parametrize("case", INCOHERENT_CASES, ids=lambda c: c.name)
+def test_incoherent_stacks_match_tmm(case):
+    with jax.enable_x64(True):
+        args = _unpadded(case)
+        for pol in ("s", "p"):
+            r = ff.stack_reflectance(*args, polarization=pol, incoherent=case.incoherent)
+            t = ff.stack_transmittance(*args, polarization=pol, incoherent=case.incoherent)
+            ref_r, ref_t = tmm_incoherent(case, pol)
+            np.testing.assert_allclose(np.asarray(r), ref_r, rtol=0, atol=TMM_ATOL)
+            np.testing.assert_allclose(np.asarray(t), ref_t, rtol=0, atol=TMM_ATOL)
+
+
+def test_an_incoherent_lossless_slab_is_the_sum_of_its_reflections():
+    """A lossless slab in air: R = 2 R_1 / (1 + R_1), with R_1 one interface's R."""
+    with jax.enable_x64(True):
+        case = INCOHERENT_CASES[0]
+        args = _unpadded(case)
+        for pol in ("s", "p"):
+            r = ff.stack_reflectance(*args, polarization=pol, incoherent=(True,))
+            r1 = np.asarray(ff.dielectric(args[0], 1.5, polarization=pol))
+            np.testing.assert_allclose(np.asarray(r), 2 * r1 / (1 + r1), rtol=1e-13)
+
+
+# --- one interface ---------------------------------------------------------------------------
+def _fresnel_mp(c: float, n0: float, index: complex) -> tuple[mpmath.mpc, mpmath.mpc]:
+    """Textbook r_s, r_p (tmm's sign: r_p = -r_s at normal incidence) at 50 digits."""
+    with mpmath.workdps(50):
+        c_, n0_ = mpmath.mpf(c), mpmath.mpf(n0)
+        big_n = mpmath.mpc(index.real, index.imag)
+        cos_t = mpmath.sqrt(1 - (n0_ / big_n) ** 2 * (1 - c_ * c_))
+        if mpmath.im(big_n * cos_t) < 0:  # the decaying wave
+            cos_t = -cos_t
+        r_s = (n0_ * c_ - big_n * cos_t) / (n0_ * c_ + big_n * cos_t)
+        r_p = (big_n * c_ - n0_ * cos_t) / (big_n * c_ + n0_ * cos_t)
+        return r_s, r_p
+
+
+#: (cos, ambient index, medium index): metals, glass, TIR (glass to air), near index
+#: matching, near grazing, a high-index absorber.
+INTERFACES = [
+    (c, n0, m)
+    for c in (1.0, 0.7, 0.2, 1e-6)
+    for n0, m in ((1.0, 0.197 + 3.09j), (1.0, 1.5), (1.5, 1.0 + 0j), (1.0, 1.0 + 1e-9),
+                  (1.33, 3.4 + 2.7j), (1.0, 4.0 + 1e-6j))
+]  # fmt: skip
+
+
+def test_one_interface_matches_a_50_digit_reference():
+    with jax.enable_x64(True):
+        c = np.array([x[0] for x in INTERFACES])
+        n = np.array([[x[1], x[2]] for x in INTERFACES], complex)
+        amp = ff.stack_amplitudes(c, 500.0, n, np.zeros((len(c), 0)))
+        worst = 0.0
+        for j, (cj, n0, m) in enumerate(INTERFACES):
+            r_s, r_p = _fresnel_mp(cj, n0, m)
+            worst = max(worst, abs(complex(r_s) - complex(amp.r_s[j])))
+            worst = max(worst, abs(complex(r_p) - complex(amp.r_p[j])))
+        assert worst < 2e-15
+
+
+@pytest.mark.parametrize("n0,m", [(1.0, 0.197 + 3.09j), (1.0, 1.5 + 0j), (1.5, 1.0 + 0j),
+                                  (1.0, 3.4 + 2.7j), (1.33, 1.0 + 0j)])  # fmt: skip
+def test_one_interface_equals_conductor_and_dielectric(n0, m):
+    with jax.enable_x64(True):
+        c = np.linspace(0.0, 1.0, POINTS)
+        n = np.broadcast_to(np.array([n0, m], complex), (POINTS, 2))
+        _, r, t, _, _ = _everything(c, np.full(POINTS, 500.0), n, np.zeros((POINTS, 0)))
+        for j, pol in enumerate(("s", "p")):
+            ref = ff.conductor(c, m.real, m.imag, n_i=n0, polarization=pol)
+            np.testing.assert_allclose(r[j], np.asarray(ref), rtol=0, atol=5e-15)
+            if m.imag == 0:
+                ref = ff.dielectric(c, m.real, n_i=n0, polarization=pol)
+                np.testing.assert_allclose(r[j], np.asarray(ref), rtol=0, atol=5e-15)
+                np.testing.assert_allclose(t[j], 1 - np.asarray(ref), rtol=0, atol=5e-15)
+
+
+# --- limits and edge cases -------------------------------------------------------------------
+def test_a_zero_thickness_layer_is_no_layer():
+    with jax.enable_x64(True):
+        c = np.linspace(0.0, 1.0, POINTS)
+        with_layer = ff.stack_amplitudes(c, 600.0, [1.0, 3.4 + 2.7j, 1.5], [0.0])
+        without = ff.stack_amplitudes(c, 600.0, [1.0, 1.5], np.zeros(0))
+        for a, b in zip(with_layer, without, strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=5e-15)
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if "tungsten" in c.name or "1 mm" in c.name],
+                         ids=lambda c: c.name)  # fmt: skip
+def test_thick_absorbers_reflect_as_their_top_interface(case):
+    """1 um tungsten at 400 nm and 1 mm of k = 0.01: R is the top interface's R and T = 0 (tmm
+    clamps the phase of such layers); gradients: the table's test."""
+    with jax.enable_x64(True):
+        _, r, t, _, _ = _evaluate(case)
+        top = case.n[1]
+        for j, pol in enumerate(("s", "p")):
+            ref = ff.conductor(case.cos, top.real, top.imag, polarization=pol)
+            np.testing.assert_allclose(r[j], np.asarray(ref), rtol=0, atol=1e-14)
+            assert np.all(t[j] < 1e-30)
+
+
+def test_grazing_incidence_reflects_everything():
+    with jax.enable_x64(True):
+        for case in CASES:
+            c, wl, n, d = _arrays(case)
+            _, r, t, _, _ = _everything(np.zeros_like(c), wl, n, d)
+            assert np.all(np.asarray(r) == 1) and np.all(np.asarray(t) == 0), case.name
+
+
+def test_total_internal_reflection_reflects_everything():
+    """A lossless stack on a substrate of lower index than the ambient, beyond the critical
+    angle: R = 1 to rounding, T = 0."""
+    with jax.enable_x64(True):
+        c = np.linspace(0.0, 0.999 * np.sqrt(1 - (1 / 1.7) ** 2), POINTS)  # beyond 36 degrees
+        n = [1.7, 1.38, 2.1, 1.0]
+        for pol in ("s", "p"):
+            r = ff.stack_reflectance(c, 550.0, n, [80.0, 40.0], polarization=pol)
+            assert np.all(np.abs(np.asarray(r) - 1) < 1e-14)
+            t = ff.stack_transmittance(c, 550.0, n, [80.0, 40.0], polarization=pol)
+            assert np.all(np.asarray(t) == 0)
+
+
+def test_the_normal_component_decays():
+    """Im g >= 0 for absorbing and evanescent media, and the decaying root for a negative
+    real g**2, signed zeros included."""
+    with jax.enable_x64(True):
+        c = jnp.array([0.0, 0.3, 1.0])[:, None]
+        index = jnp.array([1.0, 0.2 + 3j, 1.5 + 1e-9j, 1.0, 1.2 - 0j, complex(1.0, -0.0)])
+        g = normal_components(c[:, 0], jnp.full(3, 1.5), jnp.broadcast_to(index, (3, 6)))
+        assert np.all(np.asarray(g.imag) >= 0)
+        # 1.0 under a 1.5 ambient at grazing: g = +i sqrt(1.25)
+        np.testing.assert_allclose(complex(g[0, 3]), 1j * np.sqrt(1.25), rtol=1e-15)
+        assert complex(g[0, 5]).imag > 0
+
+
+def test_invalid_input_is_nan_and_bad_shapes_raise():
+    with jax.enable_x64(True):
+        for n, d in (([1.0 + 0.1j, 1.5], []), ([1.0, 1.5 - 0.1j], []), ([1.0, 1.4, 1.5], [-1.0])):
+            assert np.isnan(float(ff.stack_reflectance(0.5, 500.0, n, d)))
+        with pytest.raises(ValueError, match="L \\+ 2"):
+            ff.stack_reflectance(0.5, 500.0, [1.0, 1.5], [10.0])
+        with pytest.raises(ValueError, match="one boolean per layer"):
+            ff.stack_reflectance(0.5, 500.0, [1.0, 1.4, 1.5], [10.0], incoherent=[True, False])
+        with pytest.raises(ValueError, match="polarization"):
+            ff.stack_reflectance(0.5, 500.0, [1.0, 1.5], [], polarization="x")
+
+
+# --- gradients ---------------------------------------------------------------------------------
+def _objective(c, wl, n_re, k, d):
+    """What a fit might use, summed: R_p, T_s, psi and Delta (each from both polarisations'
+    amplitudes: three recursions, so that the gradient compiles in a few seconds)."""
+    n = n_re + 1j * k
+    r = ff.stack_reflectance(c, wl, n, d, polarization="p")
+    t = ff.stack_transmittance(c, wl, n, d, polarization="s")
+    psi, delta = ff.ellipsometry(c, wl, n, d)
+    return jnp.sum(r + 2 * t + psi / 90 + jnp.cos(jnp.radians(delta)))
+
+
+_gradient = jax.jit(jax.grad(_objective, argnums=(0, 2, 3, 4)))
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_gradients_are_finite_on_the_table_and_at_its_hard_points(case):
+    with jax.enable_x64(True):
+        c, wl, n, d = _arrays(case)
+        layers = np.arange(n.shape[-1] - 2) < len(case.d)
+        variants = [
+            (n.real, n.imag, d),
+            (n.real, n.imag, np.zeros_like(d)),  # zero thickness
+            (n.real, np.zeros_like(n.imag), d),  # k = 0
+            (np.broadcast_to(n.real[:, :1], n.shape), np.zeros_like(n.imag), d),  # all matched
+            (np.where(np.r_[False, layers, False], 1.5, n.real), n.imag, d),  # layers of 1.5
+        ]
+        for n_re, k, dd in variants:
+            for cos in (c, np.zeros_like(c), np.ones_like(c)):  # table, grazing, normal
+                grads = _gradient(cos, wl, n_re.copy(), k.copy(), dd.copy())
+                assert all(np.all(np.isfinite(np.asarray(g))) for g in grads), case.name
+
+
+def test_gradients_are_finite_at_the_critical_angle_of_the_substrate():
+    with jax.enable_x64(True):
+        case = CASES[4]  # Kretschmann
+        c, wl, n, d = _arrays(case)
+        c = np.full(POINTS, np.sqrt(1 - (1 / 1.515) ** 2))
+        grads = _gradient(c, wl, n.real.copy(), n.imag.copy(), d.copy())
+        assert all(np.all(np.isfinite(np.asarray(g))) for g in grads)
+
+
+@pytest.mark.parametrize("case", [CASES[0], CASES[1], CASES[3], CASES[4], CASES[5]],
+                         ids=lambda c: c.name)  # fmt: skip
+def test_gradients_match_central_differences(case):
+    with jax.enable_x64(True):
+        c, wl, n, d = _arrays(case)
+        c = 0.005 + 0.99 * c  # inside (0, 1), where the clamp leaves a central difference
+        n_re, k = n.real.copy(), n.imag.copy()
+        d = d.copy()
+        grads = _gradient(c, wl, n_re, k, d)
+        h = 1e-5
+
+        def fd(which, j):
+            """Fourth-order central difference of the objective in one input."""
+            slot = {0: 0, 1: 2, 2: 3, 3: 4}[which]
+            base = [c, wl, n_re, k, d]
+            step = h * max(
+                1.0, float(np.max(np.abs(base[slot] if j is None else base[slot][..., j])))
+            )
+            total = 0.0
+            for weight, offset in ((8, 1), (-8, -1), (-1, 2), (1, -2)):
+                args = [a.copy() for a in base]
+                if j is None:
+                    args[slot] = args[slot] + offset * step
+                else:
+                    args[slot][..., j] += offset * step
+                total += weight * float(_objective(*args))
+            return total / (12 * step)
+
+        media = range(1, len(case.n))
+        checks = [(1, case.position(j)) for j in media] + [(3, j) for j in range(len(case.d))]
+        checks += [(2, case.position(j)) for j in media if case.n[j].imag]
+        for which, j in checks:
+            analytic = float(np.sum(np.asarray(grads[which])[..., j]))
+            numeric = float(fd(which, j))
+            assert abs(analytic - numeric) <= 1e-6 * max(1.0, abs(numeric)), (which, j)
+        # the angle
+        analytic = float(np.sum(np.asarray(grads[0])))
+        numeric = float(fd(0, None))
+        assert abs(analytic - numeric) <= 1e-5 * max(1.0, abs(numeric))
+
+
+# --- float32 ---------------------------------------------------------------------------------
+#: float32 against float64 on the table: R, T within 2e-5 (the Bragg mirror's 20 layers), psi
+#: and Delta within 0.01 degrees.
+F32_ATOL_RT = 2e-5
+F32_ATOL_DEG = 1e-2
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_float32_is_finite_and_near_float64(case):
+    with jax.enable_x64(True):
+        _, r64, t64, psi64, delta64 = _evaluate(case)
+        amp, r32, t32, psi32, delta32 = _evaluate(case, np.float32)
+        assert amp.r_s.dtype == jnp.complex64 and r32[0].dtype == np.float32
+        for a, b in ((r32, r64), (t32, t64)):
+            for x, y in zip(a, b, strict=True):
+                assert np.all(np.isfinite(x))
+                np.testing.assert_allclose(x, y, rtol=0, atol=F32_ATOL_RT)
+        np.testing.assert_allclose(np.asarray(psi32), np.asarray(psi64), atol=F32_ATOL_DEG)
+        turn = np.degrees(np.angle(np.exp(1j * np.radians(np.asarray(delta32, float) - delta64))))
+        np.testing.assert_allclose(turn, 0, atol=F32_ATOL_DEG)
+
+
+def test_float32_gradients_of_thick_absorbers_and_a_plasmon_are_finite():
+    for case in [c for c in CASES if "tungsten" in c.name or "1 mm" in c.name or "gold," in c.name]:
+        c, wl, n, d = _arrays(case, np.float32)
+        for cos in (c, np.zeros_like(c), np.ones_like(c)):
+            grads = _gradient(cos, wl, n.real.copy(), n.imag.copy(), d.copy())
+            assert all(np.asarray(g).dtype == np.float32 for g in grads)
+            assert all(np.all(np.isfinite(np.asarray(g))) for g in grads), case.name
+
+
+# --- transformations and conventions -----------------------------------------------------------
+def test_vmap_over_thickness_equals_broadcasting():
+    with jax.enable_x64(True):
+        d = jnp.linspace(0.0, 300.0, POINTS)[:, None]
+        n = jnp.array([1.0, 2.1, 1.52])
+
+        def one(di):
+            return ff.stack_reflectance(0.8, 550.0, n, di)
+
+        np.testing.assert_allclose(
+            np.asarray(jax.vmap(one)(d)), np.asarray(ff.stack_reflectance(0.8, 550.0, n, d)),
+            rtol=0, atol=1e-15,
+        )  # fmt: skip
+
+
+def test_delta_conventions():
+    """Delta = 180 on bare glass below Brewster's angle, 0 above; negative on a metal, and
+    pyElli's positive; tmm's half a turn away."""
+    with jax.enable_x64(True):
+        c = np.cos(np.radians([0.0, 30.0, 70.0]))
+        _, delta = ff.ellipsometry(c, 633.0, [1.0, 1.5], [])
+        np.testing.assert_allclose(np.asarray(delta), [180.0, 180.0, 0.0], atol=1e-12)
+        psi, delta = ff.ellipsometry(np.cos(np.radians(70.0)), 633.0, [1.0, 0.197 + 3.09j], [])
+        assert -180 < float(delta) < 0
+        _, d_elli = ff.stack.to_pyelli(psi, delta)
+        assert 0 < float(d_elli) < 180
+        _, d_360 = ff.stack.to_pyelli(psi, -float(delta) - 360.0 + 360.0, delta_range=(0, 360))
+        assert 180 < float(d_360) < 360
+        _, back = ff.stack.from_pyelli(psi, d_elli)
+        np.testing.assert_allclose(back, np.asarray(delta))
+
+
+def test_dtype_follows_the_inputs_and_the_flag_is_untouched():
+    r = ff.stack_reflectance(np.float32(0.5), np.float32(500.0), np.array([1.0, 1.5], np.float32),
+                             np.zeros(0, np.float32))  # fmt: skip
+    assert r.dtype == np.float32
+
+
+# --- properties --------------------------------------------------------------------------------
+@jax.jit
+def _rt_unpolarized(c, n, d):
+    return (
+        ff.stack_reflectance(c, 600.0, n, d),
+        ff.stack_transmittance(c, 600.0, n, d),
+    )
+
+
+_index = st.floats(1.0, 4.0)
+_k = st.floats(0.0, 3.0)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    n=st.lists(_index, min_size=6, max_size=6),
+    k=st.lists(_k, min_size=5, max_size=5),
+    d=st.lists(st.floats(0.0, 2000.0), min_size=4, max_size=4),
+    c=st.floats(0.0, 1.0),
+    lossless=st.booleans(),
+)
+def test_energy_is_conserved(n, k, d, c, lossless):
+    """R + T = 1 for lossless stacks (TIR included), A = 1 - R - T >= 0 and R <= 1 otherwise."""
+    with jax.enable_x64(True):
+        index = np.array(n, complex)
+        if not lossless:
+            index[1:] += 1j * np.array(k)
+        r, t = _rt_unpolarized(np.full(4, c), np.broadcast_to(index, (4, 6)),
+                               np.broadcast_to(np.array(d), (4, 4)))  # fmt: skip
+        r, t = float(r[0]), float(t[0])
+        assert 0 <= r <= 1 and 0 <= t <= 1
+        if lossless:
+            assert abs(r + t - 1) < 1e-12
+        else:
+            assert 1 - r - t >= -1e-12
