@@ -432,3 +432,91 @@ def test_energy_is_conserved(n, k, d, c, lossless):
             assert abs(r + t - 1) < 1e-12
         else:
             assert 1 - r - t >= -1e-12
+
+
+# --- descriptions by name and their TOML form ------------------------------------------------
+STACK_TOML = """
+ambient = "air"
+substrate = "bk7"
+[[layer]]
+name = "oxide"
+material = "SiO2"
+thickness_nm = {start = 100, min = 0, max = 500, free = true}
+[[layer]]
+dispersion = "cauchy"
+coefficients = {A = {start = 1.45, min = 1.3, max = 1.7}, B = 0.0036, C = 0}
+thickness_nm = 50
+[[layer]]
+n = 2.0
+k = {start = 0.01, min = 0, free = false}
+thickness_nm = 1e6
+incoherent = true
+"""
+
+
+def test_a_toml_stack_builds_the_arrays_by_name(tmp_path):
+    with jax.enable_x64(True):
+        path = tmp_path / "film.toml"
+        path.write_text(STACK_TOML)
+        stack = ff.Stack.from_toml(path)
+        assert stack == ff.Stack.from_toml(STACK_TOML)
+        assert list(stack.free) == ["oxide.thickness_nm", "layer2.A"]
+        assert stack.free["oxide.thickness_nm"] == ff.stack.StackParameter(100.0, 0.0, 500.0)
+        assert not stack.parameters["layer3.k"].free
+        wl = np.array([450.0, 600.0])
+        silica, glass = ff.materials.load("SiO2"), ff.materials.load("bk7")
+        cauchy = ff.dispersion.Cauchy()(wl, {"A": 1.45, "B": 0.0036, "C": 0.0})
+        n = np.stack([np.ones(2), np.interp(wl, silica.wavelength_nm, silica.n) + 0j, cauchy,
+                      np.full(2, 2.0 + 0.01j),
+                      np.interp(wl, glass.wavelength_nm, glass.n)
+                      + 1j * np.interp(wl, glass.wavelength_nm, glass.k)], axis=-1)  # fmt: skip
+        np.testing.assert_allclose(np.asarray(stack.indices(wl)), n, rtol=1e-15)
+        direct = ff.stack_reflectance(0.9, wl, n, [100.0, 50.0, 1e6], incoherent=[0, 0, 1])
+        np.testing.assert_allclose(np.asarray(stack.reflectance(0.9, wl)), np.asarray(direct))
+        thicker = stack.reflectance(0.9, wl, values={"oxide.thickness_nm": 120.0})
+        assert not np.allclose(np.asarray(thicker), np.asarray(direct))
+        with pytest.raises(ValueError, match="coherent stack"):
+            stack.ellipsometry(0.9, wl)
+
+
+def test_a_stack_from_python_objects():
+    with jax.enable_x64(True):
+        film = ff.stack.Medium(dispersion=ff.dispersion.Cauchy(),
+                               coefficients={"A": 1.45, "B": 0.0, "C": 0.0})  # fmt: skip
+        stack = ff.Stack(1.0, [ff.Layer(film, 80.0), ff.Layer("gold", 30.0)], 1.5 + 0j)
+        wl = 600.0
+        gold = ff.materials.load("gold").at(wl)
+        n = [1.0, 1.45, gold[0] + 1j * gold[1], 1.5]
+        psi, delta = stack.ellipsometry(0.6, wl)
+        ref = ff.ellipsometry(0.6, wl, n, [80.0, 30.0])
+        np.testing.assert_allclose([float(psi), float(delta)], [float(x) for x in ref], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ('ambient = "air"', "<text>: substrate: missing; add substrate"),
+        ('ambient = 1\nsubstrate = "unobtainium"', "substrate: unknown material 'unobtainium'"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4", "layer\\[0\\]: no thickness_nm; add"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = {start = -1, min = 0}",
+         "layer\\[0\\].thickness_nm: start -1 is outside"),
+        ('ambient = 1\nsubstrate = 1.5\n[[layer]]\nmaterial = "gold"\nn = 3\nthickness_nm = 3',
+         "exactly one"),
+        ('ambient = 1\nsubstrate = 1.5\n[[layer]]\ndispersion = "cauchy"\n'
+         "coefficients = {A = 1}\nthickness_nm = 3", "coefficients: the cauchy model takes"),
+        ('ambient = 1\nsubstrate = 1.5\n[[layer]]\nmaterial = "gold"\nthickness = 3',
+         "layer\\[0\\].thickness: unknown key; use"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = {start = 1, fre = 1}",
+         "unknown key 'fre'"),
+        ("ambient = [", "<text>: not TOML"),
+    ],
+)  # fmt: skip
+def test_bad_toml_is_one_line_naming_the_key_and_the_fix(text, message):
+    with pytest.raises(ValueError, match=message) as error:
+        ff.Stack.from_toml(text)
+    assert "\n" not in str(error.value) and "; " in str(error.value)
+
+
+def test_a_missing_toml_file_is_named(tmp_path):
+    with pytest.raises(ValueError, match=r"missing\.toml: cannot read"):
+        ff.Stack.from_toml(tmp_path / "missing.toml")

@@ -52,6 +52,8 @@ from .io import read_measurements as read_measurements
 from .io import write_results as write_results
 from .scene import Scene as Scene
 from .scene import SceneError as SceneError
+from .stack import Layer as Layer
+from .stack import Stack as Stack
 from .stack import StackAmplitudes as StackAmplitudes
 from .stack import ellipsometry as ellipsometry
 from .stack import stack_amplitudes as stack_amplitudes
@@ -66,6 +68,7 @@ __all__ = [
     "SCHLICK",
     "ErrorReport",
     "FitResult",
+    "Layer",
     "MeasurementError",
     "Measurements",
     "Model",
@@ -75,6 +78,7 @@ __all__ = [
     "SceneError",
     "SmallLevenbergMarquardt",
     "Solution",
+    "Stack",
     "StackAmplitudes",
     "conductor",
     "critical_angle",

@@ -3,10 +3,16 @@
 ``_waves`` (the normal wavevector component and admittances, with the branch that decays),
 ``_coherent`` (the normalised transfer matrix: amplitudes of a coherent stack),
 ``_incoherent`` (thick layers by intensities), ``_models`` (the public R, T and amplitudes),
-``_ellipsometry`` (psi, Delta and the conversions to tmm and pyElli). docs/stacks.md gives the
+``_ellipsometry`` (psi, Delta and the conversions to tmm and pyElli), ``_describe`` (stacks by
+name: :class:`Stack`, :class:`Layer`, :class:`Medium`, :class:`StackParameter`) and ``_toml``
+(their TOML form). docs/stacks.md gives the
 conventions, the formulation and the validation.
 """
 
+from ._describe import Layer as Layer
+from ._describe import Medium as Medium
+from ._describe import Stack as Stack
+from ._describe import StackParameter as StackParameter
 from ._ellipsometry import ellipsometry as ellipsometry
 from ._ellipsometry import from_pyelli as from_pyelli
 from ._ellipsometry import from_tmm as from_tmm
@@ -18,7 +24,11 @@ from ._models import stack_reflectance as stack_reflectance
 from ._models import stack_transmittance as stack_transmittance
 
 __all__ = [
+    "Layer",
+    "Medium",
+    "Stack",
     "StackAmplitudes",
+    "StackParameter",
     "ellipsometry",
     "from_pyelli",
     "from_tmm",
