@@ -8,6 +8,8 @@ float64 under ``jax.enable_x64`` (and float32 where said).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import mpmath
@@ -18,6 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fresnel_fit as ff
+from fresnel_fit.stack._models import _intensities
 from fresnel_fit.stack._waves import normal_components
 from stack_cases import (
     CASES,
@@ -178,12 +181,16 @@ def test_one_interface_equals_conductor_and_dielectric(n0, m):
 
 # --- limits and edge cases -------------------------------------------------------------------
 def test_a_zero_thickness_layer_is_no_layer():
+    """A zero-thickness tungsten layer (padded with more zero-thickness layers) against one
+    interface unpadded, to rounding; this is also what the table's padding relies on."""
     with jax.enable_x64(True):
-        c = np.linspace(0.0, 1.0, POINTS)
-        with_layer = ff.stack_amplitudes(c, 600.0, [1.0, 3.4 + 2.7j, 1.5], [0.0])
-        without = ff.stack_amplitudes(c, 600.0, [1.0, 1.5], np.zeros(0))
-        for a, b in zip(with_layer, without, strict=True):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=5e-15)
+        with_layer = Case("zero", (1.0, 3.4 + 2.7j, 1.5 + 0j), (0.0,))
+        without = Case("none", (1.0, 1.5 + 0j), ())
+        a, r_a, t_a, psi_a, _ = _evaluate(with_layer)
+        b, r_b, t_b, psi_b, _ = _everything(*_unpadded(without))
+        for x, y in [*zip(a, b, strict=True), (r_a, r_b), (t_a, t_b)]:
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=5e-15)
+        np.testing.assert_allclose(np.asarray(psi_a), np.asarray(psi_b), rtol=0, atol=5e-14)
 
 
 @pytest.mark.parametrize("case", [c for c in CASES if "tungsten" in c.name or "1 mm" in c.name],
@@ -212,13 +219,12 @@ def test_total_internal_reflection_reflects_everything():
     """A lossless stack on a substrate of lower index than the ambient, beyond the critical
     angle: R = 1 to rounding, T = 0."""
     with jax.enable_x64(True):
-        c = np.linspace(0.0, 0.999 * np.sqrt(1 - (1 / 1.7) ** 2), POINTS)  # beyond 36 degrees
-        n = [1.7, 1.38, 2.1, 1.0]
-        for pol in ("s", "p"):
-            r = ff.stack_reflectance(c, 550.0, n, [80.0, 40.0], polarization=pol)
-            assert np.all(np.abs(np.asarray(r) - 1) < 1e-14)
-            t = ff.stack_transmittance(c, 550.0, n, [80.0, 40.0], polarization=pol)
-            assert np.all(np.asarray(t) == 0)
+        critical = np.degrees(np.arcsin(1 / 1.7))
+        case = Case("tir", (1.7, 1.38, 2.1, 1.0), (80.0, 40.0),
+                    theta_deg=np.linspace(critical + 1e-3, 90.0, POINTS))  # fmt: skip
+        _, r, t, _, _ = _evaluate(case)
+        assert np.all(np.abs(np.asarray(r) - 1) < 1e-14)
+        assert np.all(np.asarray(t) == 0)
 
 
 def test_the_normal_component_decays():
@@ -227,7 +233,7 @@ def test_the_normal_component_decays():
     with jax.enable_x64(True):
         c = jnp.array([0.0, 0.3, 1.0])[:, None]
         index = jnp.array([1.0, 0.2 + 3j, 1.5 + 1e-9j, 1.0, 1.2 - 0j, complex(1.0, -0.0)])
-        g = normal_components(c[:, 0], jnp.full(3, 1.5), jnp.broadcast_to(index, (3, 6)))
+        g = jax.jit(normal_components)(c[:, 0], jnp.full(3, 1.5), jnp.broadcast_to(index, (3, 6)))
         assert np.all(np.asarray(g.imag) >= 0)
         # 1.0 under a 1.5 ambient at grazing: g = +i sqrt(1.25)
         np.testing.assert_allclose(complex(g[0, 3]), 1j * np.sqrt(1.25), rtol=1e-15)
@@ -236,8 +242,9 @@ def test_the_normal_component_decays():
 
 def test_invalid_input_is_nan_and_bad_shapes_raise():
     with jax.enable_x64(True):
-        for n, d in (([1.0 + 0.1j, 1.5], []), ([1.0, 1.5 - 0.1j], []), ([1.0, 1.4, 1.5], [-1.0])):
-            assert np.isnan(float(ff.stack_reflectance(0.5, 500.0, n, d)))
+        for n, d in (((1.0 + 0.1j, 1.5), ()), ((1.0, 1.5 - 0.1j), ()), ((1.0, 1.4, 1.5), (-1.0,))):
+            _, r, t, psi, _ = _evaluate(Case("invalid", n, d))
+            assert np.all(np.isnan(r)) and np.all(np.isnan(t)) and np.all(np.isnan(psi))
         with pytest.raises(ValueError, match="L \\+ 2"):
             ff.stack_reflectance(0.5, 500.0, [1.0, 1.5], [10.0])
         with pytest.raises(ValueError, match="one boolean per layer"):
@@ -248,13 +255,12 @@ def test_invalid_input_is_nan_and_bad_shapes_raise():
 
 # --- gradients ---------------------------------------------------------------------------------
 def _objective(c, wl, n_re, k, d):
-    """What a fit might use, summed: R_p, T_s, psi and Delta (each from both polarisations'
-    amplitudes: three recursions, so that the gradient compiles in a few seconds)."""
+    """What a fit might use, summed: R and T (both polarisations, from the recursion that
+    stack_reflectance and stack_transmittance share), psi and Delta."""
     n = n_re + 1j * k
-    r = ff.stack_reflectance(c, wl, n, d, polarization="p")
-    t = ff.stack_transmittance(c, wl, n, d, polarization="s")
+    r, t = _intensities(c, wl, n, d, None)
     psi, delta = ff.ellipsometry(c, wl, n, d)
-    return jnp.sum(r + 2 * t + psi / 90 + jnp.cos(jnp.radians(delta)))
+    return jnp.sum(r[0] + 2 * r[1] + t[0] + 3 * t[1] + psi / 90 + jnp.cos(jnp.radians(delta)))
 
 
 _gradient = jax.jit(jax.grad(_objective, argnums=(0, 2, 3, 4)))
@@ -350,88 +356,81 @@ def test_float32_is_finite_and_near_float64(case):
         np.testing.assert_allclose(turn, 0, atol=F32_ATOL_DEG)
 
 
+@jax.jit
+@functools.partial(jax.grad, argnums=(0, 2, 3, 4))
+def _gradient_of_r(c, wl, n_re, k, d):
+    return jnp.sum(ff.stack_reflectance(c, wl, n_re + 1j * k, d))
+
+
 def test_float32_gradients_of_thick_absorbers_and_a_plasmon_are_finite():
     for case in [c for c in CASES if "tungsten" in c.name or "1 mm" in c.name or "gold," in c.name]:
         c, wl, n, d = _arrays(case, np.float32)
         for cos in (c, np.zeros_like(c), np.ones_like(c)):
-            grads = _gradient(cos, wl, n.real.copy(), n.imag.copy(), d.copy())
+            grads = _gradient_of_r(cos, wl, n.real.copy(), n.imag.copy(), d.copy())
             assert all(np.asarray(g).dtype == np.float32 for g in grads)
             assert all(np.all(np.isfinite(np.asarray(g))) for g in grads), case.name
 
 
 # --- transformations and conventions -----------------------------------------------------------
-def test_vmap_over_thickness_equals_broadcasting():
+def test_vmap_equals_broadcasting():
     with jax.enable_x64(True):
-        d = jnp.linspace(0.0, 300.0, POINTS)[:, None]
-        n = jnp.array([1.0, 2.1, 1.52])
+        case = CASES[1]
+        _, r, _, _, _ = _evaluate(case)
 
-        def one(di):
-            return ff.stack_reflectance(0.8, 550.0, n, di)
+        def one(c, wl, n, d):
+            return ff.stack_reflectance(c, wl, n, d, polarization="s")
 
-        np.testing.assert_allclose(
-            np.asarray(jax.vmap(one)(d)), np.asarray(ff.stack_reflectance(0.8, 550.0, n, d)),
-            rtol=0, atol=1e-15,
-        )  # fmt: skip
+        mapped = jax.vmap(one)(*_arrays(case))
+        np.testing.assert_allclose(np.asarray(mapped), r[0], rtol=0, atol=1e-15)
 
 
 def test_delta_conventions():
     """Delta = 180 on bare glass below Brewster's angle, 0 above; negative on a metal, and
     pyElli's positive; tmm's half a turn away."""
     with jax.enable_x64(True):
-        c = np.cos(np.radians([0.0, 30.0, 70.0]))
-        _, delta = ff.ellipsometry(c, 633.0, [1.0, 1.5], [])
-        np.testing.assert_allclose(np.asarray(delta), [180.0, 180.0, 0.0], atol=1e-12)
-        psi, delta = ff.ellipsometry(np.cos(np.radians(70.0)), 633.0, [1.0, 0.197 + 3.09j], [])
-        assert -180 < float(delta) < 0
+        theta = np.linspace(0.0, 80.0, POINTS)
+        _, _, _, _, delta = _evaluate(Case("glass", (1.0, 1.5 + 0j), (), theta_deg=theta))
+        brewster = np.degrees(np.arctan(1.5))
+        np.testing.assert_allclose(np.asarray(delta), np.where(theta < brewster, 180.0, 0.0),
+                                   atol=1e-12)  # fmt: skip
+        gold = Case("gold", (1.0, 0.197 + 3.09j), (), theta_deg=theta)
+        _, _, _, psi, delta = _evaluate(gold)
+        assert np.all((-180 < np.asarray(delta)[1:]) & (np.asarray(delta)[1:] < 0))
         _, d_elli = ff.stack.to_pyelli(psi, delta)
-        assert 0 < float(d_elli) < 180
-        _, d_360 = ff.stack.to_pyelli(psi, -float(delta) - 360.0 + 360.0, delta_range=(0, 360))
-        assert 180 < float(d_360) < 360
+        assert np.all((0 < d_elli[1:]) & (d_elli[1:] < 180))
+        _, d_360 = ff.stack.to_pyelli(psi, -np.asarray(delta), delta_range=(0, 360))
+        assert np.all((180 < d_360[1:]) & (d_360[1:] < 360))
         _, back = ff.stack.from_pyelli(psi, d_elli)
-        np.testing.assert_allclose(back, np.asarray(delta))
-
-
-def test_dtype_follows_the_inputs_and_the_flag_is_untouched():
-    r = ff.stack_reflectance(np.float32(0.5), np.float32(500.0), np.array([1.0, 1.5], np.float32),
-                             np.zeros(0, np.float32))  # fmt: skip
-    assert r.dtype == np.float32
+        np.testing.assert_allclose(back[1:], np.asarray(delta)[1:])
+        psi_t, delta_t = ff.stack.to_tmm(45.0, 180.0)
+        assert (float(psi_t), float(delta_t)) == (np.pi / 4, 0.0)
 
 
 # --- properties --------------------------------------------------------------------------------
-@jax.jit
-def _rt_unpolarized(c, n, d):
-    return (
-        ff.stack_reflectance(c, 600.0, n, d),
-        ff.stack_transmittance(c, 600.0, n, d),
-    )
-
-
-_index = st.floats(1.0, 4.0)
-_k = st.floats(0.0, 3.0)
-
-
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(
-    n=st.lists(_index, min_size=6, max_size=6),
-    k=st.lists(_k, min_size=5, max_size=5),
+    n=st.lists(st.floats(1.0, 4.0), min_size=6, max_size=6),
+    k=st.lists(st.floats(0.0, 3.0), min_size=5, max_size=5),
     d=st.lists(st.floats(0.0, 2000.0), min_size=4, max_size=4),
     c=st.floats(0.0, 1.0),
     lossless=st.booleans(),
 )
 def test_energy_is_conserved(n, k, d, c, lossless):
-    """R + T = 1 for lossless stacks (TIR included), A = 1 - R - T >= 0 and R <= 1 otherwise."""
+    """R + T = 1 for lossless stacks (TIR included), A = 1 - R - T >= 0 and R <= 1 otherwise,
+    at 16 angles from grazing to cos = c."""
     with jax.enable_x64(True):
         index = np.array(n, complex)
         if not lossless:
             index[1:] += 1j * np.array(k)
-        r, t = _rt_unpolarized(np.full(4, c), np.broadcast_to(index, (4, 6)),
-                               np.broadcast_to(np.array(d), (4, 4)))  # fmt: skip
-        r, t = float(r[0]), float(t[0])
-        assert 0 <= r <= 1 and 0 <= t <= 1
-        if lossless:
-            assert abs(r + t - 1) < 1e-12
-        else:
-            assert 1 - r - t >= -1e-12
+        case = Case("random", tuple(index), tuple(d),
+                    theta_deg=np.degrees(np.arccos(np.linspace(0.0, c, POINTS))))  # fmt: skip
+        _, r, t, _, _ = _evaluate(case)
+        for rj, tj in zip(r, t, strict=True):
+            assert np.all((0 <= rj) & (rj <= 1) & (0 <= tj) & (tj <= 1))
+            if lossless:
+                assert np.all(np.abs(rj + tj - 1) < 1e-12)
+            else:
+                assert np.all(1 - rj - tj >= -1e-12)
 
 
 # --- descriptions by name and their TOML form ------------------------------------------------

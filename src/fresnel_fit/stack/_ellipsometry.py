@@ -73,7 +73,9 @@ def _ellipsometry(
     mod_s = safe_sqrt(jnp.real(a.r_s) ** 2 + jnp.imag(a.r_s) ** 2)
     both_zero = (mod_p == 0) & (mod_s == 0)
     psi = jnp.where(both_zero, 0, jnp.arctan2(mod_p, jnp.where(both_zero, 1, mod_s)))
-    return jnp.degrees(psi), delta
+    # safe_sqrt maps NaN to 0: invalid input (NaN amplitudes) stays NaN here too
+    invalid = jnp.isnan(re) | jnp.isnan(im)
+    return jnp.where(invalid, jnp.nan, jnp.degrees(psi)), delta
 
 
 def _half_open(delta_deg: np.ndarray) -> np.ndarray:
