@@ -230,7 +230,8 @@ NOTEBOOKS["03_material_design.ipynb"] = [
 the colour pipeline? Three designs: (a) a dielectric whose reflectance at 60° is 0.10; (b) the
 real-time material (base colour, metallic, F82 tint) that best matches measured gold at every
 angle; (c) a hypothetical metal with a chosen F0 colour and a neutral edge, checked for physical
-plausibility.""",
+plausibility; (d) the same metal designed through a Drude–Lorentz model, so that its spectra obey
+Kramers–Kronig.""",
     ),
     (
         "code",
@@ -352,13 +353,60 @@ plt.figure(figsize=(6, 3.5))
 plt.plot(knots, n, "o-", label="n"); plt.plot(knots, k, "s-", label="k")
 plt.xlabel("wavelength (nm)"); plt.legend(); plt.title("designed metal"); plt.show()""",
     ),
+    (
+        "md",
+        """## (d) The same metal, causal by construction
+
+Nine free knots of n and k need not belong to any real material: a real ε(λ) = (n + ik)² obeys
+the Kramers–Kronig relations (ε₁ follows from ε₂ at all wavelengths). Designing instead the
+coefficients of a Drude–Lorentz model (`ff.dispersion.DrudeLorentz(2)`: a free-electron term
+and two bound oscillators, every strength and width kept positive by `exp`) gives spectra that
+obey them, and are passive (ε₂ ≥ 0), whatever the optimiser does. `ff.kramers_kronig_residual`
+measures how far each design is from a causal spectrum.""",
+    ),
+    (
+        "code",
+        """model = ff.dispersion.DrudeLorentz(2)
+names = [name for name in model.names if name != "wp_eV"]  # wp_eV is held: only f_j wp**2 matter
+wavelengths = jnp.linspace(380.0, 780.0, 41)
+start = {"eps_inf": 1.5, "f0": 0.8, "gamma0_eV": 0.05, "f1": 0.05, "omega1_eV": 2.2, "gamma1_eV": 0.6,
+         "f2": 0.4, "omega2_eV": 4.0, "gamma2_eV": 2.0}
+
+def coefficients(z):
+    return {"wp_eV": 9.0} | {name: start[name] * jnp.exp(z[i]) for i, name in enumerate(names)}
+
+def dl_residuals(z, _):
+    n_dl, k_dl = model.nk(wavelengths, coefficients(z))
+    f0 = ff.rgb_f0(wavelengths, n_dl, k_dl)
+    edge = ff.rgb_reflectance(wavelengths, n_dl, k_dl, 80.0)
+    return jnp.concatenate([f0 - target_f0, edge - edge.mean(), 1e-3 * z])
+
+dl = optx.least_squares(dl_residuals, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10), jnp.zeros(len(names)), max_steps=500)
+n_dl, k_dl = model.nk(wavelengths, coefficients(dl.value))
+f0_dl = ff.rgb_f0(wavelengths, n_dl, k_dl); edge_dl = ff.rgb_reflectance(wavelengths, n_dl, k_dl, 80.0)
+print({name: round(float(v), 4) for name, v in coefficients(dl.value).items()})
+print(f"F0 = {np.round(f0_dl, 4)}; edge at 80 deg = {np.round(edge_dl, 4)}, spread {float(edge_dl.max() - edge_dl.min()):.2e}")""",
+    ),
+    (
+        "code",
+        """kk_knots = ff.kramers_kronig_residual(np.asarray(knots), np.asarray(n), np.asarray(k)).relative
+kk_dl = ff.kramers_kronig_residual(np.asarray(wavelengths), np.asarray(n_dl), np.asarray(k_dl)).relative
+print(f"Kramers-Kronig residual (RMS of eps_1 - KK(eps_2) over RMS |eps|): nine knots {kk_knots:.3g}, "
+      f"Drude-Lorentz {kk_dl:.2g}")
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.plot(knots, n, "o", label="n, knots"); ax.plot(knots, k, "s", label="k, knots")
+ax.plot(wavelengths, n_dl, "-", label="n, Drude-Lorentz"); ax.plot(wavelengths, k_dl, "-", label="k, Drude-Lorentz")
+ax.set(xlabel="wavelength (nm)", title="two designs of the same F0"); ax.legend(); plt.show()""",
+    ),
     ("md", "## Conclusion"),
     (
         "code",
         """print(f"(a) n = {n_design:.4f} gives R(60 deg) = 0.10; (b) the fitted F82-tint gold has an rms colour error of "
       f"{after:.4f} over angle, {before / after:.1f}x less than Schlick with F0 = rgb_f0 ({before:.4f}); "
       f"(c) the designed metal reaches F0 ({', '.join(f'{x:.3f}' for x in f0)}) with an edge spread of "
-      f"{float(edge.max() - edge.min()):.1e}, k >= 0 and R <= 1 everywhere.")""",
+      f"{float(edge.max() - edge.min()):.1e}, k >= 0 and R <= 1 everywhere; "
+      f"(d) through a Drude-Lorentz model it reaches F0 ({', '.join(f'{x:.3f}' for x in f0_dl)}) with an edge spread of "
+      f"{float(edge_dl.max() - edge_dl.min()):.1e} and a Kramers-Kronig residual of {kk_dl:.1g}, against {kk_knots:.2g} for the free knots.")""",
     ),
 ]
 
@@ -462,6 +510,103 @@ gradients = [float(grad(c_crit + o)) for o in (1e-2, 1e-4, 1e-6, 1e-9, 0.0, -1e-
         """print(f"Total internal reflection starts at {critical:.2f} degrees from water and "
       f"{np.degrees(float(ff.critical_angle(glass, 1.0))):.2f} from BK7; the diver's window is {2 * critical:.1f} degrees "
       f"wide; every gradient near the critical angle is finite (largest {max(abs(g) for g in gradients):.3g}).")""",
+    ),
+]
+
+
+NOTEBOOKS["05_dispersion_fits.ipynb"] = [
+    (
+        "md",
+        """# One dispersion model for a whole spectrum
+
+**Question:** a file holds reflectance over angle at 21 wavelengths. Fitting each wavelength
+alone gives 21 independent (n, k) pairs, each with its own noise and nothing tying neighbours
+together. How much better is one Drude–Lorentz model fitted to every wavelength and angle at
+once, and is it consistent with causality (Kramers–Kronig) where the per-wavelength spectrum is
+not? The file, `data/synthetic/gold_rakic_spectral_noisy.csv`, was generated from Rakić's
+five-oscillator model of gold with noise σ = 0.001, so the truth is known.""",
+    ),
+    (
+        "code",
+        """from pathlib import Path
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+
+import fresnel_fit as ff
+
+DATA = Path("..") / "data" / "synthetic"
+gold = ff.read_measurements(DATA / "gold_rakic_spectral_noisy.csv")
+w = np.array([curve.wavelength_nm for curve in gold.curves])
+print(f"{len(gold.curves)} wavelengths from {w.min():g} to {w.max():g} nm, {gold.curves[0].theta_deg.size} angles each")
+with jax.enable_x64(True):
+    truth = np.asarray(ff.dispersion.DrudeLorentz(5)(w, ff.dispersion.RAKIC["gold"]))""",
+    ),
+    (
+        "md",
+        """## The fit
+
+`ff.fit_dispersion` first fits each wavelength's (n, k) alone (kept as `fit.spectrum`), fits
+the model to that spectrum from automatic starts, then refines the model's coefficients on the
+reflectances themselves: one least-squares problem over all 945 points, whose covariance gives
+the coefficients' error bars and the 1σ bands of n(λ) and k(λ). A two-oscillator Drude–Lorentz
+model has nine free coefficients here (`wp_eV` is held: only the products f_j·ωp² matter).""",
+    ),
+    (
+        "code",
+        """fit = ff.fit_dispersion(gold, "drude-lorentz:2")
+print(f"chi2/dof = {fit.chi2_dof:.3f}, AIC = {fit.aic:.1f}, BIC = {fit.bic:.1f}, converged: {fit.converged}")
+print(f"flags: {fit.reason or 'none'}")
+for name in fit.free:
+    print(f"  {name:10} = {fit.coefficients[name]:.4f} ± {fit.stderr[name]:.4f}")""",
+    ),
+    (
+        "md",
+        """The coefficients trade off (the condition-number flag): several oscillator shapes describe
+these data equally well, so single coefficients are loosely determined even where n(λ) and k(λ)
+are tight. n(λ) and k(λ) are what the data pin down: compare those with the truth.""",
+    ),
+    (
+        "code",
+        """alone = fit.spectrum
+rms = lambda x: float(np.sqrt(np.mean(x**2)))
+n_alone, n_model = rms(alone["n"] - truth.real), rms(fit.n - truth.real)
+k_alone, k_model = rms(alone["k"] - truth.imag), rms(fit.k - truth.imag)
+print(f"rms error of n: per wavelength {n_alone:.4f}, dispersion model {n_model:.4f} ({n_alone / n_model:.1f}x smaller)")
+print(f"rms error of k: per wavelength {k_alone:.4f}, dispersion model {k_model:.4f} ({k_alone / k_model:.1f}x smaller)")
+pull_n = (fit.n - truth.real) / fit.n_stderr
+print(f"model n within its 1-sigma band at {np.mean(np.abs(pull_n) < 1):.0%} of the wavelengths, within 3 sigma at {np.mean(np.abs(pull_n) < 3):.0%}")
+kk_alone = ff.kramers_kronig_residual(w, alone["n"], alone["k"]).relative
+kk_model = ff.kramers_kronig_residual(w, fit.n, fit.k).relative
+print(f"Kramers-Kronig residual: per wavelength {kk_alone:.3g}, dispersion model {kk_model:.2g}")""",
+    ),
+    (
+        "code",
+        """dense = np.linspace(w.min(), w.max(), 301)
+n, n_err, k, k_err = fit.nk(dense)
+with jax.enable_x64(True):
+    exact = np.asarray(ff.dispersion.DrudeLorentz(5)(dense, ff.dispersion.RAKIC["gold"]))
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+for ax, value, err, points, points_err, true, label in (
+    (axes[0], n, n_err, alone["n"], alone["n_stderr"], exact.real, "n"),
+    (axes[1], k, k_err, alone["k"], alone["k_stderr"], exact.imag, "k"),
+):
+    ax.fill_between(dense, value - 3 * err, value + 3 * err, alpha=0.3, label="dispersion fit ± 3σ")
+    ax.plot(dense, value, label="dispersion fit")
+    ax.errorbar(w, points, points_err, fmt="o", ms=3, label="each wavelength alone")
+    ax.plot(dense, true, "k--", lw=1, label="truth (Rakić)")
+    ax.set(xlabel="wavelength (nm)", ylabel=label)
+axes[0].legend(fontsize=8)
+plt.show()""",
+    ),
+    ("md", "## Conclusion"),
+    (
+        "code",
+        """print(f"One Drude-Lorentz fit of all {len(w)} wavelengths (chi2/dof {fit.chi2_dof:.2f}) recovers n(lambda) with an rms "
+      f"error of {n_model:.4f}, {n_alone / n_model:.1f}x smaller than fitting each wavelength alone ({n_alone:.4f}), and k with "
+      f"{k_model:.3f} against {k_alone:.3f}; its spectrum is Kramers-Kronig consistent (residual {kk_model:.1g}, against "
+      f"{kk_alone:.2g} for the per-wavelength spectrum).")""",
     ),
 ]
 

@@ -11,16 +11,18 @@ from nbclient import NotebookClient
 
 FOLDER = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(FOLDER.glob("*.ipynb"))
-#: Each cell must finish within this many seconds (the whole notebooks take 6-21 s here).
-CELL_TIMEOUT_S = 60
+#: Each cell must finish within this many seconds (a first dispersion fit compiles for 30-90 s on two
+#: loaded cores; the other cells take seconds).
+CELL_TIMEOUT_S = 240
 
 
-def test_the_four_notebooks_exist():
+def test_the_five_notebooks_exist():
     assert [p.name for p in NOTEBOOKS] == [
         "01_fit_ior_from_csv.ipynb",
         "02_where_schlick_fails.ipynb",
         "03_material_design.ipynb",
         "04_total_internal_reflection.ipynb",
+        "05_dispersion_fits.ipynb",
     ]
 
 
