@@ -11,8 +11,8 @@ from nbclient import NotebookClient
 
 FOLDER = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(FOLDER.glob("*.ipynb"))
-#: Each cell must finish within this many seconds (a first dispersion fit compiles for 30-90 s on two
-#: loaded cores; the other cells take seconds).
+#: Each cell must finish within this many seconds (a first dispersion fit compiles for 30-90 s
+#: on two loaded cores; the other cells take seconds).
 CELL_TIMEOUT_S = 240
 
 
