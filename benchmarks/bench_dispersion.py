@@ -12,7 +12,9 @@ data's 1.24-4.13 eV, where only their sum is determined), in one process:
   --repeat), from a start 10 % off every coefficient;
 * ``scipy.optimize.least_squares`` (method "trf", its default, and "lm") on the same
   residual from the same start: the residual and its Jacobian jitted JAX float64 (the
-  strongest peer: scipy's own work is then the step computation), warm;
+  strongest peer: scipy's own work is then the step computation), and "trf" with scipy's
+  finite-difference Jacobian of the same jitted residual (what a residual function alone
+  gives scipy), warm;
 * the whole ``ff.fit_dispersion`` warm (per-wavelength fits, the spectrum stage from its
   automatic starts, the joint solve), and the error of each fit's n(λ), k(λ).
 
@@ -126,13 +128,14 @@ def measure(repeat: int) -> None:
         fun(jnp.asarray(z0)).block_until_ready()
         jac(jnp.asarray(z0)).block_until_ready()
         peers = {}
-        for method in ("trf", "lm"):
+        for method, jacobian in (("trf", "jax"), ("lm", "jax"), ("trf", "2-point")):
 
-            def scipy_fit(method=method):
+            def scipy_fit(method=method, jacobian=jacobian):
+                analytic = jacobian == "jax"
                 return scipy.optimize.least_squares(
                     lambda z: np.asarray(fun(jnp.asarray(z))),
                     z0,
-                    jac=lambda z: np.asarray(jac(jnp.asarray(z))),
+                    jac=(lambda z: np.asarray(jac(jnp.asarray(z)))) if analytic else "2-point",
                     method=method,
                     x_scale="jac",
                 )
@@ -140,7 +143,8 @@ def measure(repeat: int) -> None:
             seconds, out = timed(scipy_fit, max(3, repeat // 4))
             values = {p.name: float(p.q_of_z(jnp.asarray(out.x[i])))
                       for i, p in enumerate(parameters)}  # fmt: skip
-            peers[method] = (seconds, values, 2 * float(out.cost), int(out.nfev))
+            label = f"{method}, {'JAX' if jacobian == 'jax' else 'finite-difference'} Jacobian"
+            peers[label] = (seconds, values, 2 * float(out.cost), int(out.nfev))
 
     measurements = Measurements(
         "bench.csv", "unpolarized", 1.0, None,
@@ -154,17 +158,17 @@ def measure(repeat: int) -> None:
     print(f"Drude-Lorentz(3) dispersion fit: {WAVELENGTHS.size} wavelengths x {THETA.size} "
           f"angles = {r.size} points, {len(free)} shared coefficients, "
           f"sigma = {SIGMA:g}")  # fmt: skip
-    print(f"{'fit':<44} {'warm ms':>9} {'x engine':>9} {'chi2':>8} {'n err':>8} {'k err':>8}")
+    print(f"{'fit':<52} {'warm ms':>9} {'x engine':>9} {'chi2':>8} {'n err':>8} {'k err':>8}")
     n_err, k_err = nk_error(found)
-    print(f"{'ff.fit (joint solve; compile ' + f'{compile_s:.1f} s)':<44} {engine_s * 1e3:9.2f} "
+    print(f"{'ff.fit (joint solve; compile ' + f'{compile_s:.1f} s)':<52} {engine_s * 1e3:9.2f} "
           f"{1.0:9.1f} {chi2:8.1f} {n_err:8.1e} {k_err:8.1e}")  # fmt: skip
     for method, (seconds, values, cost, nfev) in peers.items():
         n_err, k_err = nk_error(values)
-        label = f"scipy least_squares {method} ({nfev} evaluations)"
-        print(f"{label:<44} {seconds * 1e3:9.2f} {seconds / engine_s:9.1f} {cost:8.1f} "
+        label = f"scipy {method} ({nfev} evals)"
+        print(f"{label:<52} {seconds * 1e3:9.2f} {seconds / engine_s:9.1f} {cost:8.1f} "
               f"{n_err:8.1e} {k_err:8.1e}")  # fmt: skip
     n_err, k_err = nk_error({k: whole.coefficients[k] for k in free})
-    print(f"{'ff.fit_dispersion (all three stages)':<44} {whole_s * 1e3:9.2f} "
+    print(f"{'ff.fit_dispersion (all three stages)':<52} {whole_s * 1e3:9.2f} "
           f"{whole_s / engine_s:9.1f} {whole.chi2:8.1f} {n_err:8.1e} {k_err:8.1e}")  # fmt: skip
     print(
         f"(n err, k err: the largest relative error of n(λ), k(λ) against the truth; "
