@@ -212,3 +212,21 @@ def test_cli_shares_a_scale_per_file(tmp_path, capsys) -> None:
     assert all(r["shared"] == ["scale"] for r in records)
     assert main(["fit", str(path), "--shared", "scale"]) == 2
     assert "add --free-scale" in capsys.readouterr().err
+
+
+def test_the_damping_stays_finite_where_no_decrease_was_predicted() -> None:
+    """Nielsen's update divides by the predicted decrease: a prediction of 0 (a zero step)
+    or below (rounding) counts as a gain of 0, and the damping stays finite and positive."""
+    import jax.numpy as jnp
+
+    from fresnel_fit.fit._shared import Joint, _damping
+
+    state = Joint(*(None,) * 4, damping=jnp.full(4, 1e-3), growth=jnp.full(4, 2.0),
+                  sse=None, done=None, steps=None)  # fmt: skip
+    better = jnp.array([True, True, False, True])
+    actual, predicted = jnp.array([1e-9, 1.0, 0.0, 2.0]), jnp.array([0.0, -1e-12, 0.0, 2.0])
+    damping, growth = _damping(state, better, actual, predicted)
+    assert np.all(np.isfinite(damping)) and np.all(damping > 0)
+    # gain 0: up by Nielsen's factor 2; refused: up by the growth; gain 1: down by 3
+    np.testing.assert_allclose(damping, [2e-3, 2e-3, 2e-3, 1e-3 / 3])
+    np.testing.assert_allclose(growth, [2.0, 2.0, 4.0, 2.0])

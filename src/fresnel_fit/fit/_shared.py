@@ -163,11 +163,14 @@ def _predicted(blocks: tuple[Array, ...], d_own: Array, d_shared: Array) -> Arra
     return predicted
 
 
-def _damping(state: Joint, better: Array, gain: Array) -> tuple[Array, Array]:
+def _damping(state: Joint, better: Array, actual: Array, predicted: Array) -> tuple[Array, Array]:
     """Nielsen's update of the damping (H. B. Nielsen, IMM-REP-1999-05): after a step
-    taken, by ``max(1/3, 1 - (2 gain - 1)**3)`` (down quickly where the linear model
-    predicted the decrease well); after a step refused, up by a factor that doubles with
-    each refusal in a row."""
+    taken, by ``max(1/3, 1 - (2 gain - 1)**3)`` with ``gain = actual / predicted``
+    decrease (down quickly where the linear model predicted the decrease well); after a step
+    refused, up by a factor that doubles with each refusal in a row."""
+    # a prediction of no decrease (a zero step, rounding) is a gain of 0, not 0 / 0
+    valid = predicted > 0
+    gain = jnp.where(valid, actual / jnp.where(valid, predicted, 1.0), 0.0)
     shrink = jnp.maximum(1 / 3, 1 - (2 * jnp.clip(gain, 0, 1) - 1) ** 3)
     damping = jnp.where(
         better, jnp.maximum(state.damping * shrink, 1e-15), state.damping * state.growth
@@ -225,7 +228,7 @@ def _joint_program(plan: Plan) -> Any:
             better = jnp.isfinite(new) & (new < state.sse) & ~state.done
             taken = (own - state.own, (shared - state.shared)[group])
             predicted = total(_predicted(state.blocks, *taken))
-            damping, growth = _damping(state, better, (state.sse - new) / predicted)
+            damping, growth = _damping(state, better, state.sse - new, predicted)
             small = state.sse - new <= JOINT_RTOL * state.sse
             return state._replace(
                 own=jnp.where(better[group][:, None], own, state.own),
