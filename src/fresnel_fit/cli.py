@@ -787,6 +787,18 @@ def build_parser() -> argparse.ArgumentParser:
     scene.add_argument("--json", action="store_true", help="print JSON")
     scene.set_defaults(run=_scene_command)
 
+    from . import _cli_stack
+
+    stack = commands.add_parser(
+        "stack",
+        help="R, T, psi and Delta of a layer stack file over angles and wavelengths",
+        description="Evaluate a TOML stack file (docs/stacks.md) on the grid of --theta-deg "
+        "x --wavelength-nm: reflectance, transmittance and the ellipsometric angles psi, Delta "
+        "in degrees. Free parameters are evaluated at their start values.",
+    )
+    _cli_stack.add_arguments(stack)
+    stack.set_defaults(run=_stack_command)
+
     from . import _bench
 
     bench = commands.add_parser(
@@ -964,6 +976,12 @@ def _labelled(values: np.ndarray, polarized: bool) -> dict[str, Any]:
     if polarized:
         return {"s": values[:, 0].tolist(), "p": values[:, 1].tolist()}
     return {"R": values.tolist()}
+
+
+def _stack_command(args: argparse.Namespace) -> int:
+    from . import _cli_stack
+
+    return _cli_stack.run(args)
 
 
 def _bench_command(args: argparse.Namespace) -> int:
