@@ -119,3 +119,22 @@ def test_harness_errors_against_exact():
     schlick = rows["fresnel-fit", "schlick"]
     for name, expected in zip(names, report.max_abs_error, strict=True):
         assert schlick.errors[name] == pytest.approx(expected, abs=1e-6)  # float32 vs float64
+
+
+def test_bench_stack_runs_on_a_small_grid(tmp_path, capsys):
+    """A few points of the layer-stack benchmark: every row and its block, figures only."""
+    import argparse
+
+    import jax
+
+    import bench_stack
+
+    doc = tmp_path / "performance.md"
+    doc.write_text("\n".join(_harness.markers("bench_stack")) + "\n")
+    args = argparse.Namespace(angles=3, wavelengths=4, repeat=1, tmm_points=4)
+    with jax.enable_x64(True), _harness.doc_block(str(doc), "bench_stack"):
+        bench_stack.run(args)
+    out = capsys.readouterr().out
+    for label in ("fresnel-fit", "tmm_faster", "tmm_fast", "tmm (pure Python"):
+        assert label in out
+    assert "x fresnel-fit" in doc.read_text()
