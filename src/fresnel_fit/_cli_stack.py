@@ -24,7 +24,8 @@ from jax import Array
 from ._results_file import resolved
 from ._write import atomic_write_bytes, check_output_path, output_lock
 from .cli import UsageError
-from .stack import Stack, ellipsometry, stack_reflectance, stack_transmittance
+from .stack import Stack, ellipsometry
+from .stack._models import _intensities
 
 __all__ = ["MAX_TABLE_ROWS", "add_arguments", "parse_grid", "run"]
 
@@ -150,13 +151,10 @@ def _padded(size: int, least: int) -> int:
 def _points(
     cos: Array, wavelength_nm: Array, n: Array, thickness_nm: Array, incoherent: Any
 ) -> dict[str, Array]:
-    """Every quantity of the command at a list of points, in one program."""
-    out = {}
-    for quantity, function in (("R", stack_reflectance), ("T", stack_transmittance)):
-        for part in ("s", "p"):
-            out[f"{quantity}_{part}"] = function(
-                cos, wavelength_nm, n, thickness_nm, polarization=part, incoherent=incoherent
-            )
+    """Every quantity of the command at a list of points, in one program: R and T of both
+    polarisations from one evaluation (four public calls would each evaluate the stack)."""
+    big_r, big_t = _intensities(cos, wavelength_nm, n, thickness_nm, incoherent)
+    out = {"R_s": big_r[0], "R_p": big_r[1], "T_s": big_t[0], "T_p": big_t[1]}
     if incoherent is None:
         out["psi_deg"], out["delta_deg"] = ellipsometry(cos, wavelength_nm, n, thickness_nm)
     return out
