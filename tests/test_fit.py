@@ -195,12 +195,12 @@ def test_the_fit_programs_xla_options_do_not_change_the_answers(monkeypatch):
     compile); the same programs compiled with XLA's defaults give the same fits."""
     from fresnel_fit.fit import _batch
 
-    assert _batch._compiler_options() or jax.default_backend() != "cpu"
+    assert _batch.compiler_options() or jax.default_backend() != "cpu"
     rng = np.random.default_rng(9)
     curves = np.stack([_curves(0.338, 2.549), _curves(1.5, 0.0)])
     curves = curves + rng.normal(0, 1e-3, curves.shape)
     ours = ff.fit_nk(THETA, curves, sigma=1e-3)
-    monkeypatch.setattr(_batch, "_compiler_options", dict)
+    monkeypatch.setattr(_batch, "compiler_options", dict)
     _batch._program.cache_clear()
     default = ff.fit_nk(THETA, curves, sigma=1e-3)
     _batch._program.cache_clear()
@@ -232,13 +232,21 @@ def test_the_deferred_start_gives_the_fits_of_an_evaluated_start(batch):
 
 
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
-    from fresnel_fit.fit import _batch
+    """The one-curve, batch and joint (shared-parameter) programs alike."""
+    from fresnel_fit.fit import _batch, _shared
 
-    monkeypatch.setattr(_batch, "_compiler_options", lambda: {"xla_no_such_option": True})
-    _batch._program.cache_clear()
+    monkeypatch.setattr(_batch, "compiler_options", lambda: {"xla_no_such_option": True})
+    caches = (_batch._program, _shared._joint_program, _shared._summary_program)
+    for cache in caches:
+        cache.cache_clear()
     fit = ff.fit_ior(THETA[::3], _curves(1.5, 0.0)[::3])
-    _batch._program.cache_clear()
     np.testing.assert_allclose(fit["n"], 1.5, rtol=1e-8)
+    two = np.stack([_curves(1.5, 0.0)[::3], _curves(1.5, 0.0)[::3] * 0.97])
+    shared = ff.fit_ior(THETA[::3], two, free_scale=True, shared=("n",))
+    np.testing.assert_allclose(shared["n"], 1.5, rtol=1e-8)
+    np.testing.assert_allclose(shared["scale"], [1.0, 0.97], rtol=1e-8)
+    for cache in caches:
+        cache.cache_clear()
 
 
 def test_near_normal_angles_are_flagged_not_reported_as_precise():

@@ -45,6 +45,25 @@ def compiler_options() -> dict[str, Any]:
     return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
 
 
+class Jitted:
+    """``fn`` jitted with :func:`compiler_options`; an XLA that refuses one of the options
+    gets XLA's defaults instead (the same program, compiled more slowly)."""
+
+    def __init__(self, fn: Any) -> None:
+        options = compiler_options()
+        self._fn = fn
+        self._jitted = jax.jit(fn, compiler_options=options) if options else jax.jit(fn)
+
+    def __call__(self, *args: Any) -> Any:
+        try:
+            return self._jitted(*args)
+        except Exception as error:  # an XLA that does not know the option refuses it
+            if "compile option" not in str(error):
+                raise
+            self._jitted = jax.jit(self._fn)
+            return self._jitted(*args)
+
+
 #: The one-curve program is optimised by LLVM at level 2 of 3 and generated in two parallel
 #: modules: it compiles sooner, and runs no slower (docs/performance.md has the figures).
 _SINGLE_OPTIONS = {"xla_backend_optimization_level": 2, "xla_cpu_parallel_codegen_split_count": 2}

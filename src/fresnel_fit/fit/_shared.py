@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ._batch import compiler_options
+from ._batch import Jitted
 from ._one import Curve, Setup, Solution, _checked, _predict_q, _summary, q_of_z
 from ._solver import residual_and_normal
 
@@ -265,12 +265,7 @@ def _joint_program(plan: Plan) -> Any:
         z = _assemble(plan, state.own, state.shared[group])
         return state, jax.vmap(sse)(clean, cos, z)
 
-    return _jit(run)
-
-
-def _jit(fn: Callable[..., Any]) -> Any:
-    options = compiler_options()
-    return jax.jit(fn, compiler_options=options) if options else jax.jit(fn)
+    return Jitted(run)
 
 
 # --- the summary ----------------------------------------------------------------------------
@@ -315,7 +310,7 @@ def _summary_program(plan: Plan) -> Any:
 
         return jax.vmap(one)(z, r, scaled, clean, m), problem, m
 
-    return _jit(run)
+    return Jitted(run)
 
 
 # --- the driver -----------------------------------------------------------------------------
