@@ -49,8 +49,9 @@ class Jitted:
     """``fn`` jitted with :func:`compiler_options`; an XLA that refuses one of the options
     gets XLA's defaults instead (the same program, compiled more slowly)."""
 
-    def __init__(self, fn: Any) -> None:
+    def __init__(self, fn: Any, extra: dict[str, Any] | None = None) -> None:
         options = compiler_options()
+        options = {**options, **(extra or {})} if options else options  # CPU options only
         self._fn = fn
         self._jitted = jax.jit(fn, compiler_options=options) if options else jax.jit(fn)
 
@@ -132,12 +133,8 @@ class _Program:
         self.setup = setup
         #: (columns, shape, dtype) of each Solution field, recorded when traced
         self.layout: list[tuple[slice, tuple[int, ...], Any]] = []
-        self._jitted = self._jit(compiler_options())
-        options = compiler_options()
-        self._single = self._jit({**options, **_SINGLE_OPTIONS} if options else options)
-
-    def _jit(self, options: dict[str, Any]) -> Any:
-        return jax.jit(self._fn, compiler_options=options) if options else jax.jit(self._fn)
+        self._jitted = Jitted(self._fn)
+        self._single = Jitted(self._fn, _SINGLE_OPTIONS)
 
     def _one(self, row: Array) -> Array:
         solution = solve_curve(self.setup, _unpack_curve(self.setup, row))
@@ -155,14 +152,8 @@ class _Program:
         return jax.vmap(self._one)(rows)
 
     def __call__(self, rows: Any) -> Array:
-        single = rows.shape[0] == 1
-        try:
-            return (self._single if single else self._jitted)(rows)  # type: ignore[no-any-return]
-        except Exception as error:  # an XLA that does not know the option refuses it
-            if "compile option" not in str(error):
-                raise
-            self._jitted = self._single = jax.jit(self._fn)
-            return self._jitted(rows)  # type: ignore[no-any-return]
+        program = self._single if rows.shape[0] == 1 else self._jitted
+        return program(rows)  # type: ignore[no-any-return]
 
     def unpack(self, rows: np.ndarray) -> Solution:
         """Packed solutions (on the host) to a :class:`Solution` of numpy arrays."""
