@@ -5,8 +5,10 @@ tests/test_dispersion_fit.py's, so that a run of both compiles each model once."
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,3 +128,40 @@ def test_bad_input_exits_2_with_one_line(capsys, tmp_path, wavelengths, spec, wo
     status, err = _fails(capsys, tmp_path, wavelengths, spec)
     assert status == 2
     assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / "data" / "synthetic"
+
+
+@pytest.mark.parametrize(
+    ("name", "spec", "banded"),
+    [
+        ("glass_spectral_noisy.csv", "cauchy", True),
+        ("gold_rakic_spectral_noisy.csv", "drude-lorentz:2", False),
+    ],
+)
+def test_the_shipped_multi_wavelength_files_are_fitted_right_or_flagged(
+    name, spec, banded, tmp_path, capsys
+) -> None:
+    """The shipped N-BK7 (Schott's formula) and gold (Rakić's five-oscillator model) files:
+    the fit converges with chi2/dof near 1 and its n(λ) + ik(λ) lies within 1 % of the
+    generating formula's (truth.csv). The glass's n lies within 4 of its 1-sigma bands at
+    every wavelength. Two oscillators for Rakić's five leave a bias of up to 5 sigma in the
+    gold's n near 780 nm that chi2 cannot see: that fit must be flagged."""
+    out = tmp_path / "nk.csv"
+    status = main(["fit", str(SHIPPED / name), "--dispersion", spec, "--json", "--out", str(out)])
+    record = json.loads(capsys.readouterr().out)
+    assert status == 0 and record["converged"] and record["chi2_dof"] < 1.3
+    with open(SHIPPED / "truth.csv", newline="") as f:
+        truth = [row for row in csv.DictReader(f) if row["file"] == name]
+    rows = list(csv.DictReader(line for line in out.read_text().splitlines() if line[:1] != "#"))
+    table = {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+    np.testing.assert_allclose(table["wavelength_nm"], [float(r["wavelength_nm"]) for r in truth])
+    exact = {column: np.array([float(r[column]) for r in truth]) for column in ("n", "k")}
+    index = exact["n"] + 1j * exact["k"]
+    assert np.all(np.abs(table["n"] + 1j * table["k"] - index) < 0.01 * np.abs(index))
+    if not banded:
+        assert record["poorly_determined"] and "trade off" in record["reason"]
+        return
+    assert np.all(np.abs(table["n"] - exact["n"]) < 4 * table["n_stderr"])
+    assert np.all(table["k"] == 0) and not np.any(exact["k"])
