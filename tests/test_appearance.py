@@ -101,7 +101,8 @@ def test_a_coating_changes_the_colour_the_model_must_match() -> None:
 
 def test_the_docs_table_is_the_librarys() -> None:
     """Two metals' rows of docs/renderer.md (every table), recomputed from the library by the
-    script that writes them (the whole table: `renderer_table.py --check`)."""
+    script that writes them (the whole table: `renderer_table.py --check`): the text exactly,
+    the numbers to their last digit, the fitted ones to the fit's resolution."""
     spec = importlib.util.spec_from_file_location(
         "renderer_table", ROOT / "data" / "renderer" / "renderer_table.py"
     )
@@ -110,10 +111,25 @@ def test_the_docs_table_is_the_librarys() -> None:
     spec.loader.exec_module(script)
     doc = (ROOT / "docs" / "renderer.md").read_text().splitlines()
     fresh = script.tables(script.metal_rows(["gold", "titanium"])).splitlines()
-    rows = [line for line in fresh if line.startswith(("| gold", "| titanium", "| Au", "| Ti"))]
-    assert len(rows) == 6
-    for line in rows:
-        assert line in doc, line
+    wanted = ("| metal", "| gold", "| titanium", "| Au", "| Ti")
+    kept = [line for line in doc if line.startswith(wanted)]
+    assert len([line for line in fresh if line.startswith(wanted[1:])]) == 6
+    fresh_kept = [line for line in fresh if line.startswith(wanted)]
+    assert script.agree("\n".join(kept), "\n".join(fresh_kept))
+
+
+def test_the_docs_table_check_tells_apart_what_it_should() -> None:
+    spec = importlib.util.spec_from_file_location(
+        "renderer_table", ROOT / "data" / "renderer" / "renderer_table.py"
+    )
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    head = "| metal | F0 matched | tint fitted |\n"
+    assert script.agree(head + "| gold | 0.9996 | 0.9996 |", head + "| gold | 0.9995 | 0.9950 |")
+    assert not script.agree(head + "| gold | 0.9996 | 1 |", head + "| gold | 0.9993 | 1 |")
+    assert not script.agree(head + "| gold | 1 | 0.9996 |", head + "| gold | 1 | 0.9800 |")
+    assert not script.agree(head + "| gold | 1 | 1 |", head + "| gold | 1 | 1 at 85° |")
 
 
 @pytest.mark.parametrize(

@@ -7,13 +7,14 @@ normal incidence, the tint exact at cos = 1/7) and fitted (``ff.fit_renderer_par
 CIEDE2000 metric); the largest CIEDE2000 of Schlick, F82-tint matched and F82-tint fitted
 against the exact colour over 0-90 degrees, with the cosine-weighted means; and, beside them,
 Adobe's published table (adobe_f82.csv) with the differences in 8-bit sRGB. ``--check``
-compares the tables in the docs with freshly computed ones instead of writing.
+compares the tables in the docs with freshly computed ones instead of writing (:func:`agree`).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import re
 import sys
 from pathlib import Path
 
@@ -59,6 +60,36 @@ def metal_rows(names: list[str]) -> list[dict]:
             }
         )
     return rows
+
+
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+#: Relative agreement asked of the fitted columns. The angle-integrated CIEDE2000 is flat
+#: near its minimum (parameters 0.004 apart differ by under 0.001 in mean ΔE00), so where a
+#: fit stops there depends on rounding that differs between machines.
+FITTED_RTOL = 0.01
+
+
+def agree(doc: str, fresh: str) -> bool:
+    """Whether two renderings of the tables agree: the same text around the numbers, each
+    number within one unit of its last printed digit (a rounding boundary), and in a column
+    headed "fitted" also within FITTED_RTOL."""
+    doc_lines, fresh_lines = doc.strip().splitlines(), fresh.strip().splitlines()
+    if len(doc_lines) != len(fresh_lines):
+        return False
+    loose: set[int] = set()
+    for a, b in zip(doc_lines, fresh_lines, strict=True):
+        if _NUMBER.sub("#", a) != _NUMBER.sub("#", b):
+            return False
+        cells_a, cells_b = a.split("|"), b.split("|")
+        if a.startswith("| metal"):
+            loose = {i for i, cell in enumerate(cells_a) if "fitted" in cell}
+        for i, (x, y) in enumerate(zip(cells_a, cells_b, strict=True)):
+            rtol = FITTED_RTOL if i in loose else 0.0
+            for u, v in zip(_NUMBER.findall(x), _NUMBER.findall(y), strict=True):
+                unit = 10.0 ** -len(u.partition(".")[2])
+                if abs(float(u) - float(v)) > 1.5 * unit + rtol * abs(float(u)):
+                    return False
+    return True
 
 
 def _triple(x: np.ndarray, digits: int = 4) -> str:
@@ -133,7 +164,7 @@ def main() -> int:
     _, _, after = rest.partition(END)
     if args.check:
         current = START + rest.partition(END)[0] + END
-        if current != block:
+        if not agree(current, block):
             print("docs/renderer.md: the tables differ from the library's; rerun this script")
             return 1
         return 0

@@ -426,10 +426,12 @@ def fit_renderer_params(
         return columns
 
     start = np.clip(_pack(model, matched.params), lower, upper)
-    # a colour difference below 1e-6 of its scale is invisible: tolerances to match
+    # The mean colour difference is flat near its minimum, where the solver crawls: a step
+    # that lowers the cost by under 1e-4 of itself changes the mean ΔE00 by under 1e-4 of a
+    # just-noticeable difference, so the fit stops there (ftol) rather than at max_nfev.
     found = scipy.optimize.least_squares(
         lambda x: residuals(x[None, :])[0], start, jac=jacobian, bounds=(lower, upper),
-        x_scale="jac", ftol=1e-6, xtol=1e-6, max_nfev=MAX_EVALUATIONS,
+        x_scale="jac", ftol=1e-4, xtol=1e-6, max_nfev=MAX_EVALUATIONS,
     )  # fmt: skip
     fitted = target.error(model, _unpack(model, found.x))
     return RendererParams(
