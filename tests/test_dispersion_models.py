@@ -153,3 +153,32 @@ def test_parameters_are_fit_parameters_with_domains() -> None:
         assert all(isinstance(p, ff.Parameter) for p in model.parameters)
         assert len(set(model.names)) == len(model.names)
     assert d.DrudeLorentz(3) == d.DrudeLorentz(3) and hash(d.Sellmeier(2)) == hash(d.Sellmeier(2))
+
+
+@pytest.mark.parametrize("polarization", ["unpolarized", "s", "p"])
+@pytest.mark.parametrize("spec", ["drude-lorentz:2", "sellmeier:2"])
+def test_the_reflectance_is_differentiated_through_the_index_exactly(spec, polarization) -> None:
+    """The engine's model differentiates R through n, k by the chain rule (its own JVP);
+    its Jacobian in every coefficient, in the angle and in n_i equals plain autodiff of the
+    same formula, at normal and grazing incidence too."""
+    from fresnel_fit.dispersion._model import _fresnel, as_model, from_spec
+
+    dispersion = from_spec(spec)
+    engine = as_model(dispersion)
+    params = {p.name: jnp.asarray(p.starts[0], jnp.float64) for p in dispersion.parameters}
+    cos = jnp.asarray([1.0, 0.8, 0.3, 1e-3, 0.0])
+    n_i, w = jnp.asarray(1.2), jnp.asarray(550.0)
+
+    def chain(params, cos, n_i):
+        return engine.reflectance(cos, params, n_i, polarization, w)
+
+    def plain(params, cos, n_i):
+        n, k = dispersion.nk(w, params)
+        return _fresnel(cos, n, k, n_i, polarization, dispersion.absorbing)
+
+    for jac in (jax.jacfwd, jax.jacrev):
+        got = jac(chain, argnums=(0, 1, 2))(params, cos, n_i)
+        want = jac(plain, argnums=(0, 1, 2))(params, cos, n_i)
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            assert np.all(np.isfinite(a))
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

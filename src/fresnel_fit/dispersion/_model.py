@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Mapping
+from typing import Any
 
+import jax
+import jax.numpy as jnp
 from jax import Array
+from jax.custom_derivatives import SymbolicZero
 
 from .._conductor import conductor_sp, conductor_unpolarized
 from .._dielectric import dielectric_sp
@@ -60,11 +64,7 @@ def as_model(dispersion: Dispersion) -> Model:
         wavelength_nm: Array,
     ) -> Array:
         n, k = dispersion.nk(wavelength_nm, params)
-        if not dispersion.absorbing:
-            return _pick(*dielectric_sp(cos, n, n_i), polarization)
-        if polarization == "unpolarized":
-            return conductor_unpolarized(cos, n, k, n_i)
-        return _pick(*conductor_sp(cos, n, k, n_i), polarization)
+        return of_index(cos, n, k, n_i, polarization, dispersion.absorbing)
 
     return Model(
         name=dispersion.name,
@@ -72,3 +72,50 @@ def as_model(dispersion: Dispersion) -> Model:
         reflectance=reflectance,
         spectral=True,
     )
+
+
+def _fresnel(
+    cos: Array, n: Array, k: Array, n_i: Array, polarization: str, absorbing: bool
+) -> Array:
+    """R of a medium of index ``n + ik`` (``k`` ignored where the model is transparent)."""
+    if not absorbing:
+        return _pick(*dielectric_sp(cos, n, n_i), polarization)
+    if polarization == "unpolarized":
+        return conductor_unpolarized(cos, n, k, n_i)
+    return _pick(*conductor_sp(cos, n, k, n_i), polarization)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4, 5))
+def of_index(
+    cos: Array, n: Array, k: Array, n_i: Array, polarization: str, absorbing: bool
+) -> Array:
+    """:func:`_fresnel`, differentiated through the index by the chain rule.
+
+    The coefficients enter R only through ``n`` and ``k`` at each wavelength, so a
+    Jacobian's column is ``dR/dn dn/dp + dR/dk dk/dp``: the partials of R over the angles are
+    computed once (the same for every column, which the compiler shares), and each of the
+    many coefficients costs a product, not a pass through the Fresnel equations."""
+    return _fresnel(cos, n, k, n_i, polarization, absorbing)
+
+
+def _of_index_jvp(
+    polarization: str, absorbing: bool, primals: tuple[Array, ...], tangents: tuple[Any, ...]
+) -> tuple[Array, Array]:
+    # R is elementwise in (cos, n, k, n_i) after broadcasting, so a tangent of ones in one
+    # input gives that input's partial derivative at every element.
+    def f(*args: Array) -> Array:
+        return _fresnel(*args, polarization, absorbing)
+
+    value = f(*primals)
+    out = jnp.zeros_like(value)
+    for i, tangent in enumerate(tangents):
+        if isinstance(tangent, SymbolicZero):
+            continue
+        unit = tuple(
+            jnp.ones_like(p) if j == i else jnp.zeros_like(p) for j, p in enumerate(primals)
+        )
+        out = out + jax.jvp(f, primals, unit)[1] * tangent
+    return value, out
+
+
+of_index.defjvp(_of_index_jvp, symbolic_zeros=True)
