@@ -300,7 +300,7 @@ def _reflectance(
     """Fractions within [0, 1] up to R_TOLERANCE; fractions up to 100 look like percent."""
     name, tol = column.name, R_TOLERANCE
     if unit == "percent":
-        r = v / 100.0
+        r: np.ndarray = v / 100.0
         bad = (r < -tol) | (r > 1 + tol)
         if bad.any():
             i = _first(bad)
@@ -347,7 +347,8 @@ def _wavelengths(
         i = _first(bad)
         raise MeasurementError(f"{path}, line {lines[i]}, column {name}: must be > 0, got {v[i]:g}")
     if unit == "um":
-        return v * 1000.0
+        microns: np.ndarray = v * 1000.0
+        return microns
     small = v < MICRONS_BELOW
     if small.any():
         i = _first(small)

@@ -464,8 +464,8 @@ def fit_dispersion(
     files = [measurements] if isinstance(measurements, Measurements) else list(measurements)
     if not files:
         raise ValueError("measurements: give one file or more")
-    options = {"n_i": n_i, "sigma": sigma, "fixed": dict(fixed or {}), "free_scale": free_scale,
-               "max_steps": max_steps}  # fmt: skip
+    options: dict[str, Any] = {"n_i": n_i, "sigma": sigma, "fixed": dict(fixed or {}),
+                               "free_scale": free_scale, "max_steps": max_steps}  # fmt: skip
     if not (isinstance(model, str) and model.strip().lower() == "auto"):
         chosen = from_spec(model) if isinstance(model, str) else model
         return _one(chosen, files, **options)
@@ -478,7 +478,8 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
     errors = []
     for spec in AUTO_CANDIDATES:
         try:
-            found = _one(from_spec(spec), files, **(options | {"fixed": {}}))
+            unfixed: dict[str, Any] = {**options, "fixed": {}}
+            found = _one(from_spec(spec), files, **unfixed)
         except ValueError as error:
             errors.append(str(error))
             table.append({"dispersion": spec, "error": str(error)})

@@ -103,8 +103,8 @@ def _of_index_jvp(
 ) -> tuple[Array, Array]:
     # R is elementwise in (cos, n, k, n_i) after broadcasting, so a tangent of ones in one
     # input gives that input's partial derivative at every element.
-    def f(*args: Array) -> Array:
-        return _fresnel(*args, polarization, absorbing)
+    def f(cos: Array, n: Array, k: Array, n_i: Array) -> Array:
+        return _fresnel(cos, n, k, n_i, polarization, absorbing)
 
     value = f(*primals)
     out = jnp.zeros_like(value)

@@ -223,10 +223,12 @@ def _drude_lorentz_linear(
     lo, hi = float(e.min()), float(e.max())
 
     def lorentz(omega: float, gamma: float) -> np.ndarray:
-        return wp2 / (omega**2 - e**2 - 1j * gamma * e)
+        out: np.ndarray = wp2 / (omega**2 - e**2 - 1j * gamma * e)
+        return out
 
     def drude(gamma: float) -> np.ndarray:
-        return -wp2 / (e**2 + 1j * gamma * e)
+        out: np.ndarray = -wp2 / (e**2 + 1j * gamma * e)
+        return out
 
     searched, fixed_terms, known_terms = [], [], []
     for j in range(1, model.n_oscillators + 1):
@@ -303,7 +305,8 @@ def _tauc_lorentz_linear(
             e1, e2 = tauc_lorentz_parts(
                 jnp.asarray(e), *(jnp.asarray(v, jnp.float64) for v in (a, e0, c, eg))
             )
-        return np.asarray(e1) + 1j * np.asarray(e2)
+        eps: np.ndarray = np.asarray(e1) + 1j * np.asarray(e2)
+        return eps
 
     searched, linear = [], []
     knowns, fixed = [], []
