@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -100,3 +101,24 @@ def test_the_docs_list_every_fit() -> None:
     for name, entry in STORED.items():
         line = next(row for row in text.splitlines() if row.startswith(f"| `{name}` |"))
         assert f"{100 * entry['max_deviation']['relative']:.2g} %" in line, name
+
+
+def test_dispersion_is_traceable_under_jit_and_grad() -> None:
+    """Inside jax.jit the fitted dispersion gives the numpy call's values; its derivative in
+    the wavelength matches central differences; outside the range it is NaN, with finite
+    gradients, rather than an extrapolated number."""
+    gold = ff.materials.load("gold")
+    w = np.array([381.0, 552.5, 779.0])
+    traced = jax.jit(gold.dispersion)(jnp.asarray(w))
+    np.testing.assert_allclose(np.asarray(traced), gold.dispersion(w), rtol=1e-13)
+
+    def n_of(w):
+        return jnp.real(gold.dispersion(w))
+
+    slope = jax.grad(n_of)(jnp.asarray(552.5))
+    h = 1e-3
+    central = (gold.dispersion(552.5 + h).real - gold.dispersion(552.5 - h).real) / (2 * h)
+    np.testing.assert_allclose(float(slope), float(central), rtol=1e-6)
+    outside = jax.jit(gold.dispersion)(jnp.asarray([300.0, 900.0]))
+    assert np.all(np.isnan(np.asarray(outside)))
+    assert float(jax.grad(n_of)(jnp.asarray(900.0))) == 0.0

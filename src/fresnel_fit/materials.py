@@ -31,6 +31,7 @@ from importlib import resources
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .io import load_nk_csv
@@ -49,10 +50,12 @@ class FittedDispersion:
     wavelength_nm: tuple[float, float]
     max_deviation: Mapping[str, float]
 
-    def __call__(self, wavelength_nm: Any) -> np.ndarray:
-        """``n + ik`` at ``wavelength_nm`` (within the range fitted), as complex128."""
-        from .dispersion import from_spec  # the dispersion package imports the engine
-
+    def __call__(self, wavelength_nm: Any) -> Any:
+        """``n + ik`` at ``wavelength_nm`` (within the range fitted), as complex128; a traced
+        wavelength (inside ``jax.jit``, ``jax.grad``) gives a JAX array instead, NaN outside
+        the range (a traced value cannot raise)."""
+        if isinstance(wavelength_nm, jax.core.Tracer):
+            return self._traced(wavelength_nm)
         w = np.asarray(wavelength_nm, dtype=np.float64)
         lo, hi = self.wavelength_nm
         if np.any(~np.isfinite(w)) or np.any((w < lo) | (w > hi)):
@@ -62,8 +65,24 @@ class FittedDispersion:
                 f"{self.dispersion} model was fitted over"
             )
         with jax.enable_x64(True):
-            index = from_spec(self.dispersion)(w, dict(self.coefficients))
+            index = self._model()(w, dict(self.coefficients))
             return np.asarray(index, dtype=np.complex128)
+
+    def _model(self) -> Any:
+        from .dispersion import from_spec  # the dispersion package imports the engine
+
+        return from_spec(self.dispersion)
+
+    def _traced(self, wavelength_nm: Any) -> jax.Array:
+        w = jnp.asarray(wavelength_nm)
+        w = w if jnp.issubdtype(w.dtype, jnp.floating) else w.astype(float)
+        lo, hi = self.wavelength_nm
+        inside = (w >= lo) & (w <= hi)
+        # evaluated inside the range only, so that outside values and gradients stay finite
+        safe = jnp.where(inside, w, 0.5 * (lo + hi))
+        coefficients = {k: jnp.asarray(v, w.dtype) for k, v in self.coefficients.items()}
+        index = jnp.asarray(self._model()(safe, coefficients))
+        return jnp.where(inside, index, jnp.nan)
 
 
 @dataclass(frozen=True)
@@ -88,9 +107,10 @@ class Material:
         n = float(np.interp(wavelength_nm, self.wavelength_nm, self.n))
         return n, float(np.interp(wavelength_nm, self.wavelength_nm, self.k))
 
-    def dispersion(self, wavelength_nm: Any) -> np.ndarray:
+    def dispersion(self, wavelength_nm: Any) -> Any:
         """``n + ik`` from the material's fitted dispersion model (:attr:`fitted`): smooth
-        and Kramers–Kronig consistent between the tabulated points, within the range."""
+        and Kramers–Kronig consistent between the tabulated points, within the range; a
+        complex128 numpy array, or a JAX array where ``wavelength_nm`` is traced."""
         if self.fitted is None:
             raise ValueError(f"{self.name}: no dispersion model has been fitted to its table")
         return self.fitted(wavelength_nm)
