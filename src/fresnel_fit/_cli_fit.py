@@ -1,0 +1,396 @@
+"""The ``fit`` verb: measurement files to fits, tables, JSON, CSV and plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._cli_common import UsageError, format_value, read_options
+from ._report import complete_record, flags
+from ._results_file import ResultsFileError, read_results, resolved
+from ._resume import ResumePlan, plan_resume
+from ._write import check_output_path, output_lock
+from .fit._measurements import CHOICES, MODELS, fit_measurements, predicted_reflectance
+from .io import MeasurementError, Measurements, read_measurements, write_results
+
+FIT_MODELS = CHOICES
+
+
+def _load(args: argparse.Namespace) -> list[Measurements]:
+    """Read and check every input before anything is fitted or written."""
+    if args.n_i is not None and not (math.isfinite(args.n_i) and args.n_i > 0):
+        raise UsageError(f"--n-i: must be a finite number > 0, got {args.n_i:g}")
+    inputs = [Path(f) for f in args.files]
+    for option in ("out", "plot"):
+        target = getattr(args, option)
+        if target is None:
+            continue
+        for source in inputs:
+            if Path(target).exists() and source.exists() and os.path.samefile(target, source):
+                raise UsageError(f"--{option} {target}: refusing to write over an input file")
+        if not Path(target).resolve().parent.is_dir():
+            raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
+    needed = 2 if args.model in ("conductor", "auto") else 1
+    needed += int(args.free_scale) + int(args.free_theta_offset)
+    options = read_options(args)
+    loaded = []
+    progress = _Progress(len(inputs), "reading")
+    for i, path in enumerate(inputs):
+        progress.update(i, path.name)
+        data = read_measurements(path, **options)
+        if args.n_i is not None and data.n_i_line is not None and data.n_i != args.n_i:
+            raise MeasurementError(
+                f"{path}, line {data.n_i_line}: n_i={data.n_i:g} in the file disagrees with "
+                f"--n-i {args.n_i:g}"
+            )
+        for curve in data.curves:
+            if curve.theta_deg.size < needed:
+                at = "" if curve.wavelength_nm is None else f" at {curve.wavelength_nm:g} nm"
+                raise MeasurementError(
+                    f"{path}, line {curve.lines[0]}: {curve.theta_deg.size} point(s){at}; "
+                    f"the {args.model} model needs at least {needed}"
+                )
+        loaded.append(data)
+    progress.done()
+    for data in loaded:  # after every file is read: a refusal stays one line
+        for note in data.notes:
+            print(f"fresnel-fit fit: note: {note}", file=sys.stderr)
+        for warning in data.warnings:
+            print(f"fresnel-fit fit: warning: {warning}", file=sys.stderr)
+    return loaded
+
+
+#: chi2/dof below this, with sigma given, says sigma is far larger than the scatter.
+CHI2_DOF_SMALL = 0.01
+
+
+def _warn_small_chi2(records: list[dict[str, Any]]) -> None:
+    for r in records:
+        chi2 = r.get("chi2_dof")
+        if chi2 is not None and chi2 < CHI2_DOF_SMALL:
+            at = "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
+            print(
+                f"fresnel-fit fit: warning: {r['file']}{at}: chi2/dof = {chi2:.2g} < "
+                f"{CHI2_DOF_SMALL:g}; sigma may be in the wrong units (percent?) or far too large",
+                file=sys.stderr,
+            )
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown only when stdout is a terminal."""
+
+    def __init__(self, total: int, verb: str) -> None:
+        self.total, self.verb = total, verb
+        self.on = total > 1 and sys.stdout.isatty()
+
+    def update(self, done: int, name: str) -> None:
+        if self.on:
+            width = 30
+            filled = width * done // self.total
+            bar = "#" * filled + "-" * (width - filled)
+            print(
+                f"\r{self.verb} [{bar}] {done}/{self.total} {name[:30]:30}",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def done(self) -> None:
+        if self.on:
+            print("\r" + " " * 80 + "\r", end="", file=sys.stderr, flush=True)
+
+
+def _parameter_text(record: dict[str, Any]) -> str:
+    """``name = value ± error`` per fitted parameter; ``k < limit (95 %)`` where k is
+    consistent with 0."""
+    parts = []
+    for name in (*MODELS[record["model"]].names, "scale", "theta_offset_deg"):
+        if name not in record or name in record.get("fixed", ()) or name == "f90":
+            continue
+        upper = record.get(f"{name}_upper_95")
+        if upper is not None:
+            parts.append(f"{name} < {upper:.3g} (95 %)")
+        else:
+            parts.append(f"{name} = {format_value(record[name], record.get(name + '_stderr'))}")
+    return ", ".join(parts)
+
+
+def _print_table(records: list[dict[str, Any]]) -> None:
+    print(
+        f"{'file':28} {'lambda_nm':>9}  {'model':10} {'parameters':44} {'chi2/dof':>9}  conv  "
+        "steps  flags"
+    )
+    for r in records:
+        wl = "-" if r["wavelength_nm"] is None else f"{r['wavelength_nm']:g}"
+        conv = "yes" if r["converged"] else "NO"
+        chi2 = "-" if r["chi2_dof"] is None else f"{r['chi2_dof']:.3g}"
+        flagged = ", ".join(w for w in flags(r) if w != "not converged") or "-"
+        print(
+            f"{Path(r['file']).name:28} {wl:>9}  {r['model']:10} {_parameter_text(r):44} "
+            f"{chi2:>9}  {conv:4}  {r['num_steps']:5d}  {flagged}"
+        )
+    if any(r["chi2_dof"] is None for r in records):
+        print(
+            "note: without sigma, chi-squared cannot be tested; "
+            "errors are scaled by the residual variance"
+        )
+    for r in records:
+        where = Path(r["file"]).name + (
+            "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
+        )
+        if not r["converged"]:
+            print(f"error: {where}: fit did not converge ({r['message']})")
+        if r["misfit"]:
+            print(f"warning: {where}: misfit: {r['reason']}")
+        elif r["ambiguous"]:
+            print(f"warning: {where}: {r['reason']}")
+        elif r["poorly_determined"]:
+            print(
+                f"warning: {where}: poorly determined ({r['reason']}); do not read the values "
+                "as precise — measure over a wider range of angles"
+            )
+        elif r["reason"]:
+            print(f"note: {where}: {r['reason']}")
+
+
+#: Options of `fit` that change no fitted value: all others are recorded in --out's header.
+NOT_FIT_OPTIONS = frozenset(
+    {"command", "run", "files", "out", "plot", "json", "resume", "wait", "files_per_batch"}
+)
+
+
+def _fit_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {k: v for k, v in vars(args).items() if k not in NOT_FIT_OPTIONS}
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, outputs that cannot be written and names that cannot be."""
+    targets = {}
+    for option in ("out", "plot"):
+        value = getattr(args, option)
+        if value is not None:
+            targets[option] = check_output_path(value, f"--{option}")
+    if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
+        raise UsageError(
+            f"--out and --plot both name {args.out}: the plot would replace the results; "
+            "give each its own file"
+        )
+    seen: dict[str, str] = {}
+    for name in args.files:
+        try:
+            name.encode("utf-8")
+        except UnicodeEncodeError:
+            shown = os.fsencode(name)
+            raise UsageError(
+                f"{shown!r}: the file name is not UTF-8, and results name their file; rename it"
+            ) from None
+        other = seen.setdefault(resolved(name), name)
+        if other != name or args.files.count(name) > 1:
+            raise UsageError(f"{name}: given twice (also as {other}); give each file once")
+
+
+def _resume_plan(args: argparse.Namespace, data: list[Measurements]) -> ResumePlan:
+    """Under the output's lock: what --out holds already, checked against this run."""
+    out = Path(args.out)
+    for stale in out.parent.glob(f".{out.name}.*.tmp"):  # left by a killed run; none is live
+        stale.unlink(missing_ok=True)
+    if not args.resume or not out.exists():
+        return ResumePlan()
+    try:
+        plan = plan_resume(
+            read_results(out),
+            _fit_options(args),
+            [(d.path, [c.wavelength_nm for c in d.curves]) for d in data],
+        )
+    except ResultsFileError as error:
+        raise UsageError(f"--resume: {error}") from None
+    for note in plan.notes:
+        print(f"fresnel-fit fit: note: {note}", file=sys.stderr)
+    return plan
+
+
+def _shared_names(args: argparse.Namespace) -> tuple[str, ...]:
+    """--shared as parameter names, checked against what the fit frees."""
+    names = tuple(n.strip() for n in args.shared.split(",") if n.strip())
+    nuisance = {"scale": "--free-scale", "theta_offset_deg": "--free-theta-offset"}
+    for name in names:
+        option = nuisance.get(name)
+        if option and not getattr(args, option[2:].replace("-", "_")):
+            raise UsageError(f"--shared {name}: {name} is not fitted; add {option}")
+    return names
+
+
+def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
+    """``fit --dispersion``: one dispersion model over every wavelength of the files."""
+    from .dispersion import fit_dispersion
+
+    try:
+        found = fit_dispersion(data, args.dispersion, n_i=args.n_i, free_scale=args.free_scale)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    summary = {"file": ", ".join(d.path for d in data), **found.summary()}
+    if args.json:
+        print(json.dumps(summary, indent=2, allow_nan=False))
+    else:
+        print(f"{summary['file']}: {found.model.name} dispersion")
+        for name, value in found.coefficients.items():
+            err = found.stderr[name]
+            if name not in found.free:
+                print(f"  {name} = {value:.6g} (held)")
+            else:
+                print(f"  {name} = {format_value(value, err if math.isfinite(err) else None)}")
+        chi2 = "n/a" if summary["chi2_dof"] is None else f"{summary['chi2_dof']:.3g}"
+        print(f"  chi2/dof = {chi2}, AIC = {found.aic:.1f}, BIC = {found.bic:.1f}")
+        if found.reason:
+            print(f"  {found.reason}")
+    if args.out is not None:
+        rows = [
+            {
+                "wavelength_nm": float(w),
+                "n": float(n),
+                "n_stderr": float(ne),
+                "k": float(k),
+                "k_stderr": float(ke),
+            }
+            for w, n, ne, k, ke in zip(
+                found.wavelength_nm, found.n, found.n_stderr, found.k, found.k_stderr, strict=True
+            )
+        ]
+        unique = {row["wavelength_nm"]: row for row in rows}
+        write_results(args.out, [unique[w] for w in sorted(unique)], inputs=args.files)
+    if args.plot is not None:
+        from .dispersion._plot import plot_dispersion
+
+        plot_dispersion(args.plot, found, title=f"{summary['file']}: {found.model.name}")
+    # as for per-wavelength fits: a fit that did not converge, or a misfit, fails the run
+    return 0 if found.converged and not np.any(found.result.misfit) else 1
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.resume and args.out is None:
+        raise UsageError("--resume needs --out CSV (the results to resume)")
+    if args.wait and args.out is None:
+        raise UsageError("--wait needs --out CSV (the results it waits to write)")
+    if args.files_per_batch < 1:
+        raise UsageError(f"--files-per-batch: must be at least 1, got {args.files_per_batch}")
+    if args.max_steps < 1:
+        raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
+    _shared_names(args)
+    _check_outputs(args)
+    if args.stack is not None:
+        from . import _cli_stack_fit
+
+        return _cli_stack_fit.run(args)
+    try:
+        data = _load(args)
+    except MeasurementError as error:
+        raise UsageError(str(error)) from None
+    if args.dispersion is not None:
+        if args.resume:
+            raise UsageError("--resume: a dispersion fit is one fit of every file; rerun it")
+        if args.out is None:
+            return _dispersion_fit(args, data)
+        with output_lock(args.out, wait=args.wait):
+            return _dispersion_fit(args, data)
+    if args.out is None:
+        return _fit_files(args, data, ResumePlan())
+    # Held from reading --out to its last write: a second run would otherwise rewrite the
+    # file from what it read before this one's rows were there.
+    with output_lock(args.out, wait=args.wait):
+        return _fit_files(args, data, _resume_plan(args, data))
+
+
+def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumePlan) -> int:
+    todo = [d for d in data if d.path not in plan.done]
+    if args.resume:
+        print(
+            f"fresnel-fit fit: resuming {args.out}: {len(data) - len(todo)} of {len(data)} "
+            "files already fitted",
+            file=sys.stderr,
+        )
+    # Fit in groups of files; after each group the results file is rewritten atomically
+    # with every row so far, so an interruption loses at most the group in progress.
+    rows: list[dict[str, Any]] = list(plan.rows)
+    curves: dict[str, Any] = dict(plan.curves)
+    options = _fit_options(args)
+    records: list[dict[str, Any]] = []
+    progress = _Progress(len(todo), "fitting")
+    for start in range(0, len(todo), args.files_per_batch):
+        progress.update(start, todo[start].path)
+        chunk = todo[start : start + args.files_per_batch]
+        group = fit_measurements(
+            chunk,
+            args.model,
+            n_i=args.n_i,
+            free_scale=args.free_scale,
+            free_theta_offset=args.free_theta_offset,
+            shared=_shared_names(args),
+            max_steps=args.max_steps,
+        )
+        group = [complete_record(r, args.model) for r in group]
+        records += group
+        if args.out is not None:
+            rows += [_csv_row(r) for r in group]
+            curves.update({d.path: len(d.curves) for d in chunk})
+            write_results(args.out, rows, inputs=args.files, options=options, curves=curves)
+    progress.done()
+    _warn_small_chi2(records)
+    if args.json:
+        print(json.dumps(records, indent=2, allow_nan=False, default=_json_default))
+    elif records:
+        _print_table(records)
+    if args.plot is not None and records:
+        _plot(args.plot, records, [c for d in todo for c in d.curves])
+    # a fit that did not converge, or whose model does not describe its data, fails the run
+    return 0 if all(r["converged"] and not r["misfit"] for r in records) else 1
+
+
+def _csv_row(record: dict[str, Any]) -> dict[str, Any]:
+    """A record as one CSV row, its lists in cells without commas: ``fixed`` and ``shared``
+    as names separated by spaces, ``alternatives`` as ``n=0.749 chi2=3.1; ...``."""
+    row = dict(record)
+    row["fixed"] = " ".join(record.get("fixed", ()))
+    row["shared"] = " ".join(record.get("shared", ()))
+    row["alternatives"] = "; ".join(
+        " ".join(f"{k}={v:.6g}" for k, v in a.items() if v is not None)
+        for a in record.get("alternatives", ())
+    )
+    return row
+
+
+def _plot(path: str, records: list[dict[str, Any]], curves: list[Any]) -> None:
+    from ._plot import MAX_PANELS, plot_fits
+
+    panels: dict[str, dict[str, Any]] = {}
+    for r, c in zip(records, curves, strict=True):
+        panel = panels.setdefault(r["file"], {"title": Path(r["file"]).name, "curves": []})
+        at = "" if r["wavelength_nm"] is None else f"{r['wavelength_nm']:g} nm: "
+        panel["curves"].append(
+            {
+                "label": at + _parameter_text(r),
+                "wavelength_nm": r["wavelength_nm"],
+                "theta_deg": c.theta_deg,
+                "R": c.R,
+                "sigma": c.sigma,
+                "flags": flags(r),
+                "model_R": predicted_reflectance(r),
+            }
+        )
+    if len(panels) > MAX_PANELS:
+        print(
+            f"fresnel-fit fit: note: --plot shows the first {MAX_PANELS} of {len(panels)} "
+            "files; plot fewer files at a time to see the others",
+            file=sys.stderr,
+        )
+    plot_fits(path, list(panels.values()))
+
+
+def _json_default(value: Any) -> Any:
+    raise TypeError(f"not JSON serialisable: {value!r}")
