@@ -328,14 +328,13 @@ def _basin_starts(setup: Setup, curve: Curve, cos: Array) -> tuple[Array, Array,
     else:
         named = {name: candidates[:, i] for i, name in enumerate(model.names)}
         basin = model.basin(named, curve.n_i)
-    starts, scores = [], []
-    for b in range(model.n_basins):
-        masked = jnp.where(basin == b, sse, jnp.inf)
-        best = jnp.argmin(masked)
-        starts.append(candidates[best])
-        scores.append(masked[best])
-    start_values = jnp.stack(starts)
-    score = jnp.stack(scores)
+    # every basin's scores at once, (basins, candidates); the first candidate of the lowest
+    # score as argmin picks it, from two plain reductions (argmin's paired one is slower)
+    masked = jnp.where(basin[None, :] == np.arange(model.n_basins)[:, None], sse, jnp.inf)
+    score = jnp.min(masked, axis=1)
+    order = np.arange(sse.shape[0])
+    best = jnp.min(jnp.where(masked == score[:, None], order, order.size), axis=1)
+    start_values = candidates[jnp.minimum(best, order.size - 1)]
     return z_of_params(setup, start_values), score, jnp.argmin(score)
 
 
