@@ -51,6 +51,10 @@ MAX_GRID = 400
 MAX_CANDIDATES = 4096
 #: Local minima of the grid solved by the engine.
 MAX_STARTS = 4
+#: The solver's damping at a fit's start, relative to each parameter's diagonal of J^T J
+#: (Marquardt's scaling): Gauss-Newton steps from the first. The engine's own start is
+#: relative to the largest diagonal too, which in psi and Delta over sigma is thousands.
+START_DAMPING = 1e-6
 #: Lowest index a free ``n`` may take: the stack's formulas need ``n > 0``.
 N_FLOOR = 1e-3
 
@@ -276,7 +280,7 @@ def _curve(data: _Data, start: Array) -> Curve:
         fixed=jnp.zeros(start.shape[-1]),
         start=start,
         given=jnp.asarray(True),
-        damping=jnp.asarray(0.0),
+        damping=jnp.asarray(START_DAMPING),
         step_cap=jnp.asarray(0.0),
     )
 
