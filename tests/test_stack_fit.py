@@ -1,8 +1,9 @@
 """Stack fits (`ff.fit_stack`): thickness and index recovered from data that tmm generated, the
 d vs d + one period ambiguity flagged with the period that optics predicts and resolved by a
 second angle, Delta compared modulo 360, misfits flagged, fits without sigma, and bad input
-(one line, before anything is compiled). Every fit reuses one of two stacks, so that their
-programs compile once."""
+(one line, before anything is compiled), and minima ruled out by their bound on a thinned
+copy of the file without losing an ambiguity. Every fit reuses one of three stacks, so that
+their programs compile once."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import tmm
 
 import fresnel_fit as ff
 from fresnel_fit.stack import Layer, Medium, Stack, StackParameter
+from fresnel_fit.stack import _fit as stack_fit
 
 N_FILM, N_SUB = 1.46, 3.88 + 0.02j
 WAVELENGTH = 632.8
@@ -238,3 +240,46 @@ def test_r_s_and_r_p_files_are_fitted_jointly(tmp_path: Path) -> None:
     assert found.values["film.n"] == pytest.approx(2.05, rel=1e-8)
     assert found.values["film.thickness_nm"] == pytest.approx(247.0, rel=1e-8)
     assert found.residual.shape == (2, 12)
+
+
+def test_minima_ruled_out_by_their_bound_change_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The shipped psi/Delta file: the three wrong minima are ruled out by their chi2 on the
+    thinned copy, and the fit is the one that solves every minimum on every point."""
+    root = Path(__file__).resolve().parents[1]
+    stack = Stack.from_toml(root / "data" / "stacks" / "oxide_film_fit.toml")
+    data = ff.read_ellipsometry(root / "data" / "synthetic" / "oxide_film_psi_delta_noisy.csv")
+    found = ff.fit_stack(stack, data)
+    monkeypatch.setattr(stack_fit, "THINNED_POINTS", 10**9)  # no thinned copy
+    every = ff.fit_stack(stack, data)
+    assert found.starts == (every.starts[0], 1, 3) and every.starts[1:] == (4, 0)
+    assert found.message == every.message == "converged"
+    assert found.chi2 == pytest.approx(every.chi2, rel=1e-9)
+    for name, value in every.values.items():
+        assert abs(found.values[name] - value) < 1e-4 * every.stderr[name], name
+        assert found.stderr[name] == pytest.approx(every.stderr[name], rel=1e-6)
+
+
+def test_a_period_common_to_every_wavelength_survives_the_bound(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """At wavelengths 2 D g / m (m = 1, 2, 3) a film of thickness d and one of d + D give the
+    same psi and Delta at every wavelength: the minima ruled out on a thinned copy of two
+    wavelengths are others, and the ambiguity is still flagged."""
+    g = math.sqrt(N_FILM**2 - math.sin(math.radians(70.0)) ** 2)
+    rows = ["theta_deg,wavelength_nm,psi_deg,delta_deg,sigma_psi,sigma_delta"]
+    with jax.enable_x64(True):
+        for w in (1000.0 * g / m for m in (1, 2, 3)):
+            psi, delta = OXIDE.ellipsometry(
+                math.cos(math.radians(70.0)), w, values={"oxide.thickness_nm": 50.0}
+            )
+            rows.append(f"70,{w!r},{float(psi)!r},{float(delta)!r},0.01,0.02")
+    path = tmp_path / "common.csv"
+    path.write_text("\n".join(rows) + "\n")
+    monkeypatch.setattr(stack_fit, "THINNED_POINTS", 2)  # two of the three wavelengths
+    found = ff.fit_stack(OXIDE, ff.read_ellipsometry(path))
+    assert found.starts[2] > 0  # some minima were ruled out
+    assert found.ambiguous and found.message == "ambiguous"
+    thicknesses = sorted([found.values["oxide.thickness_nm"]] + [
+        a["oxide.thickness_nm"] for a in found.alternatives
+    ])  # fmt: skip
+    assert thicknesses == pytest.approx([50.0, 550.0], abs=1e-6)

@@ -51,7 +51,8 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
 
 def _text(path: str, found: StackFit) -> None:
     points = f"{found.num_points} points"
-    tried = f"{found.starts[0]} starts scored, {found.starts[1]} minima solved"
+    scored, solved, ruled_out = found.starts
+    tried = f"{scored} starts scored, {solved} minima solved, {ruled_out} ruled out"
     print(f"{path}: stack fit of {found.kind} ({points}; {tried})")
     for name, value in found.values.items():
         err = found.stderr[name]

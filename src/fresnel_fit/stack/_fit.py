@@ -9,12 +9,21 @@ covariance and flags; for psi and Delta the model compares Delta modulo 360 degr
 Starts: reflectance and ellipsometry are periodic in a layer's optical thickness, with
 period ``lambda / (2 n)`` at normal incidence, so a fit from one start lands in whichever
 period it starts near. Each free thickness is tried on a grid of :data:`GRID_STEP` of that
-period (at the shortest wavelength) across its bounds, scored on every point in one
-program; the best :data:`MAX_STARTS` local minima of the grid are solved by the engine, each
-from its grid point. Minima other than the best whose chi-squared lies within
-``AMBIGUOUS_DELTA`` (in sigma**2, or in the residual variance without sigma) are the fit's
-``alternatives``: data that cannot tell ``d`` from ``d`` plus one period are so flagged
-``ambiguous``.
+period (at the shortest wavelength) across its bounds, scored in one program; the best
+:data:`MAX_STARTS` local minima of the grid are solved by the engine, each from its grid
+point. Minima other than the best whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in
+sigma**2, or in the residual variance without sigma) are the fit's ``alternatives``: data
+that cannot tell ``d`` from ``d`` plus one period are so flagged ``ambiguous``.
+
+A thinned copy of the file (every few wavelengths, all their angles: :func:`_thinned`) makes
+this cheap without ruling out anything the data allow. The grid is scored on it, and each
+minimum is first solved on it. Every point adds a square to chi-squared, so at any parameters
+the file's chi-squared is at least the thinned copy's, and a minimum's chi-squared on the
+file at least its minimum on the copy: a bound (given, as of every solve from a start, that
+the solve finds the lowest point of the basin it starts in). Minima are then solved on
+every point, from their thinned solutions, lowest bound first, until a bound shows that
+neither it nor any after it can fit better than the best found or within
+``AMBIGUOUS_DELTA`` of it.
 """
 
 from __future__ import annotations
@@ -51,6 +60,8 @@ MAX_GRID = 400
 MAX_CANDIDATES = 4096
 #: Local minima of the grid solved by the engine.
 MAX_STARTS = 4
+#: Points of the thinned copy of a file, about (whole wavelengths are kept or dropped).
+THINNED_POINTS = 64
 #: The solver's damping at a fit's start, relative to each parameter's diagonal of J^T J
 #: (Marquardt's scaling): Gauss-Newton steps from the first. The engine's own start is
 #: relative to the largest diagonal too, which in psi and Delta over sigma is thousands.
@@ -183,6 +194,24 @@ def _from_ellipsometry(data: Ellipsometry) -> _Data:
         absolute=given,
         path=data.path,
         n_i=data.n_i if data.n_i_line is not None else None,
+    )
+
+
+def _thinned(data: _Data) -> _Data:
+    """Every few wavelengths of the file with all their points, about THINNED_POINTS points
+    in all (whole wavelengths, so that the copy keeps every angle's dependence on the
+    thickness); the file itself where that would drop nothing."""
+    used = np.isfinite(data.sigma).reshape(-1, data.theta_deg.size).any(axis=0)
+    wavelengths = np.unique(data.wavelength_nm[used])
+    step = max(1, round(int(used.sum()) / THINNED_POINTS))
+    keep = used & np.isin(data.wavelength_nm, wavelengths[::step])
+    if keep.sum() == used.sum():
+        return data
+    return data._replace(
+        theta_deg=data.theta_deg[keep],
+        values=data.values[..., keep],
+        sigma=data.sigma[..., keep],
+        wavelength_nm=data.wavelength_nm[keep],
     )
 
 
@@ -348,7 +377,9 @@ class StackFit:
     message, reason
         ``"converged"`` or what is wrong, and why.
     starts
-        How many grid points were scored, and how many minima were solved.
+        How many grid points were scored, how many of their minima were solved on every
+        point, and how many were ruled out by their bound on the thinned copy of the file
+        (module docstring).
     theta_deg, wavelength_nm, measured, residual
         Every point's angle and wavelength, the data and data minus fit there (Delta's
         modulo 360 degrees; shape ``(2, points)`` for R_s and R_p, or psi and Delta; NaN
@@ -373,7 +404,7 @@ class StackFit:
     alternatives: list[dict[str, float]]
     message: str
     reason: str
-    starts: tuple[int, int]
+    starts: tuple[int, int, int]
     theta_deg: np.ndarray
     wavelength_nm: np.ndarray
     measured: np.ndarray
@@ -408,6 +439,7 @@ class StackFit:
             "reason": self.reason,
             "starts_scored": self.starts[0],
             "minima_solved": self.starts[1],
+            "minima_ruled_out": self.starts[2],
         }
 
 
@@ -486,30 +518,82 @@ def fit_stack(
     _check(stack, found)
     setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
     candidates, shape = _grid(model, _thickness_axes(stack, model, found))
+    thinned = _thinned(found)
     with jax.enable_x64(True):
-        curve = _curve(found, jnp.zeros(len(model.names)))
-        sse = np.asarray(_score_program(setup)(curve, jnp.asarray(candidates)))
+        cap = jnp.asarray(float(max_steps))
+        start = jnp.zeros(len(model.names))
+        curve = _curve(found, start)._replace(step_cap=cap)
+        rough = curve if thinned is found else _curve(thinned, start)._replace(step_cap=cap)
+        sse = np.asarray(_score_program(setup)(rough, jnp.asarray(candidates)))
         starts = candidates[_local_minima(sse, shape)]
-        curve = curve._replace(step_cap=jnp.asarray(float(max_steps)))
-        solutions = _solve_each(setup, curve, starts)
+        solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
         best = int(np.argmin(solutions.sse))
         residual = np.asarray(_residual_program(setup)(curve, jnp.asarray(solutions.values[best])))
-    return _summarise(
-        stack, setup, found, solutions, best, residual, (len(candidates), len(starts))
-    )
+    tried = (len(candidates), len(solutions.sse), ruled_out)
+    return _summarise(stack, setup, found, solutions, best, residual, tried)
 
 
-def _solve_each(setup: Setup, curve: Curve, starts: np.ndarray) -> Solution:
-    """Each start solved by the engine, one after another: a batch of starts would run as
-    many steps as its slowest, and one program serves every count of starts."""
+def _solve_minima(
+    setup: Setup, curve: Curve, rough: Curve, starts: np.ndarray, absolute: bool
+) -> tuple[Solution, int]:
+    """The minima of ``starts`` solved on every point (``curve``), but those that their
+    bound on the thinned copy (``rough``) rules out (module docstring); and how many were
+    ruled out. One after another: a batch of starts would run as many steps as its slowest,
+    and one program serves every count of starts."""
     program = _solve_program(setup)
-    solved = [
-        jax.device_get(program(curve._replace(start=z_of_params(setup, jnp.asarray(row)))))
-        for row in starts
-    ]
-    found = Solution(*(np.stack(parts) for parts in zip(*solved, strict=True)))
-    # chi-squared that is not finite ranks last
-    return found._replace(sse=np.where(np.isfinite(found.sse), found.sse, np.inf))
+
+    def solve(data: Curve, z: Array) -> Solution:
+        return _ranked(jax.device_get(program(data._replace(start=z))))
+
+    zs = list(z_of_params(setup, jnp.asarray(starts)))
+    if rough is curve:
+        return _stacked([solve(curve, z) for z in zs]), 0
+    thinned = [solve(rough, z) for z in zs]
+    bounds = [_bound(t) for t in thinned]
+    solved: list[Solution] = []
+    for i in np.argsort(bounds, kind="stable"):
+        if solved and _rules_out(bounds[i], *_best(solved, absolute)):
+            break  # and every bound after it, which is no lower
+        z = thinned[i].z if np.all(np.isfinite(thinned[i].z)) else zs[i]
+        solved.append(solve(curve, jnp.asarray(z)))
+    return _stacked(solved), len(starts) - len(solved)
+
+
+def _ranked(solution: Solution) -> Solution:
+    """A solution whose chi-squared ranks last where it is not finite."""
+    return solution._replace(sse=np.where(np.isfinite(solution.sse), solution.sse, np.inf))
+
+
+def _stacked(solutions: list[Solution]) -> Solution:
+    return Solution(*(np.stack(parts) for parts in zip(*solutions, strict=True)))
+
+
+def _bound(thinned: Solution) -> float:
+    """The lowest chi-squared that the minimum a thinned solve found can have on every point:
+    its chi-squared on the thinned copy where the solve converged on clean data, else none
+    (-inf): a solve stopped short of its minimum bounds nothing."""
+    sse = float(thinned.sse)
+    sound = thinned.code == 0 and thinned.problem == 0 and math.isfinite(sse)
+    return sse if sound else -math.inf
+
+
+def _best(solved: list[Solution], absolute: bool) -> tuple[float, float]:
+    """The lowest chi-squared solved and its unit of delta chi-squared (1 with absolute
+    sigma, else the residual variance), as :func:`_summarise` takes them."""
+    best = min(solved, key=lambda s: float(s.sse))
+    sse = float(best.sse)
+    dof = int(best.num_points) - len(best.values)
+    return sse, 1.0 if absolute else sse / max(dof, 1)
+
+
+def _rules_out(sse: float, best: float, unit: float) -> bool:
+    """Whether a minimum of chi-squared ``sse`` (or at least ``sse``) is neither better than
+    the ``best`` nor its alternative: at least AMBIGUOUS_DELTA units worse; a data set fitted
+    exactly without sigma (unit 0) admits only minima as exact."""
+    if not (math.isfinite(best) and math.isfinite(unit)):
+        return False
+    excess = sse - best
+    return excess >= AMBIGUOUS_DELTA * unit if unit > 0 else excess > 0
 
 
 def _summarise(
@@ -519,7 +603,7 @@ def _summarise(
     solutions: Solution,
     best: int,
     residual: np.ndarray,
-    starts: tuple[int, int],
+    starts: tuple[int, int, int],
 ) -> StackFit:
     names = setup.model.names
     sse = solutions.sse
@@ -577,9 +661,7 @@ def _alternatives(
     for g in np.argsort(sse, kind="stable"):
         if g == best or not math.isfinite(sse[g]) or solutions.problem[g] != 0:
             continue
-        excess = sse[g] - sse[best]
-        # data fitted exactly without sigma: only an equally exact minimum is as good
-        if (excess >= AMBIGUOUS_DELTA * unit) if unit > 0 else excess > 0:
+        if _rules_out(float(sse[g]), float(sse[best]), unit):
             break
         if all(np.any(np.abs(values[g] - values[k]) > tolerance) for k in kept):
             kept.append(int(g))
