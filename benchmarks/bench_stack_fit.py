@@ -7,11 +7,13 @@ thickness free over 0-1000 nm, on amorphous silicon by one Tauc-Lorentz oscillat
 the truth in ``data/synthetic/stack_truth.csv``), in one process:
 
 * fresnel-fit: ``ff.fit_stack(stack, data)`` (a grid of thickness starts scored, up to four
-  of its local minima solved by the engine's Levenberg-Marquardt): the first call (this
+  of its local minima solved by the engine's Levenberg-Marquardt on a thinned copy of the
+  file, and those whose bound there does not rule them out on every point): the first call (this
   script makes it first, so it includes compilation) and warm (median of --repeat); whether
   every parameter lies within 4 sigma of the truth; and where the warm time goes (its
-  private stages, timed apart: the grid's score, each minimum's solve and its steps, the
-  forward model of the 603 points, the media's indices at one wavelength);
+  private stages, timed apart: the grid's score on the thinned copy of the file, each
+  minimum's solve there and its steps, the best's solve on every point, the forward model of
+  the 603 points, the media's indices at one wavelength);
 * pyElli (``Solver2x2``) on the same structure: its ``Cauchy`` (``n0 = A``, ``n1 = 1e4 B``:
   its wavelength in nm and a factor 100) and its ``TaucLorentz`` plus ``EpsilonInf``; its psi
   and Delta of the truth against fresnel-fit's (``Delta_pyElli = -Delta``), and with the
@@ -193,37 +195,53 @@ def scipy_fits(
 # --- fresnel-fit's stages -------------------------------------------------------------------
 def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list[str]:
     """fit_stack's warm stages timed apart, through its private programs (fresnel_fit.stack.
-    _fit): one line each."""
+    _fit): one line each. Each minimum is solved on the thinned copy of the file; those its
+    bound does not rule out, on every point from there."""
     from fresnel_fit.stack import _fit as sf
 
     found = sf._from_ellipsometry(data)
+    thinned = sf._thinned(found)
     model = sf.stack_model(stack, found.kind)
     setup = sf._setup(model, model.names, found.polarization, sf.DEFAULT_SOLVER, 256)
     w_min = float(np.min(found.wavelength_nm))
     lines: list[tuple[str, float, str]] = []
+
+    def solve(curve: Any, z: Any, label: str) -> Any:
+        seconds, out = timed(lambda: jax.device_get(program(curve._replace(start=z))), repeat)
+        steps = int(out.num_steps)
+        lines.append(
+            (f"{label}: {steps} steps", seconds, f"  ({seconds / steps * 1e3:.2f} ms a step)")
+        )
+        return out
+
     with jax.enable_x64(True):
         seconds, _ = timed(lambda: sf._indices(stack, w_min), repeat)
-        lines.append(("media's indices at one wavelength (jitted anew; twice a fit)", seconds, ""))
+        lines.append(
+            ("media's indices at one wavelength (compiled once; twice a fit)", seconds, "")
+        )
         candidates, shape = sf._grid(model, sf._thickness_axes(stack, model, found))
-        curve = sf._curve(found, jnp.zeros((1, len(model.names))))
+        cap = jnp.asarray(256.0)
+        curve = sf._curve(found, jnp.zeros(len(model.names)))._replace(step_cap=cap)
+        rough = sf._curve(thinned, jnp.zeros(len(model.names)))._replace(step_cap=cap)
+        points, thin = found.theta_deg.size, thinned.theta_deg.size
         score = sf._score_program(setup)
         grid = jnp.asarray(candidates)
-        seconds, sse = timed(lambda: np.asarray(score(curve, grid)), repeat)
-        lines.append((f"score the grid of {len(candidates)} thickness starts", seconds, ""))
+        seconds, sse = timed(lambda: np.asarray(score(rough, grid)), repeat)
+        lines.append((f"score the grid of {len(candidates)} starts on {thin} points", seconds, ""))
         residual = sf._residual_program(setup)
         truth_values = jnp.asarray([x[n] for n in model.names])
         seconds, _ = timed(lambda: np.asarray(residual(curve, truth_values)), max(repeat, 20))
-        points = found.theta_deg.size
         lines.append((f"forward model, {points} points (the fit's residual program)", seconds, ""))
-        curve = curve._replace(step_cap=jnp.asarray(256.0))
         program = sf._solve_program(setup)
+        column = list(model.names).index("oxide.thickness_nm")
+        thinned_out = []
         for row in candidates[sf._local_minima(sse, shape)]:
-            z = sf.z_of_params(setup, jnp.asarray(row[None]))
-            seconds, out = timed(lambda z=z: jax.device_get(program(curve._replace(start=z))), 1)
-            steps = int(out.num_steps[0])
-            start = row[list(model.names).index("oxide.thickness_nm")]
-            label = f"solve the minimum from d = {start:.1f} nm: {steps} steps"
-            lines.append((label, seconds, f"  ({seconds / steps * 1e3:.2f} ms a step)"))
+            z = sf.z_of_params(setup, jnp.asarray(row))
+            label = f"solve from d = {row[column]:.1f} nm on {thin} points"
+            thinned_out.append(solve(rough, z, label))
+        best = min(thinned_out, key=lambda out: float(out.sse))
+        d = float(best.values[column])
+        solve(curve, jnp.asarray(best.z), f"solve from there (d = {d:.1f} nm) on {points} points")
     total = 2 * lines[0][1] + sum(seconds for _, seconds, _ in lines[1:]) - lines[2][1]
     lines.append(("sum: the indices twice, the grid, the solves", total, ""))
     return [f"{label:62} {seconds * 1e3:8.2f} ms{note}" for label, seconds, note in lines]
@@ -299,7 +317,7 @@ def run(args: argparse.Namespace) -> None:
     print("-" * len(header))
     v = ours.values
     print(
-        f"{'fresnel-fit fit_stack':28} {'grid, 4 minima':15} {warm_s * 1e3:9.1f} {1.0:7.2f} "
+        f"{'fresnel-fit fit_stack':28} {'grid + bound':15} {warm_s * 1e3:9.1f} {1.0:7.2f} "
         f"{'-':>6} {v['oxide.thickness_nm']:9.3f} {v['oxide.A']:8.5f} {v['oxide.B']:9.6f} "
         f"{ours.chi2:11.1f}  {found_truth(v, ours.stderr, x)}"
     )
@@ -315,7 +333,8 @@ def run(args: argparse.Namespace) -> None:
         f"truth: d {x['oxide.thickness_nm']:g} nm, A {x['oxide.A']:g}, B {x['oxide.B']:g}; "
         f"fresnel-fit's error bars: d {ours.stderr['oxide.thickness_nm']:.2g} nm, "
         f"A {ours.stderr['oxide.A']:.2g}, B {ours.stderr['oxide.B']:.2g}; "
-        f"its {ours.message}, starts scored/solved {ours.starts[0]}/{ours.starts[1]}"
+        f"its {ours.message}; grid starts scored {ours.starts[0]}, minima solved on every point "
+        f"{ours.starts[1]}, ruled out by their bound {ours.starts[2]}"
     )
     print(
         f"fresnel-fit first call (compilation included): {first_s:.1f} s; warm: median of "
