@@ -200,8 +200,9 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
     from fresnel_fit.stack import _fit as sf
 
     found = sf._from_ellipsometry(data)
-    thinned = sf._thinned(found)
     model = sf.stack_model(stack, found.kind)
+    axes = sf._thickness_axes(stack, model, found)
+    thinned = sf._thinned(found, sf._fringes(axes, found))
     setup = sf._setup(model, model.names, found.polarization, sf.DEFAULT_SOLVER, 256)
     w_min = float(np.min(found.wavelength_nm))
     lines: list[tuple[str, float, str]] = []
@@ -219,7 +220,7 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
         lines.append(
             ("media's indices at one wavelength (compiled once; twice a fit)", seconds, "")
         )
-        candidates, shape = sf._grid(model, sf._thickness_axes(stack, model, found))
+        candidates, shape = sf._grid(model, axes)
         cap = jnp.asarray(256.0)
         curve = sf._curve(found, jnp.zeros(len(model.names)))._replace(step_cap=cap)
         rough = sf._curve(thinned, jnp.zeros(len(model.names)))._replace(step_cap=cap)

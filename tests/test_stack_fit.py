@@ -262,20 +262,21 @@ def test_minima_ruled_out_by_their_bound_change_nothing(monkeypatch: pytest.Monk
 def test_a_period_common_to_every_wavelength_survives_the_bound(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """At wavelengths 2 D g / m (m = 1, 2, 3) a film of thickness d and one of d + D give the
+    """At wavelengths 2 D g / m (m = 1 to 4) a film of thickness d and one of d + D give the
     same psi and Delta at every wavelength: the minima ruled out on a thinned copy of two
     wavelengths are others, and the ambiguity is still flagged."""
     g = math.sqrt(N_FILM**2 - math.sin(math.radians(70.0)) ** 2)
     rows = ["theta_deg,wavelength_nm,psi_deg,delta_deg,sigma_psi,sigma_delta"]
     with jax.enable_x64(True):
-        for w in (1000.0 * g / m for m in (1, 2, 3)):
+        for w in (1000.0 * g / m for m in (1, 2, 3, 4)):
             psi, delta = OXIDE.ellipsometry(
                 math.cos(math.radians(70.0)), w, values={"oxide.thickness_nm": 50.0}
             )
             rows.append(f"70,{w!r},{float(psi)!r},{float(delta)!r},0.01,0.02")
     path = tmp_path / "common.csv"
     path.write_text("\n".join(rows) + "\n")
-    monkeypatch.setattr(stack_fit, "THINNED_POINTS", 2)  # two of the three wavelengths
+    monkeypatch.setattr(stack_fit, "THINNED_POINTS", 2)  # two of the four wavelengths
+    monkeypatch.setattr(stack_fit, "SAMPLES_PER_FRINGE", 0)
     found = ff.fit_stack(OXIDE, ff.read_ellipsometry(path))
     assert found.starts[2] > 0  # some minima were ruled out
     assert found.ambiguous and found.message == "ambiguous"

@@ -15,15 +15,15 @@ point. Minima other than the best whose chi-squared lies within ``AMBIGUOUS_DELT
 sigma**2, or in the residual variance without sigma) are the fit's ``alternatives``: data
 that cannot tell ``d`` from ``d`` plus one period are so flagged ``ambiguous``.
 
-A thinned copy of the file (every few wavelengths, all their angles: :func:`_thinned`) makes
-this cheap without ruling out anything the data allow. The grid is scored on it, and each
-minimum is first solved on it. Every point adds a square to chi-squared, so at any parameters
-the file's chi-squared is at least the thinned copy's, and a minimum's chi-squared on the
-file at least its minimum on the copy: a bound (given, as of every solve from a start, that
-the solve finds the lowest point of the basin it starts in). Minima are then solved on
-every point, from their thinned solutions, lowest bound first, until a bound shows that
-neither it nor any after it can fit better than the best found or within
-``AMBIGUOUS_DELTA`` of it.
+A thinned copy of the file (every few wavelengths, all their angles, every fringe resolved:
+:func:`_thinned`) makes this cheap without ruling out anything the data allow. The grid is
+scored on it, and each minimum is first solved on it. Every point adds a square to
+chi-squared, so at any parameters the file's chi-squared is at least the thinned copy's, and
+a minimum's chi-squared on the file at least its minimum on the copy: a bound (given, as of
+every solve from a start, that the solve finds the lowest point of the basin it starts in).
+Minima are then solved on every point, from their thinned solutions, lowest bound first,
+until a bound shows that neither it nor any after it can fit better than the best found or
+within ``AMBIGUOUS_DELTA`` of it.
 """
 
 from __future__ import annotations
@@ -60,8 +60,11 @@ MAX_GRID = 400
 MAX_CANDIDATES = 4096
 #: Local minima of the grid solved by the engine.
 MAX_STARTS = 4
-#: Points of the thinned copy of a file, about (whole wavelengths are kept or dropped).
+#: Points of the thinned copy of a file, about (whole wavelengths are kept or dropped), and
+#: at least this many of its wavelengths per interference fringe of the thickest films the
+#: bounds allow: a copy that resolves every fringe has the file's basins.
 THINNED_POINTS = 64
+SAMPLES_PER_FRINGE = 6
 #: The solver's damping at a fit's start, relative to each parameter's diagonal of J^T J
 #: (Marquardt's scaling): Gauss-Newton steps from the first. The engine's own start is
 #: relative to the largest diagonal too, which in psi and Delta over sigma is thousands.
@@ -197,13 +200,16 @@ def _from_ellipsometry(data: Ellipsometry) -> _Data:
     )
 
 
-def _thinned(data: _Data) -> _Data:
-    """Every few wavelengths of the file with all their points, about THINNED_POINTS points
-    in all (whole wavelengths, so that the copy keeps every angle's dependence on the
-    thickness); the file itself where that would drop nothing."""
+def _thinned(data: _Data, fringes: float) -> _Data:
+    """Every few wavelengths of the file with all their points: about THINNED_POINTS points,
+    and SAMPLES_PER_FRINGE wavelengths for each of ``fringes`` (whole wavelengths, so that
+    the copy keeps every angle's dependence on the thickness); the file itself where that
+    would drop nothing."""
     used = np.isfinite(data.sigma).reshape(-1, data.theta_deg.size).any(axis=0)
     wavelengths = np.unique(data.wavelength_nm[used])
-    step = max(1, round(int(used.sum()) / THINNED_POINTS))
+    per_wavelength = int(used.sum()) / max(wavelengths.size, 1)
+    wanted = max(THINNED_POINTS / per_wavelength, SAMPLES_PER_FRINGE * fringes, 1.0)
+    step = max(1, wavelengths.size // math.ceil(wanted))
     keep = used & np.isin(data.wavelength_nm, wavelengths[::step])
     if keep.sum() == used.sum():
         return data
@@ -252,8 +258,16 @@ def _check(stack: Stack, data: _Data) -> None:
 
 
 # --- starts and programs -------------------------------------------------------------------
-def _thickness_axes(stack: Stack, model: Model, data: _Data) -> list[tuple[int, np.ndarray]]:
-    """Per free thickness, its column among the model's parameters and its grid."""
+class _Axis(NamedTuple):
+    """A free thickness on the start grid."""
+
+    column: int  # among the model's parameters
+    period: float  # of its interference at the shortest wavelength, normal incidence
+    values: np.ndarray  # its grid, ascending
+
+
+def _thickness_axes(stack: Stack, model: Model, data: _Data) -> list[_Axis]:
+    """Per free thickness, its column among the model's parameters, period and grid."""
     w_min = float(np.min(data.wavelength_nm))
     index = _indices(stack, w_min)
     labels = stack.labels
@@ -266,22 +280,35 @@ def _thickness_axes(stack: Stack, model: Model, data: _Data) -> list[tuple[int, 
         start = p.starts[0]
         upper = p.upper if math.isfinite(p.upper) else max(2 * start, start + 2 * period)
         count = min(MAX_GRID, math.ceil((upper - p.lower) / (period * GRID_STEP)) + 1)
-        axes.append((col, np.unique(np.append(np.linspace(p.lower, upper, count), start))))
+        grid = np.unique(np.append(np.linspace(p.lower, upper, count), start))
+        axes.append(_Axis(col, period, grid))
     return axes
 
 
-def _grid(model: Model, axes: list[tuple[int, np.ndarray]]) -> tuple[np.ndarray, tuple[int, ...]]:
+def _fringes(axes: list[_Axis], data: _Data) -> float:
+    """The interference fringes that the thickest films of the grid show across the file's
+    wavelengths: ``2 n d (1 / lambda_min - 1 / lambda_max)`` summed over the free thicknesses
+    (normal incidence, which has the most)."""
+    w = data.wavelength_nm
+    span = 1 - float(np.min(w)) / float(np.max(w))
+    return sum(float(axis.values[-1]) / axis.period * span for axis in axes)
+
+
+def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]:
     """Candidates ``(C, parameters)``: the thickness grids crossed (coarsened to at most
     MAX_CANDIDATES), every other parameter at its start; and the grid's shape."""
     base = np.array([p.starts[0] for p in model.parameters], float)
     if not axes:
         return base[None, :], (1,)
     per_axis = int(MAX_CANDIDATES ** (1 / len(axes)))
-    grids = [g if g.size <= per_axis else np.linspace(g[0], g[-1], per_axis) for _, g in axes]
+    grids = [
+        a.values if a.values.size <= per_axis else np.linspace(a.values[0], a.values[-1], per_axis)
+        for a in axes
+    ]
     mesh = np.meshgrid(*grids, indexing="ij")
     candidates = np.repeat(base[None, :], mesh[0].size, axis=0)
-    for (col, _), values in zip(axes, mesh, strict=True):
-        candidates[:, col] = values.reshape(-1)
+    for axis, values in zip(axes, mesh, strict=True):
+        candidates[:, axis.column] = values.reshape(-1)
     return candidates, mesh[0].shape
 
 
@@ -517,8 +544,9 @@ def fit_stack(
     model = stack_model(stack, found.kind)
     _check(stack, found)
     setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
-    candidates, shape = _grid(model, _thickness_axes(stack, model, found))
-    thinned = _thinned(found)
+    axes = _thickness_axes(stack, model, found)
+    candidates, shape = _grid(model, axes)
+    thinned = _thinned(found, _fringes(axes, found))
     with jax.enable_x64(True):
         cap = jnp.asarray(float(max_steps))
         start = jnp.zeros(len(model.names))
