@@ -52,7 +52,8 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
 def _text(path: str, found: StackFit) -> None:
     points = f"{found.num_points} points"
     scored, solved, ruled_out = found.starts
-    tried = f"{scored} starts scored, {solved} minima solved, {ruled_out} ruled out"
+    minima = "minimum" if solved == 1 else "minima"
+    tried = f"{scored} starts scored, {solved} {minima} solved, {ruled_out} ruled out"
     print(f"{path}: stack fit of {found.kind} ({points}; {tried})")
     for name, value in found.values.items():
         err = found.stderr[name]
