@@ -2,7 +2,7 @@
 d vs d + one period ambiguity flagged with the period that optics predicts and resolved by a
 second angle, Delta compared modulo 360, misfits flagged, fits without sigma, and bad input
 (one line, before anything is compiled), and minima ruled out by their bound on a thinned
-copy of the file without losing an ambiguity. Every fit reuses one of three stacks, so that
+copy of the file without losing an ambiguity (exact, or within the noise). Every fit reuses one of three stacks, so that
 their programs compile once."""
 
 from __future__ import annotations
@@ -284,3 +284,26 @@ def test_a_period_common_to_every_wavelength_survives_the_bound(
         a["oxide.thickness_nm"] for a in found.alternatives
     ])  # fmt: skip
     assert thicknesses == pytest.approx([50.0, 550.0], abs=1e-6)
+
+
+def test_noisy_data_over_a_narrow_band_stay_ambiguous(tmp_path: Path) -> None:
+    """201 wavelengths over 0.5 nm with psi and Delta to 2 and 4 degrees (seeded noise): d and
+    d + one period fit alike, and the minima ruled out on the thinned copy are not that one."""
+    rng = np.random.default_rng(3)
+    rows = ["theta_deg,wavelength_nm,psi_deg,delta_deg,sigma_psi,sigma_delta"]
+    with jax.enable_x64(True):
+        for w in np.linspace(600.0, 600.5, 201):
+            psi, delta = OXIDE.ellipsometry(
+                math.cos(math.radians(70.0)), float(w), values={"oxide.thickness_nm": 150.0}
+            )
+            noisy = float(psi) + rng.normal(0, 2.0), float(delta) + rng.normal(0, 4.0)
+            rows.append(f"70,{float(w)!r},{noisy[0]!r},{noisy[1]!r},2,4")
+    path = tmp_path / "narrow.csv"
+    path.write_text("\n".join(rows) + "\n")
+    found = ff.fit_stack(OXIDE, ff.read_ellipsometry(path))
+    assert found.starts[2] > 0 and found.ambiguous
+    (other,) = found.alternatives
+    gap = other["oxide.thickness_nm"] - found.values["oxide.thickness_nm"]
+    period = 600.0 / (2 * math.sqrt(N_FILM**2 - math.sin(math.radians(70.0)) ** 2))
+    assert gap == pytest.approx(period, rel=0.01)
+    assert other["chi2"] - found.chi2 < 4
