@@ -2,8 +2,8 @@
 d vs d + one period ambiguity flagged with the period that optics predicts and resolved by a
 second angle, Delta compared modulo 360, misfits flagged, fits without sigma, and bad input
 (one line, before anything is compiled), and minima ruled out by their bound on a thinned
-copy of the file without losing an ambiguity (exact, or within the noise). Every fit reuses one of three stacks, so that
-their programs compile once."""
+copy of the file without losing an ambiguity (exact, or within the noise). Every fit reuses
+one of three stacks, so that their programs compile once."""
 
 from __future__ import annotations
 
