@@ -9,24 +9,31 @@ bottom by the characteristic matrix (Abelès; Born & Wolf, *Principles of Optics
 
 whose entries grow as ``exp(|Im delta|)``: a 1 mm absorber overflows any float. Multiplied by
 ``exp(i delta)``, a complex scale that only shrinks (``Im delta >= 0``, :mod:`._waves`), they
-are
+are, with ``q = expm1(2 i delta) / 2``,
 
-    cos(delta) exp(i delta) = 1 + expm1(2 i delta) / 2
-    sin(delta) exp(i delta) = expm1(2 i delta) / (2 i)
+    cos(delta) exp(i delta) = 1 + q
+    Y sin(delta) exp(i delta) = -i Y q
     sin(delta) exp(i delta) / g = (2 pi d / lambda) phi(2 i delta),  phi(w) = expm1(w) / w
 
-all bounded by 1 in modulus (times ``2 pi d / lambda`` for the last), with no exponential
+all bounded by 1 in modulus (times ``|Y|`` and ``2 pi d / lambda``), with no exponential
 that grows, no cancellation for thin layers (``expm1``), and no division by ``g``, which
-vanishes at a layer's critical angle (``phi`` is entire). The fields are carried from the
-substrate, where ``(E, H) = (1, Y_sub)`` (the outgoing wave only), up to the ambient, and
-rescaled after each layer by the largest of their parts; the scales (``exp(-i delta)`` and
-the rescaling) are summed as a logarithm and enter only the transmission amplitude,
+vanishes at a layer's critical angle (``phi`` is entire). ``q`` and ``phi`` depend on the
+layer and the point, not on the polarisation: both polarisations share them, and differ
+only by ``Y`` (``g`` or ``g / N**2``) and ``1 / Y = (1 or N**2) / g``. The fields are carried
+from the substrate, where ``(E, H) = (1, Y_sub)`` (the outgoing wave only), up to the
+ambient, and rescaled after each layer by the power of two ``2**-k`` that brings their
+largest part into ``[1, 2)``: exact (no rounding), so ``r`` is what it would be without
+it. The scales (``exp(-i delta)`` and ``2**-k``) enter only the transmission amplitude,
 
-    r = (Y_0 E - H) / (Y_0 E + H),   t = 2 Y_0 exp(sum(i delta - log nu)) / (Y_0 E + H)
+    r = (Y_0 E - H) / (Y_0 E + H),   t = 2 Y_0 exp(i sum(delta)) 2**-sum(k) / (Y_0 E + H)
 
-so ``t`` underflows to 0 through an opaque stack instead of overflowing on the way. ``r``
-does not depend on the scales. The rescaling carries no derivative (the scale cancels from
-the quotients exactly, so the derivative of the quotient is that of the exact formula).
+so ``t`` underflows to 0 through an opaque stack instead of overflowing on the way. The
+rescaling carries no derivative (the scale cancels from the quotients exactly, so the
+derivative of the quotient is that of the exact formula).
+
+All of it is real arithmetic on the parts (:class:`._pair.Pair`), which XLA:CPU
+vectorises, and ``cos``, ``sin`` of the phase come from one range reduction
+(:func:`fresnel_fit._sincos.sincos`) and the double-angle formulas.
 
 A zero-thickness layer is the identity matrix exactly: it equals no layer.
 """
@@ -40,8 +47,11 @@ import jax.numpy as jnp
 from jax import Array
 
 from .._safe import safe_div
+from .._sincos import sincos
+from ._pair import Pair
+from ._waves import Media, permittivity
 
-__all__ = ["Amplitudes", "coherent"]
+__all__ = ["Amplitudes", "coherent", "phase_factors"]
 
 #: Below this ``|w|`` the series of ``phi(w) = expm1(w) / w`` (to ``w**4``) is exact to
 #: ``|w|**5 / 720 < 1e-18``; above it the quotient is exact to rounding (``expm1`` is).
@@ -53,77 +63,146 @@ class Amplitudes(NamedTuple):
 
     r: Array  # reflected over incident, tangential E (s) or H (p)
     t: Array  # transmitted over incident, same field
+    reflectance: Array  # |r|**2
     transmittance: Array  # |t|**2 Re(Y_out) / Re(Y_in), as tmm's coh_tmm defines T
 
 
-def expm1_complex(w: Array) -> Array:
-    """``exp(w) - 1`` without cancellation for small ``w``: ``expm1(x) cos(y) - 2 sin(y/2)**2
-    + i exp(x) sin(y)``, both real terms of one sign where ``x <= 0`` and ``|y| < pi``."""
-    x, y = jnp.real(w), jnp.imag(w)
-    half = jnp.sin(0.5 * y)
-    return (jnp.expm1(x) * jnp.cos(y) - 2 * half * half) + 1j * (jnp.exp(x) * jnp.sin(y))
+class _Fields(NamedTuple):
+    """Tangential fields of one polarisation at an interface, and the power of two taken
+    out of them so far."""
+
+    e: Pair
+    h: Pair
+    exponent: Array  # sum of k, integer-valued (exact)
 
 
-def phi(w: Array, em1: Array) -> Array:
-    """``expm1(w) / w`` (``em1`` = ``expm1(w)``), entire: a series near 0, where the quotient's
-    guard would otherwise zero the derivative of a zero-thickness layer."""
-    near = jnp.abs(jnp.real(w)) + jnp.abs(jnp.imag(w)) < _SERIES_BELOW
-    safe_w = jnp.where(near, 1, w)
-    series = 1 + w * (1 / 2 + w * (1 / 6 + w * (1 / 24 + w / 120)))
-    return jnp.where(near, series, jnp.where(near, 1, em1) / safe_w)
+class _Carry(NamedTuple):
+    s: _Fields
+    p: _Fields
+    phase: Pair  # sum of k0 d g over the layers below: the phase delta, summed
 
 
-def _layer(
-    carry: tuple[Array, Array, Array], layer: tuple[Array, Array, Array, Array]
-) -> tuple[tuple[Array, Array, Array], None]:
-    """One layer of the recursion: fields from its bottom to its top, rescaled."""
-    e, h, log_scale = carry
-    k0d, g, y, eps = layer  # 2 pi d / lambda, g, (Y_s, Y_p), (1, N**2)
-    w = 2j * k0d * g
-    em1 = expm1_complex(w)
-    diagonal = 1 + 0.5 * em1  # cos(delta) exp(i delta)
-    sine = em1 / 2j  # sin(delta) exp(i delta)
-    over_y = (k0d * phi(w, em1)) * eps  # sin(delta) exp(i delta) / Y
-    e_top = diagonal * e - 1j * over_y * h
-    h_top = diagonal * h - 1j * (y * sine) * e
-    parts = jnp.stack([jnp.real(e_top), jnp.imag(e_top), jnp.real(h_top), jnp.imag(h_top)])
-    nu = jax.lax.stop_gradient(jnp.max(jnp.abs(parts), axis=0))
-    nu = jnp.where(nu > 0, nu, 1)  # a vanishing field (never for a passive stack)
-    return (e_top / nu, h_top / nu, log_scale + (1j * k0d * g - jnp.log(nu))), None
+def phase_factors(k0d: Array, g: Pair) -> tuple[Pair, Pair]:
+    """``q = expm1(2 i delta) / 2`` and ``k0 d phi(2 i delta)`` for ``delta = k0 d g``.
 
-
-def coherent(k0: Array, g: Array, y: Array, index: Array, thickness: Array) -> Amplitudes:
-    """Amplitudes for incidence from medium 0 onto medium ``M - 1`` through the layers between.
-
-    ``g`` and ``index`` of shape ``(..., M)``, ``y`` of shape ``(2, ..., M)`` (:mod:`._waves`),
-    ``thickness`` ``(..., M - 2)`` in the unit of ``2 pi / k0``.
+    With ``2 i delta = x + i y`` (``x <= 0``), ``m = expm1(x)`` and ``s, c`` the sine and
+    cosine of ``y / 2``: ``expm1(2 i delta) = m - 2 s**2 (1 + m) + 2 i s c (1 + m)``, both
+    real terms of one sign (no cancellation) and three real transcendentals in all.
     """
-    y_in, y_out = y[..., 0], y[..., -1]
-    e = jnp.ones_like(y_out)
-    carry = (e, y_out, jnp.zeros_like(y_out))
-    eps = jnp.stack([jnp.ones_like(index), index * index])  # Y_s / g = 1, g / Y_p = N**2
-    k0d = k0[..., None] * thickness
-    layers = (
-        jnp.moveaxis(k0d, -1, 0),
-        jnp.moveaxis(g[..., 1:-1], -1, 0),
-        jnp.moveaxis(y[..., 1:-1], -1, 0),
-        jnp.moveaxis(eps[..., 1:-1], -1, 0),
+    x = -2 * k0d * g.im
+    m = jnp.expm1(x)
+    s, c = sincos(k0d * g.re)
+    exp_x = 1 + m
+    q = Pair(0.5 * m - s * s * exp_x, s * c * exp_x)
+    w = Pair(x, 2 * k0d * g.re)
+    # phi is entire: a series near 0, where the quotient's guard would otherwise zero the
+    # derivative of a zero-thickness layer.
+    near = jnp.abs(w.re) + jnp.abs(w.im) < _SERIES_BELOW
+    series = 1 + w * (0.5 + w * (1 / 6 + w * (1 / 24 + w * (1 / 120))))
+    safe_w = Pair(jnp.where(near, 1, w.re), jnp.where(near, 0, w.im))
+    quotient = Pair(jnp.where(near, 0, 2 * q.re), jnp.where(near, 0, 2 * q.im)) / safe_w
+    phi = Pair(jnp.where(near, series.re, quotient.re), jnp.where(near, series.im, quotient.im))
+    return q, phi * k0d
+
+
+def _power_of_two(x: Array) -> Array:
+    """``k`` with ``2**k <= x < 2**(k + 1)`` for a normal ``x >= 0``, read from its exponent
+    bits; 0 for 0, subnormals, inf and NaN (a vanishing field: never for a passive stack).
+    Clipped so that ``2**-k`` is normal too."""
+    info = jnp.finfo(x.dtype)
+    bias, bits = info.maxexp - 1, info.nmant
+    as_int = jax.lax.bitcast_convert_type(x, jnp.int64 if x.dtype.itemsize == 8 else jnp.int32)
+    biased = as_int >> bits
+    normal = (biased > 0) & (biased < 2 * bias + 1)
+    return jnp.where(normal, jnp.clip(biased - bias, 1 - bias, bias - 1), 0)
+
+
+def _times_power_of_two(x: Pair, k: Array) -> Pair:
+    """``x 2**-k``, exact, for ``|k| < bias``."""
+    info = jnp.finfo(x.re.dtype)
+    scale = jax.lax.bitcast_convert_type((info.maxexp - 1 - k) << info.nmant, x.re.dtype)
+    return x * scale
+
+
+def _step(f: _Fields, q: Pair, over_y: Pair, y_sine: Pair) -> _Fields:
+    """One layer for one polarisation: ``E' = (1 + q) E - i (sin / Y) H``,
+    ``H' = (1 + q) H - i (Y sin) E`` (the exp(i delta)-scaled matrix), then rescaled."""
+    e = f.e + q * f.e + (over_y * f.h).times_minus_i()
+    h = f.h + q * f.h + (y_sine * f.e).times_minus_i()
+    largest = jnp.maximum(
+        jnp.maximum(jnp.abs(e.re), jnp.abs(e.im)), jnp.maximum(jnp.abs(h.re), jnp.abs(h.im))
     )
-    (e, h, log_scale), _ = jax.lax.scan(_layer, carry, layers, reverse=True)
-    y_e = y_in * e
-    den = y_e + h
+    k = _power_of_two(jax.lax.stop_gradient(largest))
+    return _Fields(
+        _times_power_of_two(e, k), _times_power_of_two(h, k), f.exponent + k.astype(e.re.dtype)
+    )
+
+
+def _layer(carry: _Carry, layer: tuple[Array, Pair, Pair]) -> tuple[_Carry, None]:
+    """One layer of the recursion, both polarisations from one evaluation of its phase."""
+    k0d, g, eps = layer  # 2 pi d / lambda, g, N**2
+    q, k0d_phi = phase_factors(k0d, g)
+    sine = q.times_minus_i()  # sin(delta) exp(i delta) = q / i
+    s = _step(carry.s, q, k0d_phi, g * sine)  # Y_s = g
+    p = _step(carry.p, q, k0d_phi * eps, (g / eps) * sine)  # Y_p = g / N**2
+    return _Carry(s, p, carry.phase + g * k0d), None
+
+
+def _ends(f: _Fields, y_in: Pair, y_out: Pair, phase: Pair) -> Amplitudes:
+    """``r``, ``t``, ``R`` and ``T`` of one polarisation from the fields at the top."""
+    dtype = f.e.re.dtype
+    y_e = y_in * f.e
+    num, den = y_e - f.h, y_e + f.h
     # den = 0 only where Y_0 = 0 (grazing incidence) and H = 0 (a substrate of the ambient's
     # index, also at grazing): the index-matched limit, r = 0 and t = 1.
-    zero = den == 0
-    safe = jnp.where(zero, 1, den)
-    r = jnp.where(zero, 0, (y_e - h) / safe)
-    t_over_y = 2 * jnp.exp(log_scale) / safe  # t / Y_0
-    t = jnp.where(zero, 1, y_in * t_over_y)
+    zero = (den.re == 0) & (den.im == 0)
+    safe = Pair(jnp.where(zero, 1, den.re), jnp.where(zero, 0, den.im))
+    r = (num / safe).complex()
+    big_r = num.abs2() / safe.abs2()
+    # t / Y_0 = 2 exp(i sum(delta)) 2**-sum(k) / den: its modulus from one real exp
+    log_modulus = -phase.im - f.exponent * jnp.log(jnp.asarray(2, dtype))
+    s, c = sincos(phase.re)
+    t_over_y = (Pair(c, s) * (2 * jnp.exp(log_modulus))) / safe
+    t_abs2 = 4 * jnp.exp(2 * log_modulus) / safe.abs2()
     # |t|**2 / Re(Y_0) = |Y_0|**2 / Re(Y_0) |t / Y_0|**2, and |Y_0|**2 / Re(Y_0) = Y_0 for the
     # real admittance of a lossless ambient: no division by Y_0, which vanishes at grazing
     # incidence (T = 0 there, with its exact derivative). A complex Y_0 (an absorbing medium
     # inside a partly incoherent stack) carries no power where Re(Y_0) = 0.
-    y_re = jnp.real(y_in)
-    gain = jnp.where(jnp.imag(y_in) == 0, y_re, safe_div(jnp.abs(y_in) ** 2, y_re))
-    big_t = gain * jnp.real(y_out) * (jnp.real(t_over_y) ** 2 + jnp.imag(t_over_y) ** 2)
-    return Amplitudes(r=r, t=t, transmittance=jnp.where(zero, 1, big_t))
+    gain = jnp.where(y_in.im == 0, y_in.re, safe_div(y_in.abs2(), y_in.re))
+    return Amplitudes(
+        r=jnp.where(zero, 0, r),
+        t=jnp.where(zero, 1, (y_in * t_over_y).complex()),
+        reflectance=jnp.where(zero, 0, big_r),
+        transmittance=jnp.where(zero, 1, gain * y_out.re * t_abs2),
+    )
+
+
+def coherent(k0: Array, media: Media, thickness: Array) -> Amplitudes:
+    """Amplitudes for incidence from medium 0 onto medium ``M - 1`` through the layers between.
+
+    ``media`` of shape ``(M, ...)`` (the medium axis first, :class:`._waves.Media`),
+    ``thickness`` ``(M - 2, ...)`` in the unit of ``2 pi / k0`` (of shape ``(...)``).
+    """
+    eps = permittivity(media.n, media.k)
+    g = media.g
+    y_s = Pair(g.re[-1], g.im[-1])
+    y_p = y_s / Pair(eps.re[-1], eps.im[-1])
+    ones = jnp.ones_like(y_s.re)
+    zeros = jnp.zeros_like(ones)
+    carry = _Carry(
+        s=_Fields(Pair(ones, zeros), y_s, zeros),
+        p=_Fields(Pair(ones, zeros), y_p, zeros),
+        phase=Pair(zeros, zeros),
+    )
+    layers = (
+        k0 * thickness,
+        Pair(g.re[1:-1], g.im[1:-1]),
+        Pair(eps.re[1:-1], eps.im[1:-1]),
+    )
+    out, _ = jax.lax.scan(_layer, carry, layers, reverse=True)
+    g_in = Pair(g.re[0], g.im[0])
+    ends = [
+        _ends(out.s, g_in, y_s, out.phase),
+        _ends(out.p, g_in / Pair(eps.re[0], eps.im[0]), y_p, out.phase),
+    ]
+    return Amplitudes(*(jnp.stack(parts) for parts in zip(*ends, strict=True)))

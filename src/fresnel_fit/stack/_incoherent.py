@@ -24,51 +24,38 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
 from ._coherent import coherent
+from ._waves import Media
 
 __all__ = ["incoherent_intensities"]
 
 
-def _group(
-    k0: Array, g: Array, y: Array, index: Array, thickness: Array, top: int, bottom: int
-) -> tuple[Array, Array, Array, Array]:
+def _group(k0: Array, m: Media, thickness: Array, top: int, bottom: int) -> tuple[Array, ...]:
     """``(R_f, T_f, R_b, T_b)`` of the coherent group between media ``top`` and ``bottom``."""
     sl = slice(top, bottom + 1)
-    layers = thickness[..., top : bottom - 1]
-    down = coherent(k0, g[..., sl], y[..., sl], index[..., sl], layers)
-    up = coherent(
-        k0,
-        g[..., sl][..., ::-1],
-        y[..., sl][..., ::-1],
-        index[..., sl][..., ::-1],
-        layers[..., ::-1],
-    )
-
-    def power(r: Array) -> Array:
-        return jnp.real(r) ** 2 + jnp.imag(r) ** 2
-
-    return power(down.r), down.transmittance, power(up.r), up.transmittance
+    group = jax.tree.map(lambda x: x[sl], m)
+    layers = thickness[top : bottom - 1]
+    down = coherent(k0, group, layers)
+    up = coherent(k0, jax.tree.map(lambda x: x[::-1], group), layers[::-1])
+    return down.reflectance, down.transmittance, up.reflectance, up.transmittance
 
 
 def incoherent_intensities(
-    k0: Array,
-    g: Array,
-    y: Array,
-    index: Array,
-    thickness: Array,
-    incoherent: Sequence[bool],
+    k0: Array, m: Media, thickness: Array, incoherent: Sequence[bool]
 ) -> tuple[Array, Array]:
-    """``(R, T)``, each ``(2, ...)`` (s, p), for the layers flagged in ``incoherent``."""
-    media = [0, *(j + 1 for j, flag in enumerate(incoherent) if flag), index.shape[-1] - 1]
+    """``(R, T)``, each ``(2, ...)`` (s, p), for the layers flagged in ``incoherent``;
+    ``m`` and ``thickness`` with the medium and layer axes first (:func:`._coherent.coherent`)."""
+    media = [0, *(j + 1 for j, flag in enumerate(incoherent) if flag), m.n.shape[0] - 1]
     groups = list(itertools.pairwise(media))
-    big_r, big_t, _, _ = _group(k0, g, y, index, thickness, *groups[-1])  # above the substrate
+    big_r, big_t, _, _ = _group(k0, m, thickness, *groups[-1])  # above the substrate
     for top, bottom in reversed(groups[:-1]):
-        r_f, t_f, r_b, t_b = _group(k0, g, y, index, thickness, top, bottom)
+        r_f, t_f, r_b, t_b = _group(k0, m, thickness, top, bottom)
         # the incoherent medium ``bottom`` lies between this group and the structure below
-        p = jnp.exp(-2 * k0 * thickness[..., bottom - 1] * jnp.imag(g[..., bottom]))
+        p = jnp.exp(-2 * k0 * thickness[bottom - 1] * m.g.im[bottom])
         p2 = p * p
         den = 1 - r_b * p2 * big_r
         # den = 0 only for a lossless layer trapped between two total reflectors (R_b = R = 1,

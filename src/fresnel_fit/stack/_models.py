@@ -47,7 +47,7 @@ from .._dielectric import Polarization, select_polarization
 from .._safe import clamp_cos, clamp_unit
 from ._coherent import coherent
 from ._incoherent import incoherent_intensities
-from ._waves import admittances, normal_components
+from ._waves import Media, media
 
 __all__ = [
     "StackAmplitudes",
@@ -78,12 +78,17 @@ class StackIntensities(NamedTuple):
 
 
 class _Prepared(NamedTuple):
-    k0: Array  # 2 pi / lambda, per nm
-    g: Array  # normal components (..., M)
-    y: Array  # admittances (2, ..., M)
-    media: Array  # complex indices (..., M)
-    thickness: Array  # (..., L)
+    k0: Array  # 2 pi / lambda, per nm (...)
+    media: Media  # indices and normal components, the medium axis first (M, ...)
+    thickness: Array  # the layer axis first (L, ...)
     valid: Array
+
+
+def _axis_first(x: Array, batch: tuple[int, ...]) -> Array:
+    """``x`` of shape ``(..., K)`` as ``(K, *batch)``: the axis moved before broadcasting, so
+    that the loops over media and layers read contiguous batches without a transposed copy."""
+    x = x.reshape((1,) * (len(batch) + 1 - x.ndim) + x.shape)
+    return jnp.broadcast_to(jnp.moveaxis(x, -1, 0), (x.shape[-1], *batch))
 
 
 def _prepare(
@@ -103,21 +108,21 @@ def _prepare(
             "of length 0 for no layers)"
         )
     batch = jnp.broadcast_shapes(c.shape, wl.shape, index.shape[:-1], d.shape[:-1])
-    index = jnp.broadcast_to(index, (*batch, index.shape[-1]))
-    d = jnp.broadcast_to(d, (*batch, d.shape[-1]))
-    c, wl = jnp.broadcast_to(c, batch), jnp.broadcast_to(wl, batch)
-    n0 = jnp.real(index[..., 0])
-    g = normal_components(c, n0, index)
     valid = (
         (jnp.imag(index[..., 0]) == 0)
-        & (n0 > 0)
+        & (jnp.real(index[..., 0]) > 0)
         & jnp.all(jnp.real(index) > 0, axis=-1)
         & jnp.all(jnp.imag(index) >= 0, axis=-1)
         & jnp.all(d >= 0, axis=-1)
         & (wl > 0)
     )
+    index, d = _axis_first(index, batch), _axis_first(d, batch)
+    c, wl = jnp.broadcast_to(c, batch), jnp.broadcast_to(wl, batch)
     return _Prepared(
-        k0=2 * jnp.pi / wl, g=g, y=admittances(g, index), media=index, thickness=d, valid=valid
+        k0=2 * jnp.pi / wl,
+        media=media(c, index),
+        thickness=d,
+        valid=jnp.broadcast_to(valid, batch),
     )
 
 
@@ -172,12 +177,13 @@ def _amplitudes(
     cos_theta_i: Array, wavelength_nm: Array, n: Array, thickness_nm: Array
 ) -> StackAmplitudes:
     p = _prepare(cos_theta_i, wavelength_nm, n, thickness_nm)
-    a = coherent(p.k0, p.g, p.y, p.media, p.thickness)
+    a = coherent(p.k0, p.media, p.thickness)
     nan = jnp.asarray(jnp.nan, a.r.dtype)
     r = jnp.where(p.valid, a.r, nan)
     t = jnp.where(p.valid, a.t, nan)
     # the coherent recursion carries tangential H for p; tmm's t_p is the ratio of E fields
-    t_p = t[1] * p.media[..., 0] / p.media[..., -1]
+    n, k = p.media.n, p.media.k
+    t_p = t[1] * (n[0] / (n[-1] + 1j * k[-1]))
     return StackAmplitudes(r_s=r[0], r_p=r[1], t_s=t[0], t_p=t_p)
 
 
@@ -205,10 +211,10 @@ def _intensities(
     """``(R, T)``, each of shape ``(2, ...)`` (s, p)."""
     p = _prepare(cos_theta_i, wavelength_nm, n, thickness_nm)
     if incoherent is None:
-        a = coherent(p.k0, p.g, p.y, p.media, p.thickness)
-        big_r, big_t = jnp.real(a.r) ** 2 + jnp.imag(a.r) ** 2, a.transmittance
+        a = coherent(p.k0, p.media, p.thickness)
+        big_r, big_t = a.reflectance, a.transmittance
     else:
-        big_r, big_t = incoherent_intensities(p.k0, p.g, p.y, p.media, p.thickness, incoherent)
+        big_r, big_t = incoherent_intensities(p.k0, p.media, p.thickness, incoherent)
     return (
         jnp.where(p.valid, clamp_unit(big_r), jnp.nan),
         jnp.where(p.valid, clamp_unit(big_t), jnp.nan),

@@ -15,17 +15,42 @@ forward wave, up to a constant that cancels).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 from jax import Array
 
 from .._safe import safe_div, safe_sqrt
+from ._pair import Pair
 
-__all__ = ["admittances", "normal_components"]
+__all__ = ["Media", "admittances", "media", "normal_components", "normal_parts", "permittivity"]
+
+
+class Media(NamedTuple):
+    """The media of a stack, the medium axis first (``(M, ...)``): index ``n + ik`` and ``g``."""
+
+    n: Array
+    k: Array
+    g: Pair
+
+
+def media(cos_theta_0: Array, index: Array) -> Media:
+    """:class:`Media` for ``index`` of shape ``(M, ...)`` (the ambient first, of real index)
+    and ``cos_theta_0`` of shape ``(...)``."""
+    n, k = jnp.real(index), jnp.imag(index)
+    return Media(n, k, normal_parts(cos_theta_0, n[0], n, k))
 
 
 def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
     """``g_j`` (module docstring) for ``index`` of shape ``(..., M)``; ``cos_theta_0`` and the
-    real ``n_0`` of shape ``(...)``.
+    real ``n_0`` of shape ``(...)``: :func:`normal_parts` as one complex array."""
+    g = normal_parts(cos_theta_0[..., None], n_0[..., None], jnp.real(index), jnp.imag(index))
+    return g.complex()
+
+
+def normal_parts(cos_theta_0: Array, n_0: Array, n: Array, k: Array) -> Pair:
+    """``g`` (module docstring) of the medium ``n + ik`` under an ambient of real index ``n_0``
+    at ``cos_theta_0``, all four broadcasting together, as real and imaginary parts.
 
     ``Re g**2`` is formed from whichever of ``(n - n_0)(n + n_0) - k**2 + n_0**2 cos**2`` and
     ``n**2 - k**2 - n_0**2 sin**2`` cancels less (as ``stable_difference`` chooses for one
@@ -35,9 +60,7 @@ def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
     ``g = n_0 cos`` exactly, with the derivatives of the root (below): the root's own, infinite
     at ``g = 0``, would be guarded to zero at grazing incidence.
     """
-    c = cos_theta_0[..., None]
-    n0 = n_0[..., None]
-    n, k = jnp.real(index), jnp.imag(index)
+    c, n0 = cos_theta_0, n_0
     c2 = c * c
     s2 = (1 - c) * (1 + c)
     first = (n - n0) * (n + n0) - k * k
@@ -61,9 +84,14 @@ def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
     two_g = 2 * n0 * c
     u = jnp.where(matched, n0 * c + safe_div(first, two_g), u)
     v = jnp.where(matched, safe_div(im, two_g), v)
-    return jnp.asarray(u + 1j * v)
+    return Pair(u, v)
 
 
 def admittances(g: Array, index: Array) -> Array:
     """``(Y_s, Y_p) = (g, g / N**2)`` stacked on a new leading axis of length 2."""
     return jnp.stack([g, g / (index * index)])
+
+
+def permittivity(n: Array, k: Array) -> Pair:
+    """``N**2 = (n + ik)**2``, which turns ``Y_s = g`` into ``Y_p = g / N**2``."""
+    return Pair((n - k) * (n + k), 2 * n * k)
