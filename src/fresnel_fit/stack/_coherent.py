@@ -33,7 +33,7 @@ derivative of the quotient is that of the exact formula).
 
 All of it is real arithmetic on the parts (:class:`._pair.Pair`), which XLA:CPU
 vectorises, and ``cos``, ``sin`` of the phase come from one range reduction
-(:func:`fresnel_fit._sincos.sincos`) and the double-angle formulas.
+(:func:`fresnel_fit._elementary.sincos`) and the double-angle formulas.
 
 A zero-thickness layer is the identity matrix exactly: it equals no layer.
 """
@@ -44,14 +44,15 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
+from .._elementary import expm1, sincos
 from .._safe import safe_div
-from .._sincos import sincos
 from ._pair import Pair
-from ._waves import Media, permittivity
+from ._waves import Media, normal_parts, permittivity
 
-__all__ = ["Amplitudes", "coherent", "phase_factors"]
+__all__ = ["Amplitudes", "coherent", "k0d_phi", "phase_q"]
 
 #: Below this ``|w|`` the series of ``phi(w) = expm1(w) / w`` (to ``w**4``) is exact to
 #: ``|w|**5 / 720 < 1e-18``; above it the quotient is exact to rounding (``expm1`` is).
@@ -77,24 +78,39 @@ class _Fields(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    s: _Fields
-    p: _Fields
-    phase: Pair  # sum of k0 d g over the layers below: the phase delta, summed
+    """What the loop over the layers carries, each part one complex array: XLA:CPU computes
+    every carried array in a loop of its own, and a complex one holds two real parts that
+    one evaluation gives (a :class:`Pair` would be computed twice)."""
+
+    e_s: Array
+    h_s: Array
+    e_p: Array
+    h_p: Array
+    exponents: Array  # (s) + i (p)
+    phase: Array  # sum of k0 d g over the layers below: i times the phase, summed
+    # of the layer the next step applies, computed in the step before (once, not once for
+    # each part of the fields that uses them)
+    g: Array
+    q: Array
 
 
-def phase_factors(k0d: Array, g: Pair) -> tuple[Pair, Pair]:
-    """``q = expm1(2 i delta) / 2`` and ``k0 d phi(2 i delta)`` for ``delta = k0 d g``.
+def phase_q(k0d: Array, g: Pair) -> Pair:
+    """``q = expm1(2 i delta) / 2`` for ``delta = k0d g``.
 
     With ``2 i delta = x + i y`` (``x <= 0``), ``m = expm1(x)`` and ``s, c`` the sine and
     cosine of ``y / 2``: ``expm1(2 i delta) = m - 2 s**2 (1 + m) + 2 i s c (1 + m)``, both
     real terms of one sign (no cancellation) and three real transcendentals in all.
     """
-    x = -2 * k0d * g.im
-    m = jnp.expm1(x)
+    m = expm1(-2 * k0d * g.im)
     s, c = sincos(k0d * g.re)
     exp_x = 1 + m
-    q = Pair(0.5 * m - s * s * exp_x, s * c * exp_x)
-    w = Pair(x, 2 * k0d * g.re)
+    return Pair(0.5 * m - s * s * exp_x, s * c * exp_x)
+
+
+def k0d_phi(k0d: Array, g: Pair, q: Pair) -> Pair:
+    """``k0d phi(2 i delta) = k0d expm1(w) / w`` for ``w = 2 i delta = 2 i k0d g``, from
+    ``q = expm1(w) / 2`` (:func:`phase_q`)."""
+    w = Pair(-2 * k0d * g.im, 2 * k0d * g.re)
     # phi is entire: a series near 0, where the quotient's guard would otherwise zero the
     # derivative of a zero-thickness layer.
     near = jnp.abs(w.re) + jnp.abs(w.im) < _SERIES_BELOW
@@ -102,50 +118,82 @@ def phase_factors(k0d: Array, g: Pair) -> tuple[Pair, Pair]:
     safe_w = Pair(jnp.where(near, 1, w.re), jnp.where(near, 0, w.im))
     quotient = Pair(jnp.where(near, 0, 2 * q.re), jnp.where(near, 0, 2 * q.im)) / safe_w
     phi = Pair(jnp.where(near, series.re, quotient.re), jnp.where(near, series.im, quotient.im))
-    return q, phi * k0d
+    return phi * k0d
+
+
+def _larger(a: Array, b: Array) -> Array:
+    """The larger of ``a`` and ``b`` by a select: ``jnp.maximum`` (NaN-propagating) splits
+    XLA:CPU's vector loops into scalar code."""
+    return jnp.where(a > b, a, b)
 
 
 def _power_of_two(x: Array) -> Array:
     """``k`` with ``2**k <= x < 2**(k + 1)`` for a normal ``x >= 0``, read from its exponent
     bits; 0 for 0, subnormals, inf and NaN (a vanishing field: never for a passive stack).
     Clipped so that ``2**-k`` is normal too."""
-    info = jnp.finfo(x.dtype)
+    info = np.finfo(x.dtype)
     bias, bits = info.maxexp - 1, info.nmant
     as_int = jax.lax.bitcast_convert_type(x, jnp.int64 if x.dtype.itemsize == 8 else jnp.int32)
     biased = as_int >> bits
     normal = (biased > 0) & (biased < 2 * bias + 1)
-    return jnp.where(normal, jnp.clip(biased - bias, 1 - bias, bias - 1), 0)
+    k = biased - bias
+    k = jnp.where(k < 1 - bias, 1 - bias, jnp.where(k > bias - 1, bias - 1, k))
+    return jnp.where(normal, k, 0)
 
 
 def _times_power_of_two(x: Pair, k: Array) -> Pair:
     """``x 2**-k``, exact, for ``|k| < bias``."""
-    info = jnp.finfo(x.re.dtype)
+    info = np.finfo(x.re.dtype)
     scale = jax.lax.bitcast_convert_type((info.maxexp - 1 - k) << info.nmant, x.re.dtype)
     return x * scale
 
 
 def _step(f: _Fields, q: Pair, over_y: Pair, y_sine: Pair) -> _Fields:
-    """One layer for one polarisation: ``E' = (1 + q) E - i (sin / Y) H``,
-    ``H' = (1 + q) H - i (Y sin) E`` (the exp(i delta)-scaled matrix), then rescaled."""
-    e = f.e + q * f.e + (over_y * f.h).times_minus_i()
-    h = f.h + q * f.h + (y_sine * f.e).times_minus_i()
-    largest = jnp.maximum(
-        jnp.maximum(jnp.abs(e.re), jnp.abs(e.im)), jnp.maximum(jnp.abs(h.re), jnp.abs(h.im))
+    """One layer for one polarisation: the fields at its bottom rescaled, then
+    ``E' = (1 + q) E - i (sin / Y) H`` and ``H' = (1 + q) H - i (Y sin) E`` (the matrix
+    scaled by ``exp(i delta)``). Rescaling before the layer, not after, lets each part of
+    ``E'`` and ``H'`` be computed without the others."""
+    largest = _larger(
+        _larger(jnp.abs(f.e.re), jnp.abs(f.e.im)), _larger(jnp.abs(f.h.re), jnp.abs(f.h.im))
     )
     k = _power_of_two(jax.lax.stop_gradient(largest))
-    return _Fields(
-        _times_power_of_two(e, k), _times_power_of_two(h, k), f.exponent + k.astype(e.re.dtype)
-    )
+    e, h = _times_power_of_two(f.e, k), _times_power_of_two(f.h, k)
+    e_top = e + q * e + (over_y * h).times_minus_i()
+    h_top = h + q * h + (y_sine * e).times_minus_i()
+    return _Fields(e_top, h_top, f.exponent + k.astype(e.re.dtype))
 
 
-def _layer(carry: _Carry, layer: tuple[Array, Pair, Pair]) -> tuple[_Carry, None]:
-    """One layer of the recursion, both polarisations from one evaluation of its phase."""
-    k0d, g, eps = layer  # 2 pi d / lambda, g, N**2
-    q, k0d_phi = phase_factors(k0d, g)
+def _layer(
+    carry: _Carry, layers: tuple[tuple[Array, Array, Array], tuple[Array, Array, Array]], m: Media
+) -> tuple[_Carry, None]:
+    """One layer of the recursion, both polarisations from one evaluation of its phase;
+    ``layers``: ``(k0 d, n, k)`` of this layer and of the next (whose ``g`` and ``q`` this step
+    computes)."""
+    (k0d, n, k), (next_k0d, next_n, next_k) = layers
+    g, q = Pair.of(carry.g), Pair.of(carry.q)
+    eps = permittivity(n, k)  # N**2
+    over_g = k0d_phi(k0d, g, q)  # sin(delta) exp(i delta) / g
     sine = q.times_minus_i()  # sin(delta) exp(i delta) = q / i
-    s = _step(carry.s, q, k0d_phi, g * sine)  # Y_s = g
-    p = _step(carry.p, q, k0d_phi * eps, (g / eps) * sine)  # Y_p = g / N**2
-    return _Carry(s, p, carry.phase + g * k0d), None
+    s = _step(_fields(carry, "s"), q, over_g, g * sine)  # Y_s = g
+    p = _step(_fields(carry, "p"), q, over_g * eps, (g / eps) * sine)  # Y_p = g / N**2
+    next_g = normal_parts(m.cos_theta_0, m.n_0, next_n, next_k)
+    out = _Carry(
+        e_s=s.e.complex(),
+        h_s=s.h.complex(),
+        e_p=p.e.complex(),
+        h_p=p.h.complex(),
+        exponents=jax.lax.complex(s.exponent, p.exponent),
+        phase=carry.phase + (g * k0d).complex(),
+        g=next_g.complex(),
+        q=phase_q(next_k0d, next_g).complex(),
+    )
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, carry.e_s.shape), out), None
+
+
+def _fields(carry: _Carry, polarization: str) -> _Fields:
+    if polarization == "s":
+        return _Fields(Pair.of(carry.e_s), Pair.of(carry.h_s), jnp.real(carry.exponents))
+    return _Fields(Pair.of(carry.e_p), Pair.of(carry.h_p), jnp.imag(carry.exponents))
 
 
 def _ends(f: _Fields, y_in: Pair, y_out: Pair, phase: Pair) -> Amplitudes:
@@ -181,28 +229,35 @@ def coherent(k0: Array, media: Media, thickness: Array) -> Amplitudes:
     """Amplitudes for incidence from medium 0 onto medium ``M - 1`` through the layers between.
 
     ``media`` of shape ``(M, ...)`` (the medium axis first, :class:`._waves.Media`),
-    ``thickness`` ``(M - 2, ...)`` in the unit of ``2 pi / k0`` (of shape ``(...)``).
+    ``thickness`` ``(M - 2, ...)`` in the unit of ``2 pi / k0`` (of shape ``(...)``); the
+    ``...`` broadcast together.
     """
-    eps = permittivity(media.n, media.k)
-    g = media.g
-    y_s = Pair(g.re[-1], g.im[-1])
-    y_p = y_s / Pair(eps.re[-1], eps.im[-1])
-    ones = jnp.ones_like(y_s.re)
-    zeros = jnp.zeros_like(ones)
+    eps_in, eps_out = permittivity(media.n[0], media.k[0]), permittivity(media.n[-1], media.k[-1])
+    g_in, g_out = media.g(0), media.g(-1)
+    batch = jnp.broadcast_shapes(k0.shape, thickness.shape[1:], g_out.re.shape, media.n.shape[1:])
+    y_s = Pair(jnp.broadcast_to(g_out.re, batch), jnp.broadcast_to(g_out.im, batch))
+    y_p = y_s / eps_out
+    # from the substrate up: the outgoing wave (E, H) = (1, Y_sub)
+    ones, zeros = jnp.ones_like(y_s.re), jnp.zeros_like(y_s.re)
+    layers = (k0 * thickness, media.n[1:-1], media.k[1:-1])
+    first = jax.tree.map(lambda x: x[-1:], layers)  # the bottom layer (none without layers)
+    first_g = normal_parts(media.cos_theta_0, media.n_0, first[1], first[2])
+    first_q = phase_q(first[0], first_g)
     carry = _Carry(
-        s=_Fields(Pair(ones, zeros), y_s, zeros),
-        p=_Fields(Pair(ones, zeros), y_p, zeros),
-        phase=Pair(zeros, zeros),
+        e_s=jax.lax.complex(ones, zeros),
+        h_s=y_s.complex(),
+        e_p=jax.lax.complex(ones, zeros),
+        h_p=y_p.complex(),
+        exponents=jax.lax.complex(zeros, zeros),
+        phase=jax.lax.complex(zeros, zeros),
+        g=jnp.broadcast_to(first_g.complex().sum(axis=0), batch),
+        q=jnp.broadcast_to(first_q.complex().sum(axis=0), batch),
     )
-    layers = (
-        k0 * thickness,
-        Pair(g.re[1:-1], g.im[1:-1]),
-        Pair(eps.re[1:-1], eps.im[1:-1]),
-    )
-    out, _ = jax.lax.scan(_layer, carry, layers, reverse=True)
-    g_in = Pair(g.re[0], g.im[0])
+    # each step gets its layer and the next one up (the last step, the top layer, a copy)
+    above = jax.tree.map(lambda x: jnp.concatenate([x[:1], x[:-1]]), layers)
+    out, _ = jax.lax.scan(lambda c, x: _layer(c, x, media), carry, (layers, above), reverse=True)
     ends = [
-        _ends(out.s, g_in, y_s, out.phase),
-        _ends(out.p, g_in / Pair(eps.re[0], eps.im[0]), y_p, out.phase),
+        _ends(_fields(out, "s"), g_in, y_s, Pair.of(out.phase)),
+        _ends(_fields(out, "p"), g_in / eps_in, y_p, Pair.of(out.phase)),
     ]
     return Amplitudes(*(jnp.stack(parts) for parts in zip(*ends, strict=True)))

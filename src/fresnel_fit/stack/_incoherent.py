@@ -24,7 +24,6 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -36,11 +35,10 @@ __all__ = ["incoherent_intensities"]
 
 def _group(k0: Array, m: Media, thickness: Array, top: int, bottom: int) -> tuple[Array, ...]:
     """``(R_f, T_f, R_b, T_b)`` of the coherent group between media ``top`` and ``bottom``."""
-    sl = slice(top, bottom + 1)
-    group = jax.tree.map(lambda x: x[sl], m)
+    group = m.select(slice(top, bottom + 1))
     layers = thickness[top : bottom - 1]
     down = coherent(k0, group, layers)
-    up = coherent(k0, jax.tree.map(lambda x: x[::-1], group), layers[::-1])
+    up = coherent(k0, group.select(slice(None, None, -1)), layers[::-1])
     return down.reflectance, down.transmittance, up.reflectance, up.transmittance
 
 
@@ -55,7 +53,7 @@ def incoherent_intensities(
     for top, bottom in reversed(groups[:-1]):
         r_f, t_f, r_b, t_b = _group(k0, m, thickness, top, bottom)
         # the incoherent medium ``bottom`` lies between this group and the structure below
-        p = jnp.exp(-2 * k0 * thickness[bottom - 1] * m.g.im[bottom])
+        p = jnp.exp(-2 * k0 * thickness[bottom - 1] * m.g(bottom).im)
         p2 = p * p
         den = 1 - r_b * p2 * big_r
         # den = 0 only for a lossless layer trapped between two total reflectors (R_b = R = 1,

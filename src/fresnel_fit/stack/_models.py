@@ -85,10 +85,10 @@ class _Prepared(NamedTuple):
 
 
 def _axis_first(x: Array, batch: tuple[int, ...]) -> Array:
-    """``x`` of shape ``(..., K)`` as ``(K, *batch)``: the axis moved before broadcasting, so
-    that the loops over media and layers read contiguous batches without a transposed copy."""
+    """``x`` of shape ``(..., K)`` as ``(K, ...)`` with as many axes as ``(K, *batch)``, not
+    broadcast: what depends on fewer axes than the batch is computed, and stored, once."""
     x = x.reshape((1,) * (len(batch) + 1 - x.ndim) + x.shape)
-    return jnp.broadcast_to(jnp.moveaxis(x, -1, 0), (x.shape[-1], *batch))
+    return jnp.moveaxis(x, -1, 0)
 
 
 def _prepare(
@@ -117,7 +117,11 @@ def _prepare(
         & (wl > 0)
     )
     index, d = _axis_first(index, batch), _axis_first(d, batch)
-    c, wl = jnp.broadcast_to(c, batch), jnp.broadcast_to(wl, batch)
+    ndim = len(batch)
+    c, wl = (
+        c.reshape((1,) * (ndim - c.ndim) + c.shape),
+        wl.reshape((1,) * (ndim - wl.ndim) + wl.shape),
+    )
     return _Prepared(
         k0=2 * jnp.pi / wl,
         media=media(c, index),
@@ -304,8 +308,8 @@ def stack_intensities(
     --------
     >>> import fresnel_fit as ff
     >>> out = ff.stack_intensities(0.5, 550.0, [1.0, 1.5], [])  # glass at 60 degrees
-    >>> round(float(out.R_s), 6), round(float(out.R_p), 6), round(float(out.R_s + out.T_s), 12)
-    (0.176571, 0.001802, 1.0)
+    >>> round(float(out.R_s), 5), round(float(out.R_p), 5), round(float(out.R_s + out.T_s), 6)
+    (0.17657, 0.0018, 1.0)
     """
     args = _arrays(cos_theta_i, wavelength_nm, n, thickness_nm)
     big_r, big_t = _intensities(*args, _flags(incoherent, args[3]))

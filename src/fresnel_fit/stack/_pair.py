@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -27,37 +28,36 @@ class Pair(NamedTuple):
         return cls(jnp.real(z), jnp.imag(z))
 
     def complex(self) -> Array:
-        return self.re + 1j * self.im  # type: ignore[no-any-return]
+        return jax.lax.complex(self.re, self.im)
 
-    def __add__(self, other: object) -> Pair:  # type: ignore[override]
+    def __add__(self, other: Pair | Array | float) -> Pair:  # type: ignore[override]
         if isinstance(other, Pair):
             return Pair(self.re + other.re, self.im + other.im)
-        return Pair(self.re + other, self.im)  # type: ignore[operator]
+        return Pair(self.re + other, self.im)
 
-    __radd__ = __add__  # type: ignore[assignment]
+    def __radd__(self, other: Array | float) -> Pair:
+        return self + other
 
     def __sub__(self, other: Pair) -> Pair:
         return Pair(self.re - other.re, self.im - other.im)
 
-    def __neg__(self) -> Pair:
-        return Pair(-self.re, -self.im)
-
-    def __mul__(self, other: object) -> Pair:  # type: ignore[override]
+    def __mul__(self, other: Pair | Array | float) -> Pair:  # type: ignore[override]
         if isinstance(other, Pair):
             return Pair(
                 self.re * other.re - self.im * other.im, self.re * other.im + self.im * other.re
             )
-        return Pair(self.re * other, self.im * other)  # type: ignore[operator]
+        return Pair(self.re * other, self.im * other)
 
-    __rmul__ = __mul__  # type: ignore[assignment]
+    def __rmul__(self, other: Array | float) -> Pair:  # type: ignore[override]
+        return self * other
 
     def times_minus_i(self) -> Pair:
         """``-i z``, exactly."""
         return Pair(self.im, -self.re)
 
     def __truediv__(self, other: Pair) -> Pair:
-        """``z / w`` by ``z conj(w) / |w|**2``: for the moduli of a stack's quantities (no
-        overflow of ``|w|**2`` between ``1e-150`` and ``1e150`` in float64)."""
+        """``z / w`` as ``z conj(w) / |w|**2``, for moduli of ``w`` well inside the float range
+        (a stack's admittances, permittivities and phases)."""
         scale = 1 / other.abs2()
         return Pair(
             (self.re * other.re + self.im * other.im) * scale,
@@ -66,4 +66,4 @@ class Pair(NamedTuple):
 
     def abs2(self) -> Array:
         """``|z|**2``."""
-        return self.re * self.re + self.im * self.im  # type: ignore[no-any-return]
+        return self.re * self.re + self.im * self.im

@@ -27,18 +27,29 @@ __all__ = ["Media", "admittances", "media", "normal_components", "normal_parts",
 
 
 class Media(NamedTuple):
-    """The media of a stack, the medium axis first (``(M, ...)``): index ``n + ik`` and ``g``."""
+    """The media of a stack: index ``n + ik`` of shape ``(M, ...)`` (the medium axis first, the
+    ambient first), and the ambient's real index and ``cos(theta_0)`` of shape ``(...)``, which
+    fix every medium's ``g`` (:meth:`g`)."""
 
     n: Array
     k: Array
-    g: Pair
+    n_0: Array
+    cos_theta_0: Array
+
+    def g(self, j: int | slice) -> Pair:
+        """``g`` of medium ``j`` (or of a slice of media, the medium axis first)."""
+        return normal_parts(self.cos_theta_0, self.n_0, self.n[j], self.k[j])
+
+    def select(self, j: slice) -> Media:
+        """The media ``j``, under the same ambient (``g`` is conserved through the stack)."""
+        return self._replace(n=self.n[j], k=self.k[j])
 
 
 def media(cos_theta_0: Array, index: Array) -> Media:
     """:class:`Media` for ``index`` of shape ``(M, ...)`` (the ambient first, of real index)
     and ``cos_theta_0`` of shape ``(...)``."""
     n, k = jnp.real(index), jnp.imag(index)
-    return Media(n, k, normal_parts(cos_theta_0, n[0], n, k))
+    return Media(n, k, n[0], cos_theta_0)
 
 
 def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
