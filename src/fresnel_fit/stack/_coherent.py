@@ -21,9 +21,10 @@ vanishes at a layer's critical angle (``phi`` is entire). ``q`` and ``phi`` depe
 layer and the point, not on the polarisation: both polarisations share them, and differ
 only by ``Y`` (``g`` or ``g / N**2``) and ``1 / Y = (1 or N**2) / g``. The fields are carried
 from the substrate, where ``(E, H) = (1, Y_sub)`` (the outgoing wave only), up to the
-ambient, and rescaled after each layer by the power of two ``2**-k`` that brings their
-largest part into ``[1, 2)``: exact (no rounding), so ``r`` is what it would be without
-it. The scales (``exp(-i delta)`` and ``2**-k``) enter only the transmission amplitude,
+ambient, and rescaled at the bottom of each layer by the power of two ``2**-k`` that
+brings their largest part into ``[1, 2)``: exact (no rounding), so ``r`` is what it would
+be without it (the fields at the top have grown through one layer only: the matrix above
+is bounded). The scales (``exp(-i delta)`` and ``2**-k``) enter only the transmission amplitude,
 
     r = (Y_0 E - H) / (Y_0 E + H),   t = 2 Y_0 exp(i sum(delta)) 2**-sum(k) / (Y_0 E + H)
 
@@ -87,7 +88,7 @@ class _Carry(NamedTuple):
     e_p: Array
     h_p: Array
     exponents: Array  # (s) + i (p)
-    phase: Array  # sum of k0 d g over the layers below: i times the phase, summed
+    phase: Array  # sum of delta = k0 d g over the layers below
     # of the layer the next step applies, computed in the step before (once, not once for
     # each part of the fields that uses them)
     g: Array
