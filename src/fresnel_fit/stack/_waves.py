@@ -92,9 +92,9 @@ def normal_parts(cos_theta_0: Array, n_0: Array, n: Array, k: Array) -> Pair:
     # in n, k, n_0 (1 / cos, i / cos, -sin**2 / cos), those of the angle finite at grazing
     # incidence; there the index derivatives are infinite and contribute zero (the guard).
     matched = (n == n0) & (k == 0)
-    two_g = 2 * n0 * c
-    u = jnp.where(matched, n0 * c + safe_div(first, two_g), u)
-    v = jnp.where(matched, safe_div(im, two_g), v)
+    over_two_g = safe_div(jnp.ones_like(c), 2 * n0 * c)  # one division for both parts
+    u = jnp.where(matched, n0 * c + first * over_two_g, u)
+    v = jnp.where(matched, im * over_two_g, v)
     return Pair(u, v)
 
 
