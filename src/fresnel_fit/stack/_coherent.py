@@ -89,9 +89,10 @@ class _Carry(NamedTuple):
     h_p: Array
     exponents: Array  # (s) + i (p)
     phase: Array  # sum of delta = k0 d g over the layers below
-    # of the layer the next step applies, computed in the step before (once, not once for
-    # each part of the fields that uses them)
+    # computed ahead, each in a loop of its own (once, not once for each part of the fields
+    # that uses them): g of this layer and the next, q of this layer
     g: Array
+    g_above: Array
     q: Array
 
 
@@ -164,20 +165,20 @@ def _step(f: _Fields, q: Pair, over_y: Pair, y_sine: Pair) -> _Fields:
     return _Fields(e_top, h_top, f.exponent + k.astype(e.re.dtype))
 
 
-def _layer(
-    carry: _Carry, layers: tuple[tuple[Array, Array, Array], tuple[Array, Array, Array]], m: Media
-) -> tuple[_Carry, None]:
+_Layer = tuple[Array, Array, Array]  # k0 d, n, k
+
+
+def _layer(carry: _Carry, layers: tuple[_Layer, _Layer, _Layer], m: Media) -> tuple[_Carry, None]:
     """One layer of the recursion, both polarisations from one evaluation of its phase;
-    ``layers``: ``(k0 d, n, k)`` of this layer and of the next (whose ``g`` and ``q`` this step
-    computes)."""
-    (k0d, n, k), (next_k0d, next_n, next_k) = layers
+    ``layers``: ``(k0 d, n, k)`` of this layer and of the two above (whose ``q`` and ``g`` this
+    step computes)."""
+    (k0d, n, k), (above_k0d, _, _), (_, two_up_n, two_up_k) = layers
     g, q = Pair.of(carry.g), Pair.of(carry.q)
     eps = permittivity(n, k)  # N**2
     over_g = k0d_phi(k0d, g, q)  # sin(delta) exp(i delta) / g
     sine = q.times_minus_i()  # sin(delta) exp(i delta) = q / i
     s = _step(_fields(carry, "s"), q, over_g, g * sine)  # Y_s = g
     p = _step(_fields(carry, "p"), q, over_g * eps, (g / eps) * sine)  # Y_p = g / N**2
-    next_g = normal_parts(m.cos_theta_0, m.n_0, next_n, next_k)
     out = _Carry(
         e_s=s.e.complex(),
         h_s=s.h.complex(),
@@ -185,8 +186,9 @@ def _layer(
         h_p=p.h.complex(),
         exponents=jax.lax.complex(s.exponent, p.exponent),
         phase=carry.phase + (g * k0d).complex(),
-        g=next_g.complex(),
-        q=phase_q(next_k0d, next_g).complex(),
+        g=carry.g_above,
+        g_above=normal_parts(m.cos_theta_0, m.n_0, two_up_n, two_up_k).complex(),
+        q=phase_q(above_k0d, Pair.of(carry.g_above)).complex(),
     )
     return jax.tree.map(lambda x: jnp.broadcast_to(x, carry.e_s.shape), out), None
 
@@ -241,9 +243,10 @@ def coherent(k0: Array, media: Media, thickness: Array) -> Amplitudes:
     # from the substrate up: the outgoing wave (E, H) = (1, Y_sub)
     ones, zeros = jnp.ones_like(y_s.re), jnp.zeros_like(y_s.re)
     layers = (k0 * thickness, media.n[1:-1], media.k[1:-1])
-    first = jax.tree.map(lambda x: x[-1:], layers)  # the bottom layer (none without layers)
-    first_g = normal_parts(media.cos_theta_0, media.n_0, first[1], first[2])
-    first_q = phase_q(first[0], first_g)
+    g = normal_parts(media.cos_theta_0, media.n_0, layers[1][-2:], layers[2][-2:])
+    first_g = jnp.broadcast_to(g.complex()[-1:].sum(axis=0), batch)  # (none without layers)
+    second_g = jnp.broadcast_to(g.complex()[-2:-1].sum(axis=0), batch)
+    first_q = phase_q(layers[0][-1:].sum(axis=0), Pair.of(first_g))
     carry = _Carry(
         e_s=jax.lax.complex(ones, zeros),
         h_s=y_s.complex(),
@@ -251,12 +254,20 @@ def coherent(k0: Array, media: Media, thickness: Array) -> Amplitudes:
         h_p=y_p.complex(),
         exponents=jax.lax.complex(zeros, zeros),
         phase=jax.lax.complex(zeros, zeros),
-        g=jnp.broadcast_to(first_g.complex().sum(axis=0), batch),
-        q=jnp.broadcast_to(first_q.complex().sum(axis=0), batch),
+        g=first_g,
+        g_above=second_g,
+        q=jnp.broadcast_to(first_q.complex(), batch),
     )
-    # each step gets its layer and the next one up (the last step, the top layer, a copy)
-    above = jax.tree.map(lambda x: jnp.concatenate([x[:1], x[:-1]]), layers)
-    out, _ = jax.lax.scan(lambda c, x: _layer(c, x, media), carry, (layers, above), reverse=True)
+
+    # each step gets its layer and the two above (copies of the top one past the top)
+    def shifted(x: Array, by: int) -> Array:
+        return jnp.concatenate([jnp.repeat(x[:1], by, axis=0), x[:-by]])[: x.shape[0]]
+
+    above = jax.tree.map(lambda x: shifted(x, 1), layers)
+    two_up = jax.tree.map(lambda x: shifted(x, 2), layers)
+    out, _ = jax.lax.scan(
+        lambda c, x: _layer(c, x, media), carry, (layers, above, two_up), reverse=True
+    )
     ends = [
         _ends(_fields(out, "s"), g_in, y_s, Pair.of(out.phase)),
         _ends(_fields(out, "p"), g_in / eps_in, y_p, Pair.of(out.phase)),
