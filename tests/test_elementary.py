@@ -12,16 +12,30 @@ from fresnel_fit._elementary import expm1, sincos
 
 _RNG = np.random.default_rng(20261224)
 
+#: The range in which the reduction is exact (module docstring of _elementary): |x| < 2**27
+#: for float64, 2**15 for float32; each case is drawn from its own seeded generator, so
+#: that a case's numbers do not depend on which tests ran before it.
+_SINCOS_CASES = [
+    *((np.float64, 3e-16, scale) for scale in (1e-300, 1e-8, 1.0, 10.0, 1e3, 1e5, 1e7)),
+    *((np.float32, 2e-7, scale) for scale in (1e-30, 1e-8, 1.0, 10.0, 1e3, 3e4)),
+]
 
-@pytest.mark.parametrize("scale", [1e-300, 1e-8, 1.0, 10.0, 1e3, 1e5, 1e7])
-@pytest.mark.parametrize(("dtype", "atol"), [(np.float64, 3e-16), (np.float32, 2e-7)])
-def test_sincos_matches_libm(scale, dtype, atol):
-    x = _RNG.uniform(-scale, scale, 20_000).astype(dtype)
+
+@pytest.mark.parametrize(("dtype", "atol", "scale"), _SINCOS_CASES)
+def test_sincos_matches_libm(dtype, atol, scale):
+    rng = np.random.default_rng([20261224, int(np.log10(scale) + 400), np.dtype(dtype).itemsize])
+    x = rng.uniform(-scale, scale, 20_000).astype(dtype)
     s, c = jax.jit(sincos)(jnp.asarray(x))
     assert s.dtype == c.dtype == dtype
     wide = x.astype(np.float64)
     np.testing.assert_allclose(np.asarray(s, np.float64), np.sin(wide), rtol=0, atol=atol)
     np.testing.assert_allclose(np.asarray(c, np.float64), np.cos(wide), rtol=0, atol=atol)
+
+
+def test_float32_sincos_beyond_its_exact_range_stays_bounded():
+    x = np.random.default_rng(7).uniform(-1e7, 1e7, 20_000).astype(np.float32)
+    s, c = jax.jit(sincos)(jnp.asarray(x))
+    assert np.all(np.abs(np.asarray(s)) <= 1 + 1e-6) and np.all(np.abs(np.asarray(c)) <= 1 + 1e-6)
 
 
 def test_sincos_is_exact_at_zero_and_bounded_far_out():
