@@ -37,10 +37,14 @@ def main() -> None:
 def run(args: argparse.Namespace) -> None:
     cos = jnp.asarray(np.random.default_rng(0).random(args.angles), jnp.float32)
     print(f"scene evaluators: {args.angles:,} angles, float32, best of {args.repeat}")
-    header = f"{'scene':22} {'surfaces':>8} {'compiled ms':>12} {'everything ms':>14} {'ratio':>7}"
+    paths = sorted(EXAMPLES.glob("*.toml"))
+    width = max(len("scene"), *(len(p.stem) for p in paths))
+    header = (
+        f"{'scene':{width}} {'surfaces':>8} {'compiled ms':>12} {'everything ms':>14} {'ratio':>7}"
+    )
     print(header)
     print("-" * len(header))
-    for path in sorted(EXAMPLES.glob("*.toml")):
+    for path in paths:
         scene = ff.Scene.load(path)
         timings = []
         for everything in (False, True):
@@ -54,7 +58,7 @@ def run(args: argparse.Namespace) -> None:
         fast, full = timings
         models = ", ".join(p.model for p in scene.plan())
         print(
-            f"{path.stem:22} {len(scene.surfaces):8d} {fast * 1e3:12.2f} {full * 1e3:14.2f} "
+            f"{path.stem:{width}} {len(scene.surfaces):8d} {fast * 1e3:12.2f} {full * 1e3:14.2f} "
             f"{full / fast:6.1f}x   ({models})"
         )
     print("ratio: everything-on time / compiled time (higher: more work left out)")
