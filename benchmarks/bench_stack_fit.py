@@ -208,7 +208,7 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
     lines: list[tuple[str, float, str]] = []
 
     def solve(curve: Any, z: Any, label: str) -> Any:
-        seconds, out = timed(lambda: jax.device_get(program(curve._replace(start=z))), repeat)
+        seconds, out = timed(lambda: program(curve._replace(start=z)), repeat)
         steps = int(out.num_steps)
         lines.append(
             (f"{label}: {steps} steps", seconds, f"  ({seconds / steps * 1e3:.2f} ms a step)")

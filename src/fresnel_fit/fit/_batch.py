@@ -123,6 +123,35 @@ def _unpack_curve(setup: Setup, row: Array) -> Curve:
     )
 
 
+#: Where each field of a packed :class:`Solution` lies: (columns, shape, dtype).
+Layout = list[tuple[slice, tuple[int, ...], Any]]
+
+
+def pack_solution(solution: Solution, dtype: Any) -> tuple[Array, Layout]:
+    """One curve's solution as one vector (one transfer to the host, not one a field), and
+    where each field lies in it; integers and flags are exact in float64."""
+    layout, at = [], 0
+    for a in solution:
+        layout.append((slice(at, at + a.size), a.shape, a.dtype))
+        at += a.size
+    return jnp.concatenate([jnp.ravel(a).astype(dtype) for a in solution]), layout
+
+
+def unpack_solutions(rows: np.ndarray, layout: Layout) -> Solution:
+    """Rows of :func:`pack_solution` (on the host) to a :class:`Solution` of numpy arrays
+    with a leading axis of the rows."""
+    flat = rows.shape[0]
+    fields = []
+    for columns, shape, dtype in layout:
+        if not shape:  # one number a curve: a column
+            part = rows[:, columns.start]
+        else:
+            part = rows[:, columns]
+            part = part if len(shape) == 1 else part.reshape(flat, *shape)
+        fields.append(part if part.dtype == dtype else part.astype(dtype))
+    return Solution(*fields)
+
+
 class _Program:
     """The jitted fit of packed curves for ``setup``, returning packed solutions: a row in
     and a row out per curve, one transfer each way (see :func:`pack`, :meth:`unpack`).
@@ -132,19 +161,14 @@ class _Program:
     def __init__(self, setup: Setup) -> None:
         self.setup = setup
         #: (columns, shape, dtype) of each Solution field, recorded when traced
-        self.layout: list[tuple[slice, tuple[int, ...], Any]] = []
+        self.layout: Layout = []
         self._jitted = Jitted(self._fn)
         self._single = Jitted(self._fn, SINGLE_OPTIONS)
 
     def _one(self, row: Array) -> Array:
         solution = solve_curve(self.setup, _unpack_curve(self.setup, row))
-        layout, at = [], 0
-        for a in solution:
-            layout.append((slice(at, at + a.size), a.shape, a.dtype))
-            at += a.size
-        self.layout = layout
-        # integers and flags are exact in float64
-        return jnp.concatenate([jnp.ravel(a).astype(row.dtype) for a in solution])
+        packed, self.layout = pack_solution(solution, row.dtype)
+        return packed
 
     def _fn(self, rows: Array) -> Array:
         if rows.shape[0] == 1:
@@ -157,16 +181,7 @@ class _Program:
 
     def unpack(self, rows: np.ndarray) -> Solution:
         """Packed solutions (on the host) to a :class:`Solution` of numpy arrays."""
-        flat = rows.shape[0]
-        fields = []
-        for columns, shape, dtype in self.layout:
-            if not shape:  # one number a curve: a column
-                part = rows[:, columns.start]
-            else:
-                part = rows[:, columns]
-                part = part if len(shape) == 1 else part.reshape(flat, *shape)
-            fields.append(part if part.dtype == dtype else part.astype(dtype))
-        return Solution(*fields)
+        return unpack_solutions(rows, self.layout)
 
 
 @functools.lru_cache(maxsize=64)

@@ -44,7 +44,7 @@ from jax import Array
 from .._read import Measurements
 from .._read_ellipsometry import Ellipsometry
 from ..fit._api import DEFAULT_SOLVER, _setup
-from ..fit._batch import SINGLE_OPTIONS, Jitted
+from ..fit._batch import SINGLE_OPTIONS, Jitted, Layout, pack_solution, unpack_solutions
 from ..fit._model import Model, Parameter
 from ..fit._one import VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
 from ..fit._result import AMBIGUOUS_DELTA, MISFIT_P
@@ -362,8 +362,22 @@ def _score_program(setup: Setup) -> Any:
 
 @functools.lru_cache(maxsize=32)
 def _solve_program(setup: Setup) -> Any:
-    """The engine's one-curve solve from the curve's start."""
-    return Jitted(functools.partial(solve_curve, setup), SINGLE_OPTIONS)
+    """The engine's one-curve solve from the curve's start: ``curve -> Solution`` of numpy
+    arrays, the solution packed into one array on the device (one transfer, not one a
+    field)."""
+    layout: Layout = []
+
+    def packed(curve: Curve) -> Array:
+        vector, layout[:] = pack_solution(solve_curve(setup, curve), curve.R.dtype)
+        return vector
+
+    program = Jitted(packed, SINGLE_OPTIONS)
+
+    def solve(curve: Curve) -> Solution:
+        row = np.asarray(program(curve))[None]
+        return Solution(*(a[0] for a in unpack_solutions(row, layout)))
+
+    return solve
 
 
 @functools.lru_cache(maxsize=32)
@@ -571,7 +585,7 @@ def _solve_minima(
     program = _solve_program(setup)
 
     def solve(data: Curve, z: Array) -> Solution:
-        return _ranked(jax.device_get(program(data._replace(start=z))))
+        return _ranked(program(data._replace(start=z)))
 
     zs = list(z_of_params(setup, jnp.asarray(starts)))
     if rough is curve:
