@@ -427,8 +427,9 @@ def fit_renderer_params(
 
     start = np.clip(_pack(model, matched.params), lower, upper)
     # The mean colour difference is flat near its minimum, where the solver crawls: a step
-    # that lowers the cost by under 1e-4 of itself changes the mean ΔE00 by under 1e-4 of a
-    # just-noticeable difference, so the fit stops there (ftol) rather than at max_nfev.
+    # that lowers the cost (the mean squared ΔE00) by under 1e-4 of itself moves the rms
+    # ΔE00 by under 5e-5 of itself, invisible (a just-noticeable difference is about 1), so
+    # the fit stops there (ftol) rather than at max_nfev.
     found = scipy.optimize.least_squares(
         lambda x: residuals(x[None, :])[0], start, jac=jacobian, bounds=(lower, upper),
         x_scale="jac", ftol=1e-4, xtol=1e-6, max_nfev=MAX_EVALUATIONS,
