@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 import fresnel_fit as ff
 from fresnel_fit.stack._models import _intensities
-from fresnel_fit.stack._waves import normal_components
+from fresnel_fit.stack._waves import normal_parts
 from stack_cases import (
     CASES,
     INCOHERENT_CASES,
@@ -233,8 +233,9 @@ def test_the_normal_component_decays():
     with jax.enable_x64(True):
         c = jnp.array([0.0, 0.3, 1.0])[:, None]
         index = jnp.array([1.0, 0.2 + 3j, 1.5 + 1e-9j, 1.0, 1.2 - 0j, complex(1.0, -0.0)])
-        g = jax.jit(normal_components)(c[:, 0], jnp.full(3, 1.5), jnp.broadcast_to(index, (3, 6)))
-        assert np.all(np.asarray(g.imag) >= 0)
+        parts = jax.jit(normal_parts)(c, jnp.full((3, 1), 1.5), index.real, index.imag)
+        g = np.asarray(parts.re) + 1j * np.asarray(parts.im)
+        assert np.all(np.asarray(parts.im) >= 0)
         # 1.0 under a 1.5 ambient at grazing: g = +i sqrt(1.25)
         np.testing.assert_allclose(complex(g[0, 3]), 1j * np.sqrt(1.25), rtol=1e-15)
         assert complex(g[0, 5]).imag > 0

@@ -84,11 +84,15 @@ class _Prepared(NamedTuple):
     valid: Array
 
 
-def _axis_first(x: Array, batch: tuple[int, ...]) -> Array:
-    """``x`` of shape ``(..., K)`` as ``(K, ...)`` with as many axes as ``(K, *batch)``, not
-    broadcast: what depends on fewer axes than the batch is computed, and stored, once."""
-    x = x.reshape((1,) * (len(batch) + 1 - x.ndim) + x.shape)
-    return jnp.moveaxis(x, -1, 0)
+def _with_axes(x: Array, ndim: int) -> Array:
+    """``x`` with leading axes of length 1 up to ``ndim`` axes, not broadcast: what depends
+    on fewer axes than the batch is computed, and stored, once."""
+    return x.reshape((1,) * (ndim - x.ndim) + x.shape)
+
+
+def _axis_first(x: Array, ndim: int) -> Array:
+    """``x`` of shape ``(..., K)`` as ``(K, ...)`` with ``ndim`` axes after ``K``."""
+    return jnp.moveaxis(_with_axes(x, ndim + 1), -1, 0)
 
 
 def _prepare(
@@ -116,12 +120,9 @@ def _prepare(
         & jnp.all(d >= 0, axis=-1)
         & (wl > 0)
     )
-    index, d = _axis_first(index, batch), _axis_first(d, batch)
     ndim = len(batch)
-    c, wl = (
-        c.reshape((1,) * (ndim - c.ndim) + c.shape),
-        wl.reshape((1,) * (ndim - wl.ndim) + wl.shape),
-    )
+    index, d = _axis_first(index, ndim), _axis_first(d, ndim)
+    c, wl = _with_axes(c, ndim), _with_axes(wl, ndim)
     return _Prepared(
         k0=2 * jnp.pi / wl,
         media=media(c, index),

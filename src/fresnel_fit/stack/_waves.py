@@ -23,7 +23,7 @@ from jax import Array
 from .._safe import safe_div, safe_sqrt
 from ._pair import Pair
 
-__all__ = ["Media", "admittances", "media", "normal_components", "normal_parts", "permittivity"]
+__all__ = ["Media", "media", "normal_parts", "permittivity"]
 
 
 class Media(NamedTuple):
@@ -50,13 +50,6 @@ def media(cos_theta_0: Array, index: Array) -> Media:
     and ``cos_theta_0`` of shape ``(...)``."""
     n, k = jnp.real(index), jnp.imag(index)
     return Media(n, k, n[0], cos_theta_0)
-
-
-def normal_components(cos_theta_0: Array, n_0: Array, index: Array) -> Array:
-    """``g_j`` (module docstring) for ``index`` of shape ``(..., M)``; ``cos_theta_0`` and the
-    real ``n_0`` of shape ``(...)``: :func:`normal_parts` as one complex array."""
-    g = normal_parts(cos_theta_0[..., None], n_0[..., None], jnp.real(index), jnp.imag(index))
-    return g.complex()
 
 
 def normal_parts(cos_theta_0: Array, n_0: Array, n: Array, k: Array) -> Pair:
@@ -96,11 +89,6 @@ def normal_parts(cos_theta_0: Array, n_0: Array, n: Array, k: Array) -> Pair:
     u = jnp.where(matched, n0 * c + first * over_two_g, u)
     v = jnp.where(matched, im * over_two_g, v)
     return Pair(u, v)
-
-
-def admittances(g: Array, index: Array) -> Array:
-    """``(Y_s, Y_p) = (g, g / N**2)`` stacked on a new leading axis of length 2."""
-    return jnp.stack([g, g / (index * index)])
 
 
 def permittivity(n: Array, k: Array) -> Pair:
