@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import fresnel_fit as ff
-from fresnel_fit import _bench
+from fresnel_fit import _bench, _compile
 from fresnel_fit._conductor import conductor_sp, short_form_sp
 
 #: Library materials of the accuracy columns (at 550 nm), with their column headings.
@@ -170,7 +170,7 @@ def measure_models(
         )
         bench.rows.append(Row(MODELS[key], errors, ns32, ns64, key=key))
 
-    fn = jax.jit(moeller_conductor)
+    fn = _compile.jit(moeller_conductor)  # compiled as the library's own programs are
     errors = {
         name: _error(fn(grid32, np.float32(p["n"]), np.float32(p["k"])), p, cos_grid, False)
         for name, p in params.items()

@@ -99,10 +99,9 @@ def conductor_against_mitsuba(rng: np.random.Generator) -> None:
     # On the device before the clock starts, like Mitsuba's index (a numpy scalar would be
     # transferred at every call: about 3 % of the time here).
     n, k = jnp.float32(gold[0]), jnp.float32(gold[1])
-    conductor = jax.jit(lambda c, n, k: ff.conductor(c, n, k))
 
-    def ours() -> None:
-        conductor(cos, n, k).block_until_ready()
+    def ours() -> None:  # called as a user calls it: the library's compiled program
+        ff.conductor(cos, n, k).block_until_ready()
 
     print("evaluation, 10^6 angles, float32")
     problem = mitsuba_problem()
@@ -133,7 +132,7 @@ def conductor_against_mitsuba(rng: np.random.Generator) -> None:
         " both halves of its loop on one thread)"
     )
     print(
-        f"  loops over the angles {angle_loops(conductor, cos, n, k)} (one: nothing between "
+        f"  loops over the angles {angle_loops(ff.conductor, cos, n, k)} (one: nothing between "
         "the input and R goes through memory)"
     )
 
@@ -161,7 +160,7 @@ def schlick_against_copy(rng: np.random.Generator) -> None:
     (40 MB each way) both stream from memory, which is the bound the target is about. The
     two are timed alternately (:func:`best_alternating`).
     """
-    schlick = jax.jit(lambda c, f0: ff.schlick(c, f0))
+    schlick = ff.schlick
     negate = jax.jit(lambda c: -c)
     f0 = jnp.float32(0.04)  # on the device, like the conductor's index (see above)
     for size, label in ((1_000_000, "10^6, in cache"), (10_000_000, "10^7, from memory")):

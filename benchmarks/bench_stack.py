@@ -4,10 +4,10 @@ A 10-layer stack on glass (a 10 nm absorber, n = 2 + 3i, over nine alternating T
 SiO2-like quarter waves at 550 nm, both dispersive by Cauchy's formula), 91 angles (0-90
 degrees) x 1000 wavelengths (400-800 nm), R and T for s and p, float64, in one process:
 
-* fresnel-fit: ``ff.stack_reflectance`` and ``ff.stack_transmittance`` for s and p in one
-  jitted function, warm (median of --repeat), and its compile time; and
-  ``ff.stack_intensities``, which gives all four from the one evaluation each of those four
-  calls makes;
+* fresnel-fit: ``ff.stack_reflectance`` and ``ff.stack_transmittance`` for s and p, four
+  calls as a user makes them (each its own compiled program), warm (median of --repeat),
+  and the first calls' compile time; and ``ff.stack_intensities``, which gives all four
+  from the one evaluation each of those four calls makes;
 * tmm_faster (C++, OpenMP): ``calc_coherent``, which returns R and T for s and p at once;
 * tmm_fast (PyTorch, vectorised over stacks, angles and wavelengths; CPU): ``coh_tmm`` per
   polarisation;
@@ -67,41 +67,38 @@ def timed(call: Callable[[], Any], repeat: int) -> tuple[float, Any]:
 
 
 # --- the contenders: each returns R_s, R_p, T_s, T_p of shape (W, A) ----------------------
-@jax.jit
+# The library's functions are called as a user calls them, each a top-level program compiled
+# with the library's options (inside a program of one's own, that program's options rule).
 def _fresnel_fit(cos: Any, wl: Any, n: Any, d: Any) -> Any:
-    return jnp.stack(
-        [
-            f(cos, wl, n, d, polarization=pol)
-            for f in (ff.stack_reflectance, ff.stack_transmittance)
-            for pol in ("s", "p")
-        ]
-    )
+    return [
+        f(cos, wl, n, d, polarization=pol)
+        for f in (ff.stack_reflectance, ff.stack_transmittance)
+        for pol in ("s", "p")
+    ]
 
 
-@jax.jit
 def _shared(cos: Any, wl: Any, n: Any, d: Any) -> Any:
     # ff.stack_intensities: R and T of both polarisations from one evaluation of the recursion
-    return jnp.stack(ff.stack_intensities(cos, wl, n, d))
+    return ff.stack_intensities(cos, wl, n, d)
 
 
 def fresnel_fit_runner(
     p: dict[str, np.ndarray], function: Any = _fresnel_fit
 ) -> tuple[Callable[[], Any], float]:
-    """The warm call and the compile time."""
+    """The warm call and the first call's time (its compilation)."""
     args = (
         jnp.asarray(np.cos(np.radians(p["theta"]))),
         jnp.asarray(p["wavelength"][:, None]),
         jnp.asarray(p["n"][:, None, :]),
         jnp.asarray(p["d"]),
     )
-    start = time.perf_counter()
-    compiled = function.lower(*args).compile()
-    compile_s = time.perf_counter() - start
 
     def run() -> np.ndarray:
-        return np.asarray(compiled(*args).block_until_ready())
+        return np.stack([np.asarray(part) for part in jax.block_until_ready(function(*args))])
 
-    return run, compile_s
+    start = time.perf_counter()
+    run()
+    return run, time.perf_counter() - start
 
 
 def tmm_faster_runner(p: dict[str, np.ndarray]) -> Callable[[], Any] | str:
@@ -182,7 +179,7 @@ def run(args: argparse.Namespace) -> None:
     fresnel_fit, compile_s = fresnel_fit_runner(p)
     rows: list[tuple[str, float | str, np.ndarray | None]] = []
     seconds, values = timed(fresnel_fit, args.repeat)
-    rows.append(("fresnel-fit (JAX, jitted; 4 public calls)", seconds, values))
+    rows.append(("fresnel-fit (4 public calls)", seconds, values))
     shared, _ = fresnel_fit_runner(p, _shared)
     seconds, values = timed(shared, args.repeat)
     rows.append(("fresnel-fit (stack_intensities)", seconds, values))

@@ -193,14 +193,15 @@ def test_scalar_inputs_as_numbers_or_as_arrays_give_the_same_fit():
 def test_the_fit_programs_xla_options_do_not_change_the_answers(monkeypatch):
     """The fit programs are compiled with non-default XLA options on CPU (faster to
     compile); the same programs compiled with XLA's defaults give the same fits."""
+    from fresnel_fit import _compile
     from fresnel_fit.fit import _batch
 
-    assert _batch.compiler_options() or jax.default_backend() != "cpu"
+    assert _compile.options(_compile.FIT_OPTIONS) or jax.default_backend() != "cpu"
     rng = np.random.default_rng(9)
     curves = np.stack([_curves(0.338, 2.549), _curves(1.5, 0.0)])
     curves = curves + rng.normal(0, 1e-3, curves.shape)
     ours = ff.fit_nk(THETA, curves, sigma=1e-3)
-    monkeypatch.setattr(_batch, "compiler_options", dict)
+    monkeypatch.setattr(_compile, "options", lambda extra=None: {})
     _batch._program.cache_clear()
     default = ff.fit_nk(THETA, curves, sigma=1e-3)
     _batch._program.cache_clear()
@@ -233,9 +234,10 @@ def test_the_deferred_start_gives_the_fits_of_an_evaluated_start(batch):
 
 def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
     """The one-curve, batch and joint (shared-parameter) programs alike."""
+    from fresnel_fit import _compile
     from fresnel_fit.fit import _batch, _shared
 
-    monkeypatch.setattr(_batch, "compiler_options", lambda: {"xla_no_such_option": True})
+    monkeypatch.setattr(_compile, "options", lambda extra=None: {"xla_no_such_option": True})
     caches = (_batch._program, _shared._joint_program, _shared._summary_program)
     for cache in caches:
         cache.cache_clear()

@@ -44,6 +44,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._compile import jit
 from ._conductor import conductor_sp
 from ._safe import as_float, clamp_cos, safe_div, safe_sqrt
 from ._schlick import schlick_weight
@@ -60,7 +61,7 @@ def _schlick_at(f0: Array, weight: Array) -> Array:
     return f0 + (1 - f0) * weight
 
 
-@jax.jit
+@jit
 def schlick_f82(cos_theta: ArrayLike, f0: ArrayLike, f82_tint: ArrayLike) -> Array:
     """F82-tint reflectance: Schlick with a dip near grazing set by ``f82_tint``.
 
@@ -105,7 +106,7 @@ def schlick_f82(cos_theta: ArrayLike, f0: ArrayLike, f82_tint: ArrayLike) -> Arr
     return jnp.where(valid, reflectance, jnp.nan)
 
 
-@jax.jit
+@jit
 def f82_tint_from_nk(n: ArrayLike, k: ArrayLike = 0.0, *, n_i: ArrayLike = 1.0) -> Array:
     """The F82 tint that makes :func:`schlick_f82` exact at ``cos theta = 1/7``.
 
@@ -131,7 +132,7 @@ def f82_tint_from_nk(n: ArrayLike, k: ArrayLike = 0.0, *, n_i: ArrayLike = 1.0) 
     return 0.5 * (r_s + r_p) / _schlick_at(f0, schlick_weight(mu))
 
 
-@jax.jit
+@jit
 def gulbrandsen_nk(r: ArrayLike, g: ArrayLike) -> tuple[Array, Array]:
     """Complex index ``(n, k)`` from reflectivity ``r`` and edge tint ``g`` (from air).
 
@@ -180,7 +181,7 @@ def gulbrandsen_nk(r: ArrayLike, g: ArrayLike) -> tuple[Array, Array]:
     return jnp.where(valid, n, jnp.nan), jnp.where(valid, k, jnp.nan)
 
 
-@jax.jit
+@jit
 def gulbrandsen_rg(n: ArrayLike, k: ArrayLike) -> tuple[Array, Array]:
     """Reflectivity ``r`` and edge tint ``g`` of a complex index ``n + ik`` (from air).
 

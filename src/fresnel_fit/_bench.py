@@ -27,6 +27,7 @@ import numpy as np
 
 from . import materials
 from ._approx import f82_tint_from_nk, schlick_f82
+from ._compile import jit
 from ._conductor import conductor, conductor_sp
 from ._dielectric import dielectric
 from ._error import schlick_error
@@ -81,16 +82,16 @@ def evaluators() -> dict[str, tuple[Evaluator, Callable[[dict[str, float]], tupl
     """model -> (jitted evaluator of ``(cos, *params)``, the params it takes from
     :func:`parameters`)."""
     return {
-        "schlick": (jax.jit(lambda c, f0: schlick(c, f0)), lambda p: (p["f0"],)),
-        "schlick_fit": (jax.jit(lambda c, f0: schlick(c, f0)), lambda p: (p["f0_fit"],)),
+        "schlick": (jit(lambda c, f0: schlick(c, f0)), lambda p: (p["f0"],)),
+        "schlick_fit": (jit(lambda c, f0: schlick(c, f0)), lambda p: (p["f0_fit"],)),
         "f82": (
-            jax.jit(lambda c, f0, t: schlick_f82(c, f0, t)),
+            jit(lambda c, f0, t: schlick_f82(c, f0, t)),
             lambda p: (p["f0"], p["tint"]),
         ),
-        "dielectric": (jax.jit(lambda c, n: dielectric(c, n)), lambda p: (p["n"],)),
-        "conductor": (jax.jit(lambda c, n, k: conductor(c, n, k)), lambda p: (p["n"], p["k"])),
+        "dielectric": (jit(lambda c, n: dielectric(c, n)), lambda p: (p["n"],)),
+        "conductor": (jit(lambda c, n, k: conductor(c, n, k)), lambda p: (p["n"], p["k"])),
         "conductor_sp": (
-            jax.jit(lambda c, n, k: jnp.stack(conductor_sp(c, n, k, jnp.ones((), c.dtype)))),
+            jit(lambda c, n, k: jnp.stack(conductor_sp(c, n, k, jnp.ones((), c.dtype)))),
             lambda p: (p["n"], p["k"]),
         ),
     }

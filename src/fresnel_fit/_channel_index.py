@@ -29,6 +29,7 @@ from jax import Array
 
 from ._approx import MU_BAR, gulbrandsen_nk
 from ._colour import rgb_reflectance
+from ._compile import jit
 from ._conductor import conductor
 
 __all__ = ["THETA_BAR_DEG", "THETA_DEG", "channel_index", "edge_reflectance"]
@@ -99,7 +100,7 @@ def _out_of_gamut_f0(target: Array, curve: Array) -> Array:
     return _best_f0(target, curve, fine)
 
 
-@jax.jit
+@jit
 def _solve(curve: Array, edge: Array) -> tuple[Array, Array]:
     """``(n, k)`` per channel from its reflectance over ``THETA_DEG`` and at ``mu_bar``."""
     f0 = curve[0]

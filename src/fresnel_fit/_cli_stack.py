@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import functools
 import io
 import json
 import math
@@ -22,6 +21,7 @@ import numpy as np
 from jax import Array
 
 from ._cli_common import UsageError
+from ._compile import jit
 from ._results_file import resolved
 from ._write import atomic_write_bytes, check_output_path, output_lock
 from .stack import Stack, ellipsometry
@@ -147,7 +147,7 @@ def _padded(size: int, least: int) -> int:
     return max(least, 1 << (size - 1).bit_length())
 
 
-@functools.partial(jax.jit, static_argnames="incoherent")
+@jit(static_argnames="incoherent")
 def _points(
     cos: Array, wavelength_nm: Array, n: Array, thickness_nm: Array, incoherent: Any
 ) -> dict[str, Array]:

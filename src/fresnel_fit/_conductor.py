@@ -57,7 +57,6 @@ where R depends on ``sqrt(k)``) the guarded root contributes zero.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -66,6 +65,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._compile import jit
 from ._dielectric import (
     Polarization,
     select_polarization,
@@ -218,7 +218,7 @@ def _ratio(t: _Terms, num: Array, den: Array) -> Array:
     return jnp.where(t.valid, unit_ratio(num, den, t.pinned, unmatched), jnp.nan)
 
 
-@jax.jit
+@jit
 def _conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[Array, Array]:
     t = _terms(cos_theta_i, n, k, n_i)
     den_s2 = t.den_s * t.den_s
@@ -229,7 +229,7 @@ def _conductor_sp(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> tuple[A
     )
 
 
-@jax.jit
+@jit
 def _conductor_unpolarized(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> Array:
     t = _terms(cos_theta_i, n, k, n_i)
     num = (t.n_num * t.w2) * t.w_a
@@ -248,7 +248,7 @@ def conductor_sp_divided(cos_theta_i: Array, n: Array, k: Array, n_i: Array) -> 
     return result
 
 
-@jax.jit
+@jit
 def _conductor_sp_divided(
     cos_theta_i: Array, n: Array, k: Array, n_i: Array
 ) -> tuple[Array, Array]:
@@ -306,7 +306,7 @@ def short_form_sp(c: Array, eta: Array, kappa: Array) -> tuple[Array, Array]:
     return r_s, r_p
 
 
-@functools.partial(jax.jit, static_argnames="polarization")
+@jit(static_argnames="polarization")
 def conductor(
     cos_theta_i: ArrayLike,
     n: ArrayLike,

@@ -29,14 +29,13 @@ Edge cases, all handled with masks (no Python branches on values):
 
 from __future__ import annotations
 
-import functools
 from typing import Literal, NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._compile import jit
 from ._safe import as_float, clamp_cos, clamp_unit, pin, safe_sqrt, unit_ratio
 
 Polarization = Literal["unpolarized", "s", "p"]
@@ -145,7 +144,7 @@ def _real_terms(cos_theta_i: Array, n: Array, n_i: Array, tir: bool) -> _RealTer
     )
 
 
-@functools.partial(jax.jit, static_argnames="tir")
+@jit(static_argnames="tir")
 def _dielectric_sp(
     cos_theta_i: Array, n: Array, n_i: Array, *, tir: bool = True
 ) -> tuple[Array, Array]:
@@ -178,7 +177,7 @@ def dielectric_unpolarized(cos_theta_i: Array, n: Array, n_i: Array) -> Array:
     return result
 
 
-@jax.jit
+@jit
 def _dielectric_unpolarized(cos_theta_i: Array, n: Array, n_i: Array) -> Array:
     t = _real_terms(cos_theta_i, n, n_i, tir=True)
     c, g, s2 = t.c, t.g, t.s2
@@ -191,7 +190,7 @@ def _dielectric_unpolarized(cos_theta_i: Array, n: Array, n_i: Array) -> Array:
     return jnp.where(t.valid, jnp.where(t.total, 1, reflectance), jnp.nan)
 
 
-@functools.partial(jax.jit, static_argnames="polarization")
+@jit(static_argnames="polarization")
 def dielectric(
     cos_theta_i: ArrayLike,
     n: ArrayLike,
@@ -244,7 +243,7 @@ def dielectric(
     return select_polarization(r_s, r_p, polarization)
 
 
-@jax.jit
+@jit
 def critical_angle(n_i: ArrayLike, n: ArrayLike) -> Array:
     """Critical angle for total internal reflection, in radians.
 
@@ -277,7 +276,7 @@ def critical_angle(n_i: ArrayLike, n: ArrayLike) -> Array:
     return jnp.where(exists, jnp.arcsin(ratio), jnp.nan)
 
 
-@jax.jit
+@jit
 def refract(incident: ArrayLike, normal: ArrayLike, eta: ArrayLike) -> Array:
     """Refracted direction with GLSL ``refract`` semantics.
 

@@ -20,6 +20,7 @@ import numpy as np
 from jax import Array
 
 from ._approx import f82_tint_from_nk, schlick_f82
+from ._compile import jit
 from ._conductor import conductor_sp
 from ._dielectric import POLARIZATIONS, select_polarization
 from ._pbr import f0_from_ior
@@ -169,7 +170,7 @@ def _report_one(
     )
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@jit(static_argnums=(0, 1))
 def _report_batch(
     model: str | Approximation, polarization: str, theta_deg: Array, materials: Array
 ) -> Array:

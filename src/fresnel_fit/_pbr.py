@@ -9,11 +9,11 @@ lobe; ``metallic`` blends the two linearly.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._compile import jit
 from ._safe import as_float, safe_sqrt
 from ._schlick import schlick
 
@@ -33,7 +33,7 @@ def _in_unit(*xs: Array) -> Array:
     return ok
 
 
-@jax.jit
+@jit
 def f0_from_ior(n: ArrayLike, k: ArrayLike = 0.0, *, n_i: ArrayLike = 1.0) -> Array:
     """Reflectance at normal incidence of an interface ``n_i | n + ik``.
 
@@ -54,7 +54,7 @@ def f0_from_ior(n: ArrayLike, k: ArrayLike = 0.0, *, n_i: ArrayLike = 1.0) -> Ar
     return jnp.where((n_ > 0) & (k_ >= 0) & (n_i_ > 0), f0, jnp.nan)
 
 
-@jax.jit
+@jit
 def ior_from_f0(f0: ArrayLike, *, n_i: ArrayLike = 1.0) -> Array:
     """Dielectric index that gives reflectance ``f0`` at normal incidence.
 
@@ -78,7 +78,7 @@ def ior_from_f0(f0: ArrayLike, *, n_i: ArrayLike = 1.0) -> Array:
     return jnp.where(_in_unit(f0_) & (n_i_ > 0), n, jnp.nan)
 
 
-@jax.jit
+@jit
 def metallic_f0(
     base_color: ArrayLike, metallic: ArrayLike, dielectric_f0: ArrayLike = 0.04
 ) -> Array:
@@ -100,7 +100,7 @@ def metallic_f0(
     return jnp.where(_in_unit(base, m, d0), f0, jnp.nan)
 
 
-@jax.jit
+@jit
 def diffuse_color(base_color: ArrayLike, metallic: ArrayLike) -> Array:
     """Diffuse albedo of the metallic workflow: ``base_color (1 - metallic)``.
 
@@ -116,7 +116,7 @@ def diffuse_color(base_color: ArrayLike, metallic: ArrayLike) -> Array:
     return jnp.where(_in_unit(base, m), base * (1 - m), jnp.nan)
 
 
-@jax.jit
+@jit
 def energy_split(cos_theta: ArrayLike, f0: ArrayLike, metallic: ArrayLike) -> tuple[Array, Array]:
     """Specular and diffuse weights ``(kS, kD)`` of the metallic workflow.
 

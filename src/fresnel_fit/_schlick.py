@@ -12,11 +12,11 @@ equations elsewhere is the subject of :func:`fresnel_fit.schlick_error` (a later
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from ._compile import jit
 from ._safe import as_float, clamp_cos
 
 __all__ = ["schlick"]
@@ -51,7 +51,7 @@ def best_f0(
     return jnp.clip(f0, 0.0, 1.0)
 
 
-@jax.jit
+@jit
 def schlick(cos_theta: ArrayLike, f0: ArrayLike, f90: ArrayLike = 1.0) -> Array:
     """Schlick's approximation ``f0 + (f90 - f0)(1 - cos theta)**5``.
 

@@ -83,6 +83,7 @@ from jax import Array
 from ._appearance import _delta_e, _lab
 from ._approx import f82_tint_from_nk, schlick_f82
 from ._colour import COLOURSPACES, GRID_NM, colour_matrix, rgb_f0, rgb_f82_tint
+from ._compile import jit
 from ._conductor import conductor_sp
 from ._dielectric import dielectric_sp
 from ._pbr import f0_from_ior
@@ -301,7 +302,7 @@ class Scene:
             for p, s in zip(plans, self.surfaces, strict=True)
         }
 
-        @jax.jit
+        @jit
         def evaluate(cos_theta: Any) -> dict[str, Array]:
             c = jnp.asarray(cos_theta)
             return {name: fn(c) for name, fn in evaluators.items()}

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
+from .._compile import jit
 from ..fit._api import fit
 from ..fit._measurements import _padded
 from ..fit._model import CONDUCTOR, DIELECTRIC
@@ -163,7 +164,7 @@ def _nk_and_jacobian(model: Dispersion, free: tuple[str, ...]) -> Any:
 
         return nk(vector), jax.jacfwd(nk)(vector)
 
-    return jax.jit(run)
+    return jit(run)
 
 
 # --- the data -------------------------------------------------------------------------------
@@ -235,7 +236,7 @@ def _spectrum_residual(
     def both(z: jax.Array, data: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
         return residual(z, data), jax.jacfwd(residual)(z, data)
 
-    return jax.jit(both)
+    return jit(both)
 
 
 def _spectrum_fit(
@@ -421,7 +422,7 @@ def _reflectance_program(model: Dispersion, polarization: str) -> Any:
     def one(c: jax.Array, params: Any, n_i: jax.Array, w: jax.Array) -> jax.Array:
         return engine.reflectance(c, params, n_i, polarization, w)
 
-    return jax.jit(jax.vmap(one, in_axes=(0, None, 0, 0)))
+    return jit(jax.vmap(one, in_axes=(0, None, 0, 0)))
 
 
 # --- the entry point ------------------------------------------------------------------------

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .._compile import FIT_OPTIONS, SINGLE_OPTIONS, Jitted
 from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
 
 #: Largest chunk: one compiled shape for any large batch, bounded memory.
@@ -37,37 +38,6 @@ TWIN_GATE = 100.0
 #: Curves of fewer points than this are always searched in every basin.
 FEW_POINTS = 12
 _CAPPED = tuple(RESULT_NAMES.index(n) for n in ("max_steps_reached", "nonlinear_max_steps_reached"))
-
-
-def compiler_options() -> dict[str, Any]:
-    """XLA:CPU's classic emitter compiles these loops of small kernels in about half the time
-    of the fusion emitters, at the same speed; other backends keep their defaults."""
-    return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
-
-
-class Jitted:
-    """``fn`` jitted with :func:`compiler_options`; an XLA that refuses one of the options
-    gets XLA's defaults instead (the same program, compiled more slowly)."""
-
-    def __init__(self, fn: Any, extra: dict[str, Any] | None = None) -> None:
-        options = compiler_options()
-        options = {**options, **(extra or {})} if options else options  # CPU options only
-        self._fn = fn
-        self._jitted = jax.jit(fn, compiler_options=options) if options else jax.jit(fn)
-
-    def __call__(self, *args: Any) -> Any:
-        try:
-            return self._jitted(*args)
-        except Exception as error:  # an XLA that does not know the option refuses it
-            if "compile option" not in str(error):
-                raise
-            self._jitted = jax.jit(self._fn)
-            return self._jitted(*args)
-
-
-#: The one-curve program is optimised by LLVM at level 2 of 3 and generated in two parallel
-#: modules: it compiles sooner, and runs no slower (docs/performance.md has the figures).
-SINGLE_OPTIONS = {"xla_backend_optimization_level": 2, "xla_cpu_parallel_codegen_split_count": 2}
 
 
 def _columns(setup: Setup, m: int) -> dict[str, tuple[int, int]]:
@@ -162,7 +132,7 @@ class _Program:
         self.setup = setup
         #: (columns, shape, dtype) of each Solution field, recorded when traced
         self.layout: Layout = []
-        self._jitted = Jitted(self._fn)
+        self._jitted = Jitted(self._fn, FIT_OPTIONS)
         self._single = Jitted(self._fn, SINGLE_OPTIONS)
 
     def _one(self, row: Array) -> Array:

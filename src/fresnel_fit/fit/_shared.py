@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ._batch import Jitted
+from .._compile import FIT_OPTIONS, Jitted
 from ._one import Curve, Setup, Solution, _checked, _predict_q, _summary, q_of_z
 from ._solver import residual_and_normal
 
@@ -267,7 +267,7 @@ def _joint_program(plan: Plan) -> Any:
         z = _assemble(plan, state.own, state.shared[group])
         return state, jax.vmap(sse)(clean, cos, z)
 
-    return Jitted(run)
+    return Jitted(run, FIT_OPTIONS)
 
 
 # --- the summary ----------------------------------------------------------------------------
@@ -312,7 +312,7 @@ def _summary_program(plan: Plan) -> Any:
 
         return jax.vmap(one)(z, r, scaled, clean, m), problem, m
 
-    return Jitted(run)
+    return Jitted(run, FIT_OPTIONS)
 
 
 # --- the driver -----------------------------------------------------------------------------

@@ -18,12 +18,12 @@ Other programs differ by a sign or a half turn:
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from .._compile import jit
 from .._safe import safe_sqrt
 from ._models import _amplitudes, _arrays
 
@@ -56,7 +56,7 @@ def ellipsometry(
     return result
 
 
-@jax.jit
+@jit
 def _ellipsometry(
     cos_theta_i: Array, wavelength_nm: Array, n: Array, thickness_nm: Array
 ) -> tuple[Array, Array]:

@@ -41,10 +41,11 @@ import scipy.ndimage
 import scipy.special
 from jax import Array
 
+from .._compile import SINGLE_OPTIONS, Jitted, jit
 from .._read import Measurements
 from .._read_ellipsometry import Ellipsometry
 from ..fit._api import DEFAULT_SOLVER, _setup
-from ..fit._batch import SINGLE_OPTIONS, Jitted, Layout, pack_solution, unpack_solutions
+from ..fit._batch import Layout, pack_solution, unpack_solutions
 from ..fit._model import Model, Parameter
 from ..fit._one import VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
 from ..fit._result import AMBIGUOUS_DELTA, MISFIT_P
@@ -230,7 +231,7 @@ def _indices(stack: Stack, wavelength_nm: float) -> np.ndarray:
     if program is None:
         if len(_INDICES) >= 32:
             _INDICES.pop(next(iter(_INDICES)))
-        program = _INDICES[key] = jax.jit(stack.indices)
+        program = _INDICES[key] = jit(stack.indices)
     with jax.enable_x64(True):
         index: np.ndarray = np.asarray(program(jnp.asarray([wavelength_nm])))[0]
     return index

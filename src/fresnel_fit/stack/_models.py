@@ -34,15 +34,14 @@ where a thickness is negative.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from .._compile import jit
 from .._dielectric import Polarization, select_polarization
 from .._safe import clamp_cos, clamp_unit
 from ._coherent import coherent
@@ -177,7 +176,7 @@ def _arrays(*args: ArrayLike) -> tuple[Array, ...]:
     return tuple(jnp.asarray(a) for a in args)
 
 
-@jax.jit
+@jit
 def _amplitudes(
     cos_theta_i: Array, wavelength_nm: Array, n: Array, thickness_nm: Array
 ) -> StackAmplitudes:
@@ -205,7 +204,7 @@ def _flags(incoherent: Sequence[bool] | None, thickness_nm: Array) -> tuple[bool
     return flags if any(flags) else None
 
 
-@functools.partial(jax.jit, static_argnames="incoherent")
+@jit(static_argnames="incoherent")
 def _intensities(
     cos_theta_i: ArrayLike,
     wavelength_nm: ArrayLike,
