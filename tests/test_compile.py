@@ -1,6 +1,8 @@
 """The library's compile options: chosen at the first call, only for top-level programs,
 and without effect on the values."""
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +10,8 @@ import pytest
 
 import fresnel_fit as ff
 from fresnel_fit import _compile
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "synthetic"
 
 
 def test_cpu_programs_get_the_vector_width_and_the_environment_can_set_it(monkeypatch):
@@ -59,3 +63,16 @@ def test_the_first_call_compiles_and_the_signature_is_the_functions():
     assert calls == [3]  # traced once, then the compiled program
     compiled = raised.lower(jnp.arange(3.0)).compile()  # the top-level program, ahead of time
     np.testing.assert_allclose(compiled(jnp.arange(3.0)), [0.0, 1.0, 4.0])
+
+
+def test_the_command_refuses_a_bad_vector_width_in_one_line(monkeypatch, capsys, tmp_path):
+    from fresnel_fit.cli import main
+
+    monkeypatch.setenv(_compile.VECTOR_WIDTH_VARIABLE, "wide")
+    monkeypatch.setenv("FRESNEL_FIT_CACHE_DIR", "")
+    out = tmp_path / "fits.csv"
+    status = main(["fit", str(DATA / "glass_noisy.csv"), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert status == 2 and not out.exists() and captured.out == ""
+    assert captured.err.count("\n") == 1
+    assert f"{_compile.VECTOR_WIDTH_VARIABLE}='wide'" in captured.err and "512" in captured.err

@@ -317,11 +317,23 @@ def _enable_compilation_cache() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # type: ignore[no-untyped-call]
 
 
+def _check_environment() -> None:
+    """The library's environment variables, read before any work (a bad one is a usage
+    error, not a traceback from the first compilation)."""
+    from . import _compile
+
+    try:
+        _compile.vector_width()
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _enable_compilation_cache()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_environment()
         status: int = args.run(args)
     except (UsageError, MeasurementError, OutputError) as error:
         print(f"fresnel-fit {args.command}: error: {error}", file=sys.stderr)
