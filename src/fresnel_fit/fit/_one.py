@@ -231,19 +231,25 @@ def z_of_params(setup: Setup, values: Array) -> Array:
 
 
 # --- the data -------------------------------------------------------------------------------
-def _checked(setup: Setup, curve: Curve) -> tuple[Curve, Array, Array, Array]:
+def _checked(
+    setup: Setup, curve: Curve, charged: int | None = None
+) -> tuple[Curve, Array, Array, Array]:
     """The curve with unusable points dropped and bad data made harmless, its cosines, the
     problem code and the number of points fitted. A curve with a problem gets zero weights:
-    its residuals and gradient vanish and its solve stops at the first step."""
+    its residuals and gradient vanish and its solve stops at the first step.
+
+    ``charged``: how many free parameters the curve must determine by itself (default all;
+    in a joint fit only its own, since its group's points determine the shared ones)."""
     used = curve.weight > 0
     theta = jnp.broadcast_to(curve.theta_deg, curve.R.shape)
     finite = jnp.isfinite(theta) & jnp.isfinite(curve.R)
     outside = used & finite & ((theta < 0) | (theta > 90))
     count = jnp.sum(used)
+    needed = len(setup.free) if charged is None else charged
     problem = jnp.where(
         jnp.any(used & ~finite),
         1,
-        jnp.where(jnp.any(outside), 2, jnp.where(count < len(setup.free), 3, 0)),
+        jnp.where(jnp.any(outside), 2, jnp.where(count < needed, 3, 0)),
     )
     ok = used & (problem == 0)
     weight = jnp.where(ok, curve.weight, 0.0)

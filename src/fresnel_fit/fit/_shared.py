@@ -187,7 +187,7 @@ def _joint_program(plan: Plan) -> Any:
     o, s = plan.own_index, plan.shared_index
 
     def per_curve(curve: Curve) -> tuple[Curve, Array]:
-        clean, cos, _, _ = _checked(plan.full, curve)
+        clean, cos, _, _ = _checked(plan.full, curve, len(plan.own_index))
         return clean, cos
 
     def normal(clean: Curve, cos: Array, z: Array) -> Array:
@@ -277,7 +277,7 @@ def _summary_program(plan: Plan) -> Any:
     own = len(plan.own_index)
 
     def per_curve(curve: Curve, z: Array) -> tuple[Curve, Array, Array, Array, Array, Array]:
-        clean, cos, problem, m = _checked(plan.full, curve)
+        clean, cos, problem, m = _checked(plan.full, curve, own)
         q = q_of_z(plan.full, z)
 
         def weighted(q: Array, _: Any) -> tuple[Array, None]:
