@@ -10,8 +10,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ._cli_common import UsageError, format_value, read_options
 from ._report import complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
@@ -270,7 +268,7 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
 
         plot_dispersion(args.plot, found, title=f"{summary['file']}: {found.model.name}")
     # as for per-wavelength fits: a fit that did not converge, or a misfit, fails the run
-    return 0 if found.converged and not np.any(found.result.misfit) else 1
+    return 0 if found.converged and not found.misfit else 1
 
 
 def run(args: argparse.Namespace) -> int:

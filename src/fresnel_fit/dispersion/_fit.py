@@ -25,10 +25,12 @@ from .._compile import jit
 from ..fit._api import fit
 from ..fit._measurements import _padded
 from ..fit._model import CONDUCTOR, DIELECTRIC
-from ..fit._result import FitResult
+from ..fit._one import VAGUE
+from ..fit._result import AMBIGUOUS_DELTA, FitResult
 from ..io import Measurements
 from ._base import Dispersion
 from ._model import as_model, from_spec
+from ._search import branches, library_tables
 from ._starts import starts as candidate_starts
 
 __all__ = ["AUTO_CANDIDATES", "DispersionFit", "fit_dispersion"]
@@ -57,13 +59,18 @@ class DispersionFit:
     aic, bic
         Akaike and Bayesian information criteria, ``chi2 + 2 p`` and ``chi2 + p ln N``
         (without absolute sigma ``N ln(SSE / N)`` in place of ``chi2``): lower is better.
-    converged, poorly_determined, reason
-        From the joint fit; ``reason`` says why a fit is flagged (and for ``"auto"`` why
-        the model was chosen).
+    converged, misfit, poorly_determined, reason
+        From the joint fit: ``misfit`` where the model does not describe the data of some
+        curve (``p < 1e-3``); ``reason`` says in one line why a fit is flagged (and for
+        ``"auto"`` why the model was chosen).
     wavelength_nm, n, n_stderr, k, k_stderr
         The model's spectrum at the fitted wavelengths, with 1-sigma bands.
     spectrum
         The per-wavelength fits beside it: ``{"n", "n_stderr", "k", "k_stderr"}`` arrays.
+    ambiguous, alternatives
+        Other minima that the data cannot tell from this one (delta chi2 < 4, their n or k
+        apart by more than 3 of this fit's 1-sigma bands): each ``{coefficient: value, ...,
+        "chi2": value}``, and ``ambiguous`` where there is one.
     comparison
         For ``"auto"``: per candidate ``{"dispersion", "chi2_dof", "aic", "bic",
         "converged"}`` (or ``"error"``).
@@ -96,8 +103,14 @@ class DispersionFit:
     spectrum: dict[str, np.ndarray]
     result: FitResult
     comparison: tuple[dict[str, Any], ...] = ()
+    ambiguous: bool = False
+    alternatives: tuple[dict[str, float], ...] = ()
     theta_deg: np.ndarray | None = None
     residual: np.ndarray | None = None
+
+    @property
+    def misfit(self) -> bool:
+        return bool(np.any(self.result.misfit))
 
     def nk(self, wavelength_nm: Any) -> tuple[np.ndarray, ...]:
         """``(n, n_stderr, k, k_stderr)`` of the fitted model at any wavelengths."""
@@ -113,6 +126,9 @@ class DispersionFit:
             "aic": float(self.aic),
             "bic": float(self.bic),
             "converged": bool(self.converged),
+            "misfit": self.misfit,
+            "ambiguous": bool(self.ambiguous),
+            "alternatives": [dict(a) for a in self.alternatives],
             "poorly_determined": bool(self.poorly_determined),
             "reason": self.reason,
             "kk_consistent": bool(self.model.kk_consistent),
@@ -206,14 +222,10 @@ def _check(model: Dispersion, wavelength: np.ndarray, free: Sequence[str], path:
 
 
 # --- the stages -----------------------------------------------------------------------------
-def _per_wavelength(
-    model: Dispersion, batch: dict[str, Any], free_scale: bool
-) -> dict[str, np.ndarray]:
+def _per_wavelength(model: Dispersion, batch: dict[str, Any], free_scale: bool) -> FitResult:
+    """Each curve fitted alone: a conductor's n, k or a dielectric's n."""
     engine = CONDUCTOR if model.absorbing else DIELECTRIC
-    result = fit(engine, **batch, free_scale=free_scale)
-    k = result["k"] if "k" in result.names else np.zeros_like(result["n"])
-    k_err = result.error("k") if "k" in result.names else np.zeros_like(result["n"])
-    return {"n": result["n"], "n_stderr": result.error("n"), "k": k, "k_stderr": k_err}
+    return fit(engine, **batch, free_scale=free_scale)
 
 
 @functools.lru_cache(maxsize=32)
@@ -320,23 +332,100 @@ def _one(
     held |= {name: float(v) for name, v in fixed.items()}
     free = tuple(name for name in model.names if name not in held)
     _check(model, wavelength, free, files[0].path if len(files) == 1 else f"{len(files)} files")
-    spectrum = _per_wavelength(model, batch, free_scale)
-    start = _spectrum_fit(model, free, held, wavelength, spectrum)
-    shared = free
-    engine_start: dict[str, Any] = dict(start)
-    if free_scale:
-        engine_start["scale"] = 1.0
-    result = fit(
-        as_model(model),
-        **batch,
-        wavelength_nm=wavelength,
-        fixed=held,
-        shared=shared,
-        start=engine_start,
-        free_scale=free_scale,
-        max_steps=max_steps,
+    per_wavelength = _per_wavelength(model, batch, free_scale)
+    spectrum = _spectrum_of(per_wavelength)
+
+    def joint(table: Mapping[str, np.ndarray]) -> tuple[float, FitResult]:
+        """The joint fit from the model fitted to ``table``, and its chi-squared."""
+        start: dict[str, Any] = _spectrum_fit(model, free, held, wavelength, table)
+        if free_scale:
+            start["scale"] = 1.0
+        result = fit(
+            as_model(model),
+            **batch,
+            wavelength_nm=wavelength,
+            fixed=held,
+            shared=free,
+            start=start,
+            free_scale=free_scale,
+            max_steps=max_steps,
+        )
+        return _sse(model, result, batch, wavelength), result
+
+    minima = [joint(t) for t in [spectrum, *branches(per_wavelength)]]
+    if all(np.any(result.misfit) for _, result in minima):
+        minima += [joint(t) for t in library_tables(model.absorbing, batch, wavelength, len(free))]
+    minima.sort(key=lambda m: m[0])
+    found = _summarise(model, minima[0][1], batch, wavelength, free, held, spectrum)
+    return _with_alternatives(found, minima, batch)
+
+
+def _spectrum_of(result: FitResult) -> dict[str, np.ndarray]:
+    """The per-wavelength fits' (n, k) and their errors (k = 0 for a dielectric's)."""
+    zero = np.zeros_like(result["n"])
+    k, k_err = (result["k"], result.error("k")) if "k" in result.names else (zero, zero)
+    return {"n": result["n"], "n_stderr": result.error("n"), "k": k, "k_stderr": k_err}
+
+
+def _with_alternatives(
+    found: DispersionFit, minima: list[tuple[float, FitResult]], batch: dict[str, Any]
+) -> DispersionFit:
+    """``found`` (the least chi-squared of ``minima``) with the other minima that the data
+    cannot tell from it: within AMBIGUOUS_DELTA (in units of the pooled residual variance
+    without absolute sigma), their n or k apart by more than 3 of its 1-sigma bands."""
+    dof = max(found.num_points - found.num_parameters, 1)
+    unit = 1.0 if np.all(batch["absolute_sigma"]) else found.chi2 / dof
+    alternatives: list[dict[str, float]] = []
+    for sse, result in minima[1:]:
+        values = {name: float(result.values[0, result.names.index(name)]) for name in found.free}
+        if sse - found.chi2 < AMBIGUOUS_DELTA * unit and _apart(found, values):
+            if all(_apart(found, a, against=values) for a in alternatives):
+                alternatives.append(values | {"chi2": float(sse)})
+    if not alternatives:
+        return found
+    w = float(np.median(found.wavelength_nm))
+    there = " or ".join(_at(found, a, w) for a in alternatives)
+    why = f"ambiguous: these data cannot tell {_at(found, {}, w)} from {there} at {w:g} nm"
+    reason = "; ".join(r for r in (found.reason, why) if r)
+    return dataclasses.replace(
+        found, ambiguous=True, alternatives=tuple(alternatives), reason=reason
     )
-    return _summarise(model, result, batch, wavelength, free, held, spectrum)
+
+
+def _index(found: DispersionFit, values: Mapping[str, float], w: Any) -> np.ndarray:
+    """n + ik of ``found``'s model with ``values`` in place of its coefficients."""
+    params = found.coefficients | {k: v for k, v in values.items() if k != "chi2"}
+    return np.asarray(found.model(np.atleast_1d(np.asarray(w, float)), params))
+
+
+def _apart(
+    found: DispersionFit, values: Mapping[str, float], against: Mapping[str, float] | None = None
+) -> bool:
+    """Whether the spectrum of ``values`` lies more than 3 of ``found``'s 1-sigma bands
+    from that of ``against`` (default: ``found``'s own) at some wavelength."""
+    one, other = (_index(found, v, found.wavelength_nm) for v in (values, against or {}))
+    n_band = np.maximum(found.n_stderr, 1e-9 * np.abs(found.n))
+    k_band = np.maximum(found.k_stderr, 1e-9 * np.abs(found.k) + 1e-12)
+    gap = np.maximum(np.abs(one.real - other.real) / n_band, np.abs(one.imag - other.imag) / k_band)
+    return bool(np.nanmax(gap) > 3)
+
+
+def _at(found: DispersionFit, values: Mapping[str, float], w: float) -> str:
+    index = complex(_index(found, values, w)[0])
+    return f"n = {index.real:.4g}, k = {index.imag:.3g}"
+
+
+def _sse(
+    model: Dispersion, result: FitResult, batch: dict[str, Any], wavelength: np.ndarray
+) -> float:
+    """The weighted sum of squared residuals of a joint fit over every point (inf if not
+    finite, so that a failed fit never wins)."""
+    coefficients = {name: float(result.values[0, result.names.index(name)]) for name in model.names}
+    predicted = _predicted(model, coefficients, result, batch, wavelength)
+    used = np.isfinite(batch["sigma"])
+    r = np.where(used, (predicted - batch["R"]) / np.asarray(batch["sigma"]), 0.0)
+    total = float(np.sum(r**2))
+    return total if np.isfinite(total) else float("inf")
 
 
 def _summarise(
@@ -356,9 +445,8 @@ def _summarise(
         stderr[name] = float("nan")
     covariance = np.asarray(result.covariance[0])[np.ix_(columns, columns)]
     predicted = _predicted(model, coefficients, result, batch, wavelength)
-    weight = 1 / np.asarray(batch["sigma"])
     used = np.isfinite(batch["sigma"])
-    sse = float(np.sum(np.where(used, (predicted - batch["R"]) * weight, 0.0) ** 2))
+    sse = _sse(model, result, batch, wavelength)
     points = int(used.sum())
     scales = len(wavelength) if "scale" in names else 0
     parameters = len(free) + scales
@@ -366,7 +454,6 @@ def _summarise(
     aic, bic = _information(sse, points, parameters, absolute)
     dof = max(points - parameters, 1)
     n, n_err, k, k_err = nk_bands(model, coefficients, free, covariance, wavelength)
-    reasons = sorted({str(r) for r in np.ravel(result.reason) if r})
     return DispersionFit(
         model=model,
         coefficients=coefficients,
@@ -381,7 +468,7 @@ def _summarise(
         bic=float(bic),
         converged=bool(np.all(result.converged)),
         poorly_determined=bool(np.any(result.poorly_determined)),
-        reason="; ".join(reasons),
+        reason=_reason(result, wavelength),
         wavelength_nm=wavelength,
         n=n,
         n_stderr=n_err,
@@ -392,6 +479,27 @@ def _summarise(
         theta_deg=np.where(np.isfinite(np.asarray(batch["theta_deg"])), batch["theta_deg"], np.nan),
         residual=np.where(used, np.asarray(batch["R"]) - predicted, np.nan),
     )
+
+
+def _reason(result: FitResult, wavelength: np.ndarray) -> str:
+    """The joint fit's flags in one line: at how many curves the model misfits (the worst
+    named, with the fix), then each distinct reason of the curves' other flags. The
+    curves' own reasons each carry their numbers, so joined they would be one a curve."""
+    misfit = np.asarray(result.misfit, bool)
+    parts = []
+    if misfit.any():
+        worst = int(np.argmax(np.where(misfit, np.nan_to_num(result.chi2_dof, nan=0.0), -1.0)))
+        parts.append(
+            f"the model does not describe the data of {int(misfit.sum())} of {misfit.size} "
+            f"curves (the worst at {wavelength[worst]:g} nm: chi2/dof = "
+            f"{result.chi2_dof[worst]:.3g}); try a free scale (free_scale=True, "
+            "--free-scale), another model, or check sigma"
+        )
+    for text in np.ravel(result.reason):
+        for piece in str(text).split("; "):
+            if (piece in VAGUE or piece.startswith("not fitted")) and piece not in parts:
+                parts.append(piece)
+    return "; ".join(parts)
 
 
 def _predicted(
