@@ -18,8 +18,8 @@ from dispersion_data import SIGMA, measurements, silica, write_csv
 from fresnel_fit.cli import main
 
 KEYS = {"file", "dispersion", "coefficients", "stderr", "chi2_dof", "aic", "bic", "converged"}
-EXTRAS = {"misfit", "ambiguous", "alternatives", "poorly_determined", "reason", "kk_consistent", "num_points", "num_parameters",
-          "comparison", "wavelength_range_nm"}  # fmt: skip
+EXTRAS = {"misfit", "ambiguous", "alternatives", "poorly_determined", "reason", "kk_consistent",
+          "num_points", "num_parameters", "comparison", "wavelength_range_nm"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
