@@ -22,6 +22,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from .. import materials
+from .._conductor import conductor
 from ..fit._result import FitResult
 
 __all__ = ["LIBRARY_STARTS", "branches", "library_tables"]
@@ -59,8 +61,6 @@ def library_tables(
     """The tables (at the data's wavelengths, NaN outside each table) of the LIBRARY_STARTS
     library materials of the kind (metals if ``absorbing``, else dielectrics) whose
     reflectance is nearest the data's; a table must cover ``least`` wavelengths."""
-    from .. import materials  # the materials carry fitted dispersions: a late import
-
     kind = "metal" if absorbing else "dielectric"
     scored = []
     for name in materials.names():
@@ -81,8 +81,6 @@ def library_tables(
 def _table_misfit(n: np.ndarray, k: np.ndarray, batch: dict[str, Any]) -> float:
     """The mean squared weighted residual of the data against a tabulated ``n + ik`` (one
     value a curve; curves where the table has none do not count)."""
-    from .._conductor import conductor
-
     theta = np.nan_to_num(np.asarray(batch["theta_deg"], float))
     cos = np.cos(np.deg2rad(np.clip(theta, 0.0, 90.0)))
     column = (slice(None), None)
