@@ -230,3 +230,17 @@ def test_the_damping_stays_finite_where_no_decrease_was_predicted() -> None:
     # gain 0: up by Nielsen's factor 2; refused: up by the growth; gain 1: down by 3
     np.testing.assert_allclose(damping, [2e-3, 2e-3, 2e-3, 1e-3 / 3])
     np.testing.assert_allclose(growth, [2.0, 2.0, 4.0, 2.0])
+
+
+@pytest.mark.parametrize(("angles", "few"), [(2, True), (6, False)])
+def test_a_group_with_few_points_for_its_shared_parameters_is_flagged(angles, few) -> None:
+    """One angle a curve and n shared: each curve pays for no parameter of its own, so the
+    group's points count: 2 points for one parameter are too few, 6 are not."""
+    theta = np.linspace(10.0, 60.0, angles)[:, None]
+    rng = np.random.default_rng(5)
+    data = np.stack([reflectance(t, 1.5, 0.0) for t in theta])
+    fit = ff.fit_ior(theta, data + rng.normal(0.0, SIGMA, data.shape), sigma=SIGMA, shared=("n",))
+    flagged = ["fewer than 4 points per free parameter" in str(r) for r in fit.reason]
+    assert all(flagged) if few else not any(flagged)
+    if not few:
+        np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])

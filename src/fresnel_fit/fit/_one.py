@@ -74,6 +74,7 @@ VAGUE = (
     "a parameter has no effect on these data",
     "no degrees of freedom left",
 )
+VAGUE_FEW, VAGUE_NO_DOF = 2, 4  # the bits of the two that count points
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

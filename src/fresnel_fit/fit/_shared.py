@@ -35,7 +35,18 @@ import numpy as np
 from jax import Array
 
 from .._compile import FIT_OPTIONS, Jitted
-from ._one import Curve, Setup, Solution, _checked, _predict_q, _summary, q_of_z
+from ._one import (
+    POINTS_PER_PARAMETER,
+    VAGUE_FEW,
+    VAGUE_NO_DOF,
+    Curve,
+    Setup,
+    Solution,
+    _checked,
+    _predict_q,
+    _summary,
+    q_of_z,
+)
 from ._solver import residual_and_normal
 
 #: Joint Levenberg-Marquardt: steps, start damping, and the relative decrease of a group's
@@ -310,7 +321,16 @@ def _summary_program(plan: Plan) -> Any:
         def one(z: Array, r: Array, packed: Array, clean: Curve, m: Array) -> dict[str, Array]:
             return _summary(plan.full, z, (r, packed), clean, m, charged=own)
 
-        return jax.vmap(one)(z, r, scaled, clean, m), problem, m
+        fields = jax.vmap(one)(z, r, scaled, clean, m)
+        # A curve pays only for its own parameters; its group's points pay for the shared
+        # ones too, so the group's few points and its degrees of freedom flag every member.
+        charged = total(jnp.where(m > 0, own, 0)) + len(plan.shared)
+        few = total(m) < POINTS_PER_PARAMETER * charged
+        group_bits = (few.astype(jnp.int32) << VAGUE_FEW) | (
+            (dof <= 0).astype(jnp.int32) << VAGUE_NO_DOF
+        )
+        fields["vague"] = fields["vague"] | group_bits[group]
+        return fields, problem, m
 
     return Jitted(run, FIT_OPTIONS)
 
