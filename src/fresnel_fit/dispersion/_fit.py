@@ -418,10 +418,14 @@ def _at(found: DispersionFit, values: Mapping[str, float], w: float) -> str:
 def _sse(
     model: Dispersion, result: FitResult, batch: dict[str, Any], wavelength: np.ndarray
 ) -> float:
-    """The weighted sum of squared residuals of a joint fit over every point (inf if not
-    finite, so that a failed fit never wins)."""
+    """The weighted sum of squared residuals of a joint fit over every point."""
     coefficients = {name: float(result.values[0, result.names.index(name)]) for name in model.names}
-    predicted = _predicted(model, coefficients, result, batch, wavelength)
+    return _weighted_sse(_predicted(model, coefficients, result, batch, wavelength), batch)
+
+
+def _weighted_sse(predicted: np.ndarray, batch: dict[str, Any]) -> float:
+    """Sum of ((R_model - R) / sigma)**2 over the points used (inf if not finite, so that a
+    failed fit never wins a comparison)."""
     used = np.isfinite(batch["sigma"])
     r = np.where(used, (predicted - batch["R"]) / np.asarray(batch["sigma"]), 0.0)
     total = float(np.sum(r**2))
@@ -446,7 +450,7 @@ def _summarise(
     covariance = np.asarray(result.covariance[0])[np.ix_(columns, columns)]
     predicted = _predicted(model, coefficients, result, batch, wavelength)
     used = np.isfinite(batch["sigma"])
-    sse = _sse(model, result, batch, wavelength)
+    sse = _weighted_sse(predicted, batch)
     points = int(used.sum())
     scales = len(wavelength) if "scale" in names else 0
     parameters = len(free) + scales
