@@ -244,3 +244,33 @@ def test_a_group_with_few_points_for_its_shared_parameters_is_flagged(angles, fe
     assert all(flagged) if few else not any(flagged)
     if not few:
         np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])
+
+
+def test_a_fully_shared_fit_starts_from_every_minimum_of_its_curves() -> None:
+    """One angle a curve, n shared: each curve alone has a minimum on each side of n = 1,
+    and the median of their best ones (both below 1 here) lies in neither basin of the
+    joint problem. Started from each curve's minima, the joint fit finds n = 1.5."""
+    theta = np.array([[10.0], [35.0]])
+    rng = np.random.default_rng(1)
+    data = np.stack([reflectance(t, 1.5, 0.0) for t in theta])
+    fit = ff.fit_ior(theta, data + rng.normal(0.0, SIGMA, data.shape), sigma=SIGMA, shared=("n",))
+    np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])
+    assert not np.any(fit.misfit) and fit.poorly_determined.all()  # 2 points, 1 parameter
+
+
+@pytest.mark.parametrize(("theta", "twin"), [((0.0, 4.0, 8.0), True), ((10.0, 40.0, 60.0), False)])
+def test_a_fully_shared_fit_reports_a_twin_its_data_cannot_exclude(theta, twin) -> None:
+    """Three curves near normal incidence cannot tell n = 1.5 from its twin 1 / 1.5 even
+    together: both are reported. Over 10-60 degrees they can."""
+    angles = np.array(theta)[None, :] + np.array([[0.0], [1.0], [2.0]])
+    rng = np.random.default_rng(2)
+    data = np.stack([reflectance(t, 1.5, 0.0) for t in angles])
+    fit = ff.fit_ior(angles, data + rng.normal(0.0, SIGMA, data.shape), sigma=SIGMA, shared=("n",))
+    assert fit.ambiguous.all() == twin and fit.ambiguous.any() == twin
+    if twin:
+        found = sorted([float(fit["n"][0]), fit.alternatives[0][0]["n"]])
+        np.testing.assert_allclose(found, [1 / 1.5, 1.5], rtol=0.02)
+        assert fit.alternatives[0][0]["chi2"] < float(np.sum(fit.chi2_dof * 3)) + 4
+        assert "cannot tell" in fit.reason[0]
+    else:
+        np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])

@@ -447,17 +447,54 @@ def _search_shared(
             start[:, col] = np.asarray(p.to_z(jnp.asarray(p.starts[0])))
             continue
         if own_fit is None:
-            own_fit, _, _, _ = _search(plan.full, curves)
+            own_fit, own_pool, own_owner, _ = _search(plan.full, curves)
         z = own_fit.z[:, plan.full.free.index(p.name)]
         for g in range(plan.groups):
             values = z[(group == g) & (own_fit.problem == 0)]
             start[g, col] = np.median(values) if values.size else 0.0
+    starts = [start]
+    if own_fit is not None and not plan.own_index.size:
+        starts += _members_starts(plan, (own_pool, own_owner), group, start)
     best, pool, owner, best_row, converged = _shared.solve_shared(
-        plan, curves, group, start, _search
+        plan, curves, group, starts, _search
     )
     not_converged = RESULT_NAMES.index("max_steps_reached")
     best = best._replace(code=np.where(converged, best.code, not_converged))
     return best, pool, owner, best_row
+
+
+#: Starts a fully shared fit takes from its curves' own minima, besides their median.
+MEMBER_STARTS = 6
+
+
+def _members_starts(
+    plan: _shared.Plan, own: tuple[Solution, np.ndarray], group: np.ndarray, median: np.ndarray
+) -> list[np.ndarray]:
+    """Starts of a fit whose every parameter is shared, from the minima its curves reach
+    alone (``own``: the pool of every minimum solved and each one's curve). The median of a
+    group's fits mixes their basins where the curves alone are ambiguous; each of a group's
+    distinct minima, best first and up to MEMBER_STARTS, is a start instead, a group's j-th
+    in the j-th start (its median where it has fewer)."""
+    pool, owner = own
+    columns = [plan.full.free.index(plan.full.free_parameters[j].name) for j in plan.shared_index]
+    usable = (pool.problem == 0) & (pool.code == 0) & np.isfinite(pool.sse)
+    candidates = []
+    for g in range(plan.groups):
+        rows = np.flatnonzero(usable & (group[owner] == g))
+        rows = rows[np.argsort(pool.sse[rows], kind="stable")]
+        found: list[np.ndarray] = []
+        for z in pool.z[rows][:, columns]:
+            if not any(np.allclose(z, other, rtol=1e-4, atol=1e-6) for other in found):
+                found.append(z)
+        candidates.append(found[:MEMBER_STARTS])
+    starts = []
+    for j in range(max((len(c) for c in candidates), default=0)):
+        start = median.copy()
+        for g, found in enumerate(candidates):
+            if j < len(found):
+                start[g] = found[j]
+        starts.append(start)
+    return starts
 
 
 def _result(

@@ -359,28 +359,28 @@ def solve_shared(
     plan: Plan,
     curves: Curve,
     group: np.ndarray,
-    start: np.ndarray,
+    starts: list[np.ndarray],
     search: Callable[[Setup, Curve], tuple[Solution, Solution, np.ndarray, np.ndarray]],
 ) -> tuple[Solution, Solution, np.ndarray, np.ndarray, np.ndarray]:
     """The joint fit of ``curves`` (flat numpy batch), curve ``i`` in group ``group[i]``,
-    shared parameters starting at ``start`` (internal z, ``(groups, shared)``).
+    shared parameters starting at ``starts[0]`` (internal z, ``(groups, shared)``).
 
     ``search`` is the engine's one-at-a-time fit with basin search. Returns its best, pool,
     owner and best-row arrays for the final round, the summary fields replaced by the joint
     problem's, and whether each group's joint solve converged. Where every parameter is
-    shared, there is nothing to search: the joint solve from ``start`` is the fit.
+    shared there is no curve to search: the joint solve runs from every one of ``starts``
+    instead (:func:`_solve_every_start`).
     """
-    flat = curves.R.shape[0]
     padded, padded_group, index = _padded(curves, group)
-    shared_z = np.zeros((plan.groups, start.shape[1]))
-    shared_z[: start.shape[0]] = start
+    padded_starts = []
+    for start in starts:
+        z = np.zeros((plan.groups, start.shape[1]))
+        z[: start.shape[0]] = start
+        padded_starts.append(z)
     if not plan.own_index.size:
-        joint, _ = _joint(plan, padded, padded_group, np.zeros((index.size, 0)), shared_z)
-        z = np.asarray(joint.shared)[group]
-        fields, problem, m = _final(plan, padded, padded_group, index, z, group)
-        best = _solution(fields, problem, m, z, int(joint.steps))
-        rows = np.arange(flat)
-        return best, best, rows, rows, _converged(joint)[group]
+        return _solve_every_start(plan, padded, padded_group, index, group, padded_starts)
+    shared_z = padded_starts[0]
+    flat = curves.R.shape[0]
     curves = curves._replace(start=np.asarray(curves.start)[:, plan.own_index])
     best, pool, owner, best_row = search(plan.local, _hold(plan, curves, group, shared_z))
     converged = np.zeros(plan.groups, bool)
@@ -395,6 +395,59 @@ def solve_shared(
     z = np.asarray(_assemble(plan, best.z, shared_z[group]))
     fields, _, _ = _final(plan, padded, padded_group, index, z, group)
     return best._replace(**fields), pool, owner, best_row, converged[group]
+
+
+def _solve_every_start(
+    plan: Plan,
+    padded: Curve,
+    padded_group: np.ndarray,
+    index: np.ndarray,
+    group: np.ndarray,
+    starts: list[np.ndarray],
+) -> tuple[Solution, Solution, np.ndarray, np.ndarray, np.ndarray]:
+    """The joint fit of a plan whose every parameter is shared, from each of ``starts``:
+    each group keeps its least chi-squared, and the other minima reached become each
+    member's pool (the group's chi-squared in place of the curve's, so that alternatives
+    are told apart by what the joint fit minimises)."""
+    flat = group.size
+    joints = [_joint(plan, padded, padded_group, np.zeros((index.size, 0)), z)[0] for z in starts]
+    # a group's chi-squared from each start: inf where its solve did not converge
+    sse = np.stack([np.where(_converged(j), np.asarray(j.sse), np.inf) for j in joints])
+    pick = (np.argmin(sse, axis=0), np.arange(plan.groups))  # each group's best start
+    converged = np.stack([_converged(j) for j in joints])[pick]
+    reached = np.stack([np.asarray(j.shared) for j in joints])
+    rows = np.arange(flat)
+
+    def solution_at(k: int | None) -> Solution:
+        """The joint summary at start ``k``'s minimum (each group's best: None)."""
+        shared = reached[pick] if k is None else reached[k]
+        fields, problem, m = _final(plan, padded, padded_group, index, shared[group], group)
+        steps = max(int(j.steps) for j in joints) if k is None else int(joints[k].steps)
+        return _solution(fields, problem, m, shared[group], steps)
+
+    best = solution_at(None)
+    others = [k for k in range(len(joints)) if np.any(pick[0][group] != k)]
+    if not others:
+        return best, best, rows, rows, converged[group]
+    dof = np.maximum(_group_dof(plan, best.num_points, group), 1)
+    pool_parts = [_with_group_sse(best, group, sse[pick], dof)]
+    pool_parts += [_with_group_sse(solution_at(k), group, sse[k], dof) for k in others]
+    pool = Solution(*(np.concatenate(parts) for parts in zip(*pool_parts, strict=True)))
+    owner = np.tile(rows, len(pool_parts))
+    return best, pool, owner, rows, converged[group]
+
+
+def _group_dof(plan: Plan, m: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Each group's degrees of freedom: its points less its shared parameters."""
+    return np.bincount(group, weights=m, minlength=plan.groups) - len(plan.shared)
+
+
+def _with_group_sse(
+    solution: Solution, group: np.ndarray, sse: np.ndarray, dof: np.ndarray
+) -> Solution:
+    """``solution`` with each curve's chi-squared, degrees of freedom and residual variance
+    those of its group (the quantities alternatives are compared by)."""
+    return solution._replace(sse=sse[group], dof=dof[group], residual_variance=(sse / dof)[group])
 
 
 def _padded(curves: Curve, group: np.ndarray) -> tuple[Curve, np.ndarray, np.ndarray]:
