@@ -454,7 +454,7 @@ def _search_shared(
             start[g, col] = np.median(values) if values.size else 0.0
     starts = [start]
     if own_fit is not None and not plan.own_index.size:
-        starts += _members_starts(plan, (own_pool, own_owner), group, start)
+        starts += _members_starts(plan, (own_pool, own_owner), curves, group, start)
     best, pool, owner, best_row, converged = _shared.solve_shared(
         plan, curves, group, starts, _search
     )
@@ -463,32 +463,39 @@ def _search_shared(
     return best, pool, owner, best_row
 
 
-#: Starts a fully shared fit takes from its curves' own minima, besides their median.
-MEMBER_STARTS = 6
-
-
 def _members_starts(
-    plan: _shared.Plan, own: tuple[Solution, np.ndarray], group: np.ndarray, median: np.ndarray
+    plan: _shared.Plan,
+    own: tuple[Solution, np.ndarray],
+    curves: Curve,
+    group: np.ndarray,
+    median: np.ndarray,
 ) -> list[np.ndarray]:
-    """Starts of a fit whose every parameter is shared, from the minima its curves reach
-    alone (``own``: the pool of every minimum solved and each one's curve). The median of a
-    group's fits mixes their basins where the curves alone are ambiguous; each of a group's
-    distinct minima, best first and up to MEMBER_STARTS, is a start instead, a group's j-th
-    in the j-th start (its median where it has fewer)."""
+    """Further starts of a fit whose every parameter is shared, from the minima its curves
+    reach alone (``own``: the pool of every minimum solved and each one's curve).
+
+    Where those minima lie in several of the model's basins (the curves alone ambiguous, or
+    in different basins), the median of a group's fits mixes them: the best minimum of each
+    basin is then a start, a group's j-th basin in the j-th start (its median where it has
+    fewer). Where every minimum lies in one basin the median is the only start."""
     pool, owner = own
-    columns = [plan.full.free.index(plan.full.free_parameters[j].name) for j in plan.shared_index]
+    setup = plan.full
+    if setup.model.basin is None:
+        return []
+    columns = [setup.free.index(setup.free_parameters[j].name) for j in plan.shared_index]
+    params = {name: pool.values[:, i] for i, name in enumerate(setup.model.names)}
+    with jax.enable_x64(True):
+        basin = np.asarray(setup.model.basin(params, np.asarray(curves.n_i)[owner]))
     usable = (pool.problem == 0) & (pool.code == 0) & np.isfinite(pool.sse)
     candidates = []
     for g in range(plan.groups):
         rows = np.flatnonzero(usable & (group[owner] == g))
         rows = rows[np.argsort(pool.sse[rows], kind="stable")]
-        found: list[np.ndarray] = []
-        for z in pool.z[rows][:, columns]:
-            if not any(np.allclose(z, other, rtol=1e-4, atol=1e-6) for other in found):
-                found.append(z)
-        candidates.append(found[:MEMBER_STARTS])
+        _, first = np.unique(basin[rows], return_index=True)  # each basin's best row
+        candidates.append(pool.z[rows[np.sort(first)]][:, columns])
+    if max((len(c) for c in candidates), default=0) < 2:
+        return []
     starts = []
-    for j in range(max((len(c) for c in candidates), default=0)):
+    for j in range(max(len(c) for c in candidates)):
         start = median.copy()
         for g, found in enumerate(candidates):
             if j < len(found):

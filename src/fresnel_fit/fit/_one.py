@@ -74,7 +74,9 @@ VAGUE = (
     "a parameter has no effect on these data",
     "no degrees of freedom left",
 )
-VAGUE_FEW, VAGUE_NO_DOF = 2, 4  # the bits of the two that count points
+#: The bits of the two that count points (a joint fit sets them for a whole group).
+VAGUE_FEW = VAGUE.index(f"fewer than {POINTS_PER_PARAMETER} points per free parameter")
+VAGUE_NO_DOF = VAGUE.index("no degrees of freedom left")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
