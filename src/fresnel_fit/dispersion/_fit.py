@@ -352,7 +352,7 @@ def _one(
         )
         return _sse(model, result, batch, wavelength), result
 
-    minima = [joint(t) for t in [spectrum, *branches(per_wavelength)]]
+    minima = [joint(t) for t in [spectrum, *branches(per_wavelength, spectrum)]]
     if all(np.any(result.misfit) for _, result in minima):
         minima += [joint(t) for t in library_tables(model.absorbing, batch, wavelength, len(free))]
     minima.sort(key=lambda m: m[0])
@@ -403,7 +403,10 @@ def _apart(
 ) -> bool:
     """Whether the spectrum of ``values`` lies more than 3 of ``found``'s 1-sigma bands
     from that of ``against`` (default: ``found``'s own) at some wavelength."""
-    one, other = (_index(found, v, found.wavelength_nm) for v in (values, against or {}))
+    one = _index(found, values, found.wavelength_nm)
+    other = (
+        found.n + 1j * found.k if against is None else _index(found, against, found.wavelength_nm)
+    )
     n_band = np.maximum(found.n_stderr, 1e-9 * np.abs(found.n))
     k_band = np.maximum(found.k_stderr, 1e-9 * np.abs(found.k) + 1e-12)
     gap = np.maximum(np.abs(one.real - other.real) / n_band, np.abs(one.imag - other.imag) / k_band)

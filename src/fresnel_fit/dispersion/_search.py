@@ -34,24 +34,18 @@ LIBRARY_STARTS = 2
 Spectrum = dict[str, np.ndarray]
 
 
-def branches(result: FitResult) -> list[Spectrum]:
-    """The spectra of least and of greatest n among each ambiguous wavelength's minima (the
-    best and its alternatives); none where no wavelength is ambiguous."""
-    ambiguous = np.asarray(result.ambiguous, bool)
-    if not ambiguous.any():
-        return []
-    has_k = "k" in result.names
-    n, k = result["n"], result["k"] if has_k else np.zeros_like(result["n"])
+def branches(result: FitResult, spectrum: Spectrum) -> list[Spectrum]:
+    """``spectrum`` (the per-wavelength fits ``result``'s) with each ambiguous wavelength's
+    minimum (the best or an alternative) of least n, and with that of greatest n; none
+    where no wavelength is ambiguous."""
+    ambiguous = np.flatnonzero(np.asarray(result.ambiguous, bool))
     out = []
-    for pick in (min, max):
-        n_b, k_b = np.array(n, float), np.array(k, float)
-        for i in np.flatnonzero(ambiguous):
-            minima = [(n[i], k[i])] + [
-                (a["n"], a.get("k", 0.0)) for a in result.alternatives[i] if "n" in a
-            ]
-            n_b[i], k_b[i] = pick(minima, key=lambda m: m[0])
-        error_k = result.error("k") if has_k else np.zeros_like(n_b)
-        out.append({"n": n_b, "n_stderr": result.error("n"), "k": k_b, "k_stderr": error_k})
+    for pick in (min, max) if ambiguous.size else ():
+        n, k = np.array(spectrum["n"], float), np.array(spectrum["k"], float)
+        for i in ambiguous:
+            others = [(a["n"], a.get("k", 0.0)) for a in result.alternatives[i] if "n" in a]
+            n[i], k[i] = pick([(n[i], k[i]), *others], key=lambda m: m[0])
+        out.append(spectrum | {"n": n, "k": k})
     return out
 
 
