@@ -92,3 +92,14 @@ def test_shared_parameters_need_points_in_the_group_not_in_each_curve() -> None:
     dense = scipy.optimize.least_squares(residuals, [0.5, 2.0], method="lm", xtol=1e-15)
     np.testing.assert_allclose(fit["n"], dense.x[0], rtol=1e-6)
     np.testing.assert_allclose(fit["k"], dense.x[1], rtol=1e-6)
+
+
+@pytest.mark.parametrize("free_scale", [False, True])
+def test_a_misfit_suggests_a_free_scale_only_where_the_scale_is_held(free_scale) -> None:
+    """Cauchy (k = 0) for a metal misfits at every wavelength, scale free or not; only the
+    fit whose scale was held is told to free it."""
+    gold = np.asarray(d.DrudeLorentz(5)(WAVELENGTHS, d.RAKIC["gold"]))
+    data = near_normal(gold, np.linspace(0.0, 80.0, 9), 11)
+    fit = ff.fit_dispersion(data, "cauchy", free_scale=free_scale)
+    assert fit.misfit and "does not describe the data" in fit.reason
+    assert ("try a free scale" in fit.reason) != free_scale

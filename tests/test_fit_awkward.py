@@ -249,6 +249,17 @@ def test_free_scale_recovers_the_truth_and_the_scale():
         assert record["scale_stderr"] == pytest.approx(float(fit.error("scale")))
 
 
+def test_a_misfit_suggests_a_free_scale_only_where_the_scale_is_held():
+    """A dielectric model for gold data misfits with and without a free scale; only the
+    fit whose scale was held is told to free it."""
+    gold, _ = scale_error_data()
+    held = ff.fit_ior(FULL, gold, sigma=SIGMA)
+    free = ff.fit_ior(FULL, gold, sigma=SIGMA, free_scale=True)
+    assert held.misfit and free.misfit
+    assert "try a free scale" in str(held.reason)
+    assert "free scale" not in str(free.reason) and "another model" in str(free.reason)
+
+
 # --- near-normal data ----------------------------------------------------------------------
 @pytest.mark.parametrize("name", list(NEAR_NORMAL))
 def test_near_normal_fits_are_right_or_flagged(name):

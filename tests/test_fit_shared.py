@@ -274,3 +274,35 @@ def test_a_fully_shared_fit_reports_a_twin_its_data_cannot_exclude(theta, twin) 
         assert "cannot tell" in fit.reason[0]
     else:
         np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])
+
+
+def test_a_partly_shared_fit_starts_from_every_basin_of_its_curves() -> None:
+    """n shared, a scale per curve: one curve over 0-80 degrees pins n = 1.5, two over 0-20
+    degrees alone leave n free (their scale absorbs it), and the median of the three's own
+    fits lies below 1. From the median only the joint fit ended at n = 0.065, chi2/dof 8500;
+    started from each basin's best minimum it finds the truth, unflagged."""
+    theta = np.stack([np.linspace(0.0, 80.0, 17), *[np.linspace(0.0, 20.0, 17)] * 2])
+    scales = np.array([[0.97], [1.0], [1.02]])
+    rng = np.random.default_rng(1)
+    data = scales * np.stack([reflectance(t, 1.5, 0.0) for t in theta])
+    data = data + rng.normal(0.0, SIGMA, data.shape)
+    fit = ff.fit_ior(theta, data, sigma=SIGMA, free_scale=True, shared=("n",))
+    np.testing.assert_allclose(fit["n"], 1.5, atol=4 * fit.error("n")[0])
+    assert np.all(np.abs(fit["scale"] - scales[:, 0]) < 4 * fit.error("scale"))
+    assert not (fit.misfit.any() or fit.ambiguous.any() or fit.poorly_determined.any())
+
+
+def test_a_partly_shared_fit_reports_a_twin_its_data_cannot_exclude() -> None:
+    """n shared, a goniometer zero per curve, 0-10 degrees: the joint minima at n = 1.5 and
+    its twin 1 / 1.5 lie within delta chi2 < 4, each with its own offsets; both are
+    reported, whichever is the best."""
+    theta = np.linspace(0.0, 10.0, 9)
+    rng = np.random.default_rng(3)
+    data = np.stack([reflectance(theta + offset, 1.5, 0.0) for offset in (0.3, -0.2)])
+    data = data + rng.normal(0.0, 1e-4, data.shape)
+    fit = ff.fit_ior(theta, data, sigma=1e-4, free_theta_offset=True, shared=("n",))
+    assert fit.ambiguous.all()
+    for i in range(2):
+        found = sorted([float(fit["n"][i]), fit.alternatives[i][0]["n"]])
+        np.testing.assert_allclose(found, [1 / 1.5, 1.5], rtol=1e-3)
+        assert "cannot tell n = " in fit.reason[i]

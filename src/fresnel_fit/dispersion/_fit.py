@@ -488,6 +488,14 @@ def _summarise(
     )
 
 
+def _remedy(result: FitResult) -> str:
+    """What to try against a misfit: a free scale only where the scale is not free."""
+    remedy = "another model, or check sigma"
+    if "scale" in result.names and "scale" not in result.fixed:
+        return remedy
+    return "a free scale (free_scale=True, --free-scale), " + remedy
+
+
 def _reason(result: FitResult, wavelength: np.ndarray) -> str:
     """The joint fit's flags in one line: at how many curves the model misfits (the worst
     named, with the fix), then each distinct reason of the curves' other flags. The
@@ -499,8 +507,7 @@ def _reason(result: FitResult, wavelength: np.ndarray) -> str:
         parts.append(
             f"the model does not describe the data of {int(misfit.sum())} of {misfit.size} "
             f"curves (the worst at {wavelength[worst]:g} nm: chi2/dof = "
-            f"{result.chi2_dof[worst]:.3g}); try a free scale (free_scale=True, "
-            "--free-scale), another model, or check sigma"
+            f"{result.chi2_dof[worst]:.3g}); try {_remedy(result)}"
         )
     for text in np.ravel(result.reason):
         for piece in str(text).split("; "):

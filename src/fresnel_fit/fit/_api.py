@@ -337,7 +337,7 @@ def fit(
         if shared:
             plan, group = _shared_plan(setup, shared, groups, batch, fixed)
             best, pool, owner, best_row = _search_shared(plan, curves, group)
-            setup = plan.local if plan.own_index.size else plan.full
+            setup = plan.full  # alternatives may differ in shared values too
         else:
             best, pool, owner, best_row, p, misfit = _searched(setup, curves)
     if batch == () and best.problem[0] != 0:
@@ -430,7 +430,8 @@ def _search_shared(
 ) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
     """:func:`_search` for a fit with shared parameters. A shared parameter with one start
     (a scale, an offset) starts there; one with a grid of starts at the median over its
-    group of the curves' own fits."""
+    group of the curves' own fits, and at each basin's best of them where they lie in
+    several (:func:`_members_starts`). Each group keeps its start of least chi-squared."""
     parameters = [plan.full.free_parameters[j] for j in plan.shared_index]
     start = np.zeros((plan.groups, len(parameters)))
     given = curves.given.any()
@@ -453,11 +454,15 @@ def _search_shared(
             values = z[(group == g) & (own_fit.problem == 0)]
             start[g, col] = np.median(values) if values.size else 0.0
     starts = [start]
-    if own_fit is not None and not plan.own_index.size:
+    if own_fit is not None:
         starts += _members_starts(plan, (own_pool, own_owner), curves, group, start)
-    best, pool, owner, best_row, converged = _shared.solve_shared(
-        plan, curves, group, starts, _search
-    )
+    if plan.own_index.size:  # each start's joint fit; each group keeps its least chi2
+        solved = [_shared.solve_shared(plan, curves, group, [z], _search) for z in starts]
+        best, pool, owner, best_row, converged = _shared.best_of_starts(solved, group)
+    else:
+        best, pool, owner, best_row, converged = _shared.solve_shared(
+            plan, curves, group, starts, _search
+        )
     not_converged = RESULT_NAMES.index("max_steps_reached")
     best = best._replace(code=np.where(converged, best.code, not_converged))
     return best, pool, owner, best_row
@@ -470,8 +475,8 @@ def _members_starts(
     group: np.ndarray,
     median: np.ndarray,
 ) -> list[np.ndarray]:
-    """Further starts of a fit whose every parameter is shared, from the minima its curves
-    reach alone (``own``: the pool of every minimum solved and each one's curve).
+    """Further starts of the shared parameters, from the minima the curves reach alone
+    (``own``: the pool of every minimum solved and each one's curve).
 
     Where those minima lie in several of the model's basins (the curves alone ambiguous, or
     in different basins), the median of a group's fits mixes them: the best minimum of each
@@ -685,10 +690,11 @@ def _words(
             evidence.append(
                 f"the residuals run in long stretches of one sign (z = {best.runs_z[i]:.2g})"
             )
+        remedy = "another model, or check sigma"
+        if "scale" not in setup.free:
+            remedy = "a free scale (free_scale=True, --free-scale), " + remedy
         reasons.insert(
-            0,
-            " and ".join(evidence) + ": the model does not describe these data; try a free "
-            "scale (free_scale=True, --free-scale), another model, or check sigma",
+            0, " and ".join(evidence) + f": the model does not describe these data; try {remedy}"
         )
     if alternatives:
         names = [name for name in setup.free if name not in NUISANCE]

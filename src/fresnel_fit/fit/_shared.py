@@ -437,6 +437,47 @@ def _solve_every_start(
     return best, pool, owner, rows, converged[group]
 
 
+def best_of_starts(
+    solved: list[tuple[Solution, Solution, np.ndarray, np.ndarray, np.ndarray]],
+    group: np.ndarray,
+) -> tuple[Solution, Solution, np.ndarray, np.ndarray, np.ndarray]:
+    """Of a partly shared fit solved from several starts (each :func:`solve_shared`'s
+    output): each group's least chi-squared. The other starts' minima join each member's
+    pool, their chi-squared shifted so that a curve's delta chi2 to one is its group's
+    (what the joint fit minimises); a start whose group did not converge joins as inf."""
+    if len(solved) == 1:
+        return solved[0]
+    bests = [s[0] for s in solved]
+    flat = group.size
+    rows = np.arange(flat)
+    count = int(group.max()) + 1
+    totals = np.stack(
+        [
+            np.where(
+                np.bincount(group, weights=~s[4], minlength=count) == 0,
+                np.bincount(group, weights=s[0].sse, minlength=count),
+                np.inf,
+            )
+            for s in solved
+        ]
+    )
+    totals = np.where(np.isnan(totals), np.inf, totals)
+    chosen = np.argmin(totals, axis=0)[group]  # each curve's group's best start
+    best = Solution(*(np.stack(field)[chosen, rows] for field in zip(*bests, strict=True)))
+    curve_sse = np.stack([b.sse for b in bests])
+    with np.errstate(invalid="ignore"):  # inf - inf: a group no start brought to a minimum
+        shift = totals[:, group] - totals[chosen, group] - (curve_sse - curve_sse[chosen, rows])
+    shift = np.where(np.isfinite(shift), shift, np.inf)  # (starts, flat)
+    shift[chosen, rows] = 0.0  # a curve's pool from its group's best start, as solved
+    pools = [s[1]._replace(sse=s[1].sse + shift[k][s[2]]) for k, s in enumerate(solved)]
+    offsets = np.cumsum([0] + [p.sse.shape[0] for p in pools])
+    pool = Solution(*(np.concatenate(field) for field in zip(*pools, strict=True)))
+    owner = np.concatenate([s[2] for s in solved])
+    best_row = offsets[chosen] + np.stack([s[3] for s in solved])[chosen, rows]
+    converged = np.stack([s[4] for s in solved])[chosen, rows]
+    return best, pool, owner, best_row, converged
+
+
 def _group_dof(plan: Plan, m: np.ndarray, group: np.ndarray) -> np.ndarray:
     """Each group's degrees of freedom: its points less its shared parameters."""
     return np.bincount(group, weights=m, minlength=plan.groups) - len(plan.shared)
