@@ -84,13 +84,20 @@ def test_a_stack_that_does_not_describe_the_data_exits_1(
     )
     assert code == 1
     assert "misfit" in out and "chi2 improbably large" in out
+    argv = ["fit", str(data), "--stack", str(STACKS / "film_on_glass_fit.toml")]
+    code, out, _ = _run([*argv, "--free-scale", "--json"], capsys)
+    assert code == 0
+    (summary,) = json.loads(out)
+    truth = {**_truth(REFLECTANCE.name), "scale": 0.97}
+    for name, value in truth.items():
+        assert abs(summary["parameters"][name] - value) < 4 * summary["stderr"][name], name
 
 
 @pytest.mark.parametrize(
     ("extra", "words"),
     [
         (["--dispersion", "cauchy"], "--dispersion does not apply to --stack fits"),
-        (["--free-scale"], "--free-scale does not apply to --stack fits"),
+        (["--free-scale"], "--free-scale: psi and Delta are ratios of r_p to r_s"),
         (["--n-i", "1.5"], "--n-i does not apply to --stack fits"),
         (["--model", "conductor"], "--model does not apply to --stack fits"),
     ],

@@ -106,14 +106,19 @@ def test_without_sigma_chi2_is_not_tested(tmp_path: Path) -> None:
     assert found.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
 
 
-def _tmm_reflectance(path: Path, n: float, d: float, substrate: float, noise: float = 0.0) -> Path:
-    """Unpolarised R of a film from tmm's coh_tmm (an independent implementation)."""
+def _tmm_reflectance(
+    path: Path, n: float, d: float, substrate: float, noise: float = 0.0, scale: float = 1.0
+) -> Path:
+    """Unpolarised R of a film from tmm's coh_tmm (an independent implementation), times a
+    detector's ``scale``."""
     rng = np.random.default_rng(7)
     rows = ["wavelength_nm,theta_deg,R,sigma"]
     for w in np.arange(420.0, 741.0, 40.0):
         for t in (0.0, 20.0, 40.0, 60.0):
             media, layers = [1.0, n, substrate], [np.inf, d, np.inf]
-            r = np.mean([tmm.coh_tmm(p, media, layers, math.radians(t), w)["R"] for p in "sp"])
+            r = scale * np.mean(
+                [tmm.coh_tmm(p, media, layers, math.radians(t), w)["R"] for p in "sp"]
+            )
             rows.append(f"{w},{t},{float(r + rng.normal(0, noise))!r},0.001")
     path.write_text("\n".join(rows) + "\n")
     return path
@@ -149,6 +154,41 @@ def test_a_wrong_substrate_is_a_misfit(tmp_path: Path) -> None:
     )
     assert found.misfit and found.flagged
     assert "does not describe the data" in found.reason
+
+
+def test_a_detector_scale_is_a_misfit_until_it_is_fitted(tmp_path: Path) -> None:
+    """R 5 % low (a detector's normalisation): the film alone misfits (n = 2.014 +- 0.001,
+    chi2/dof 4.5), flagged; with a free scale the film and the scale come back within their
+    error bars, unflagged. (At 3 % low, 36 points give chi2/dof 1.9, p = 0.0014: too few
+    to tell.)"""
+    data = ff.read_measurements(
+        _tmm_reflectance(tmp_path / "r.csv", 2.05, 247.0, 1.52, 1e-3, scale=0.95)
+    )
+    assert ff.fit_stack(FILM, data).misfit
+    found = ff.fit_stack(FILM, data, free_scale=True)
+    assert not found.flagged, found.reason
+    truth = {"film.n": 2.05, "film.thickness_nm": 247.0, "scale": 0.95}
+    for name, value in truth.items():
+        assert abs(found.values[name] - value) < 4 * found.stderr[name], name
+    assert found.num_parameters == 3 and "scale" in found.summary()["parameters"]
+
+
+def test_an_angle_offset_of_psi_and_delta_is_fitted(tmp_path: Path) -> None:
+    """An ellipsometer's angle of incidence 0.3 degrees above its reading: the thickness
+    alone misfits; with a free offset both are recovered. A scale of psi and Delta, ratios
+    in which it cancels, is refused."""
+    angles = [60.0, 65.0, 70.0, 75.0]
+    path = _psi_delta_file(tmp_path / "e.csv", [a + 0.3 for a in angles], 420.0)
+    path.write_text(path.read_text().replace("60.3,", "60.0,").replace("65.3,", "65.0,")
+                    .replace("70.3,", "70.0,").replace("75.3,", "75.0,"))  # fmt: skip
+    data = ff.read_ellipsometry(path)
+    assert ff.fit_stack(OXIDE, data).misfit
+    found = ff.fit_stack(OXIDE, data, free_theta_offset=True)
+    assert not found.flagged, found.reason
+    assert found.values["theta_offset_deg"] == pytest.approx(0.3, abs=1e-6)
+    assert found.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
+    with pytest.raises(ValueError, match="free_scale: psi and Delta are ratios"):
+        ff.fit_stack(OXIDE, data, free_scale=True)
 
 
 HEADER = "theta_deg,wavelength_nm,psi_deg,delta_deg"

@@ -14,7 +14,7 @@ from typing import Any
 
 from ._cli_common import UsageError, format_value, read_options
 from ._read import read_measurements
-from ._read_ellipsometry import is_ellipsometry, read_ellipsometry
+from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
 from ._results_file import write_results
 from ._table import MeasurementError
 from ._write import output_lock
@@ -26,8 +26,6 @@ __all__ = ["run"]
 #: Options of ``fit`` that mean nothing with --stack (the stack file says what is fitted).
 _REFUSED = {
     "dispersion": "--dispersion",
-    "free_scale": "--free-scale",
-    "free_theta_offset": "--free-theta-offset",
     "shared": "--shared",
     "resume": "--resume",
     "n_i": "--n-i",
@@ -93,10 +91,23 @@ def run(args: argparse.Namespace) -> int:
         data = [(path, _read(args, Path(path))) for path in args.files]
     except MeasurementError as error:
         raise UsageError(str(error)) from None
+    for path, measured in data:
+        if args.free_scale and isinstance(measured, Ellipsometry):
+            raise UsageError(
+                f"{path}: --free-scale: psi and Delta are ratios of r_p to r_s, in which a "
+                "detector's scale cancels; --free-theta-offset fits an angle offset"
+            )
     fits = []
     for path, measured in data:
         try:
-            fits.append((path, fit_stack(stack, measured, max_steps=args.max_steps)))
+            found = fit_stack(
+                stack,
+                measured,
+                free_scale=args.free_scale,
+                free_theta_offset=args.free_theta_offset,
+                max_steps=args.max_steps,
+            )
+            fits.append((path, found))
         except ValueError as error:
             raise UsageError(str(error)) from None
     if args.json:

@@ -44,7 +44,7 @@ from jax import Array
 from .._compile import SINGLE_OPTIONS, Jitted, jit
 from .._read import Measurements
 from .._read_ellipsometry import Ellipsometry
-from ..fit._api import DEFAULT_SOLVER, _setup
+from ..fit._api import DEFAULT_SOLVER, _model_for, _setup
 from ..fit._batch import Layout, pack_solution, unpack_solutions
 from ..fit._model import Model, Parameter
 from ..fit._one import VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
@@ -240,9 +240,10 @@ def _indices(stack: Stack, wavelength_nm: float) -> np.ndarray:
 _INDICES: dict[str, Any] = {}
 
 
-def _check(stack: Stack, data: _Data) -> None:
+def _check(stack: Stack, data: _Data, parameters: int) -> None:
     """Refusals that would otherwise give a plausible number: a file's ambient unlike the
-    stack's, wavelengths outside a material's table, too few points."""
+    stack's, wavelengths outside a material's table, too few points for the ``parameters``
+    fitted."""
     stack.check_wavelengths(data.wavelength_nm)
     ambient = complex(_indices(stack, float(data.wavelength_nm[0]))[0])
     if data.n_i is not None and not math.isclose(data.n_i, ambient.real, rel_tol=1e-9):
@@ -251,9 +252,9 @@ def _check(stack: Stack, data: _Data) -> None:
             f"n = {ambient.real:g}; make them agree"
         )
     points = int(np.isfinite(data.sigma).sum())
-    if points <= len(stack.free):
+    if points <= parameters:
         raise ValueError(
-            f"{data.path}: {points} points for {len(stack.free)} free parameters; a fit "
+            f"{data.path}: {points} points for {parameters} free parameters; a fit "
             "needs more points than parameters"
         )
 
@@ -526,6 +527,8 @@ def fit_stack(
     stack: Stack,
     data: Measurements | Ellipsometry,
     *,
+    free_scale: bool = False,
+    free_theta_offset: bool = False,
     max_steps: int = 256,
 ) -> StackFit:
     """Fit the free parameters of ``stack`` (:attr:`Stack.free`) to a file's points.
@@ -538,6 +541,11 @@ def fit_stack(
         Reflectance (:func:`fresnel_fit.read_measurements`: ``R``, or ``R_s`` and ``R_p``,
         with a wavelength per curve) or ellipsometry (:func:`fresnel_fit.read_ellipsometry`:
         psi and Delta in degrees).
+    free_scale, free_theta_offset
+        Also fit ``scale`` (the measured R is ``scale * R``: a detector's normalisation;
+        reflectance only, since psi and Delta are ratios in which it cancels) and
+        ``theta_offset_deg`` (the stack is evaluated at ``theta_deg + offset``: an angle of
+        incidence's calibration), reported like the stack's parameters.
     max_steps
         Solver step limit (a fit that reaches it is reported not converged).
 
@@ -551,13 +559,19 @@ def fit_stack(
     ValueError
         One line: no free parameter, no wavelength per curve, wavelengths outside a
         material's table, the file's ``n_i`` unlike the stack's ambient, too few points, an
-        incoherent layer in an ellipsometry fit.
+        incoherent layer in an ellipsometry fit, a free scale of psi and Delta.
     """
     if int(max_steps) < 1:
         raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
     found = _from_ellipsometry(data) if isinstance(data, Ellipsometry) else _from_reflectance(data)
-    model = stack_model(stack, found.kind)
-    _check(stack, found)
+    if free_scale and found.kind == "ellipsometry":
+        raise ValueError(
+            f"{found.path}: free_scale: psi and Delta are ratios of r_p to r_s, in which a "
+            "detector's scale cancels; fit a scale to reflectance, or an angle offset here "
+            "(free_theta_offset)"
+        )
+    model = _model_for(stack_model(stack, found.kind), None, free_scale, free_theta_offset)
+    _check(stack, found, len(model.names))
     setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
     axes = _thickness_axes(stack, model, found)
     candidates, shape = _grid(model, axes)
