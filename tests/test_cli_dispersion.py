@@ -165,3 +165,29 @@ def test_the_shipped_multi_wavelength_files_are_fitted_right_or_flagged(
         return
     assert np.all(np.abs(table["n"] - exact["n"]) < 4 * table["n_stderr"])
     assert np.all(table["k"] == 0) and not np.any(exact["k"])
+
+
+def test_a_free_angle_offset_is_one_for_the_file(capsys) -> None:
+    """The shipped glass has no goniometer error: its one offset comes back within its
+    error bar of 0, in --json and in the text."""
+    argv = ["fit", str(SHIPPED / "glass_spectral_noisy.csv"), "--dispersion", "cauchy"]
+    status = main([*argv, "--free-theta-offset", "--json"])
+    record = json.loads(capsys.readouterr().out)
+    assert status == 0 and record["converged"]
+    assert abs(record["theta_offset_deg"]) < 4 * record["theta_offset_stderr"]
+    assert main([*argv, "--free-theta-offset"]) == 0
+    assert "theta_offset_deg = " in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--shared", "n"], "--shared does not apply to --dispersion fits"),
+        (["--model", "conductor"], "--model conductor does not apply to --dispersion fits"),
+    ],
+)
+def test_options_a_dispersion_fit_would_ignore_are_refused(capsys, extra, words) -> None:
+    argv = ["fit", str(SHIPPED / "glass_spectral_noisy.csv"), "--dispersion", "cauchy", *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1, err

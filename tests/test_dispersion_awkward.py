@@ -103,3 +103,27 @@ def test_a_misfit_suggests_a_free_scale_only_where_the_scale_is_held(free_scale)
     fit = ff.fit_dispersion(data, "cauchy", free_scale=free_scale)
     assert fit.misfit and "does not describe the data" in fit.reason
     assert ("try a free scale" in fit.reason) != free_scale
+
+
+def test_a_goniometer_zero_is_one_offset_for_every_wavelength() -> None:
+    """Fused silica 0-80 degrees read 0.5 degrees low at every wavelength: with one free
+    offset shared by the curves, the offset and n(lambda) come back within their error
+    bars; its error bar is the joint fit's, and the offset counts as a parameter."""
+    theta = np.linspace(0.0, 80.0, 17)
+    rng = np.random.default_rng(4)
+    curves = []
+    for wavelength, value in zip(WAVELENGTHS, silica(), strict=True):
+        r = reflectance(theta + 0.5, complex(value)) + rng.normal(0.0, SIGMA, theta.shape)
+        curves.append(Curve(theta, r, np.full_like(r, SIGMA), float(wavelength), ()))
+    data = Measurements("offset.csv", "unpolarized", 1.0, None, tuple(curves))
+    plain = ff.fit_dispersion(data, "sellmeier:2")
+    fit = ff.fit_dispersion(data, "sellmeier:2", free_theta_offset=True)
+    assert fit.theta_offset is not None and plain.theta_offset is None
+    offset, err = fit.theta_offset
+    assert abs(offset - 0.5) < 4 * err < 0.1
+    assert np.all(np.abs(fit.n - silica().real) < 4 * fit.n_stderr + 1e-4)
+    assert not fit.misfit and fit.chi2 < plain.chi2 - 25
+    assert fit.num_parameters == plain.num_parameters + 1
+    summary = fit.summary()
+    assert summary["theta_offset_deg"] == offset and summary["theta_offset_stderr"] == err
+    assert "theta_offset_deg" not in plain.summary()

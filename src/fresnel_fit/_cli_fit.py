@@ -230,7 +230,14 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
     from .dispersion import fit_dispersion
 
     try:
-        found = fit_dispersion(data, args.dispersion, n_i=args.n_i, free_scale=args.free_scale)
+        found = fit_dispersion(
+            data,
+            args.dispersion,
+            n_i=args.n_i,
+            free_scale=args.free_scale,
+            free_theta_offset=args.free_theta_offset,
+            max_steps=args.max_steps,
+        )
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = {"file": ", ".join(d.path for d in data), **found.summary()}
@@ -244,6 +251,10 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
                 print(f"  {name} = {value:.6g} (held)")
             else:
                 print(f"  {name} = {format_value(value, err if math.isfinite(err) else None)}")
+        if found.theta_offset is not None:
+            value, err = found.theta_offset
+            shown = format_value(value, err if math.isfinite(err) else None)
+            print(f"  theta_offset_deg = {shown} (one for every curve)")
         chi2 = "n/a" if summary["chi2_dof"] is None else f"{summary['chi2_dof']:.3g}"
         print(f"  chi2/dof = {chi2}, AIC = {found.aic:.1f}, BIC = {found.bic:.1f}")
         if found.reason:
@@ -293,6 +304,16 @@ def run(args: argparse.Namespace) -> int:
     if args.dispersion is not None:
         if args.resume:
             raise UsageError("--resume: a dispersion fit is one fit of every file; rerun it")
+        if args.shared:
+            raise UsageError(
+                "--shared does not apply to --dispersion fits: every coefficient is shared "
+                "by every curve"
+            )
+        if args.model != "auto":
+            raise UsageError(
+                f"--model {args.model} does not apply to --dispersion fits: the dispersion "
+                "model is the model"
+            )
         if args.out is None:
             return _dispersion_fit(args, data)
         with output_lock(args.out, wait=args.wait):

@@ -54,7 +54,8 @@ class DispersionFit:
     covariance
         The joint covariance of the fitted coefficients.
     chi2, chi2_dof, num_points, num_parameters
-        Over every point fitted; parameters count the coefficients and each curve's scale.
+        Over every point fitted; parameters count the coefficients, each curve's scale and
+        the angle offset.
         ``chi2_dof`` is NaN without absolute sigma.
     aic, bic
         Akaike and Bayesian information criteria, ``chi2 + 2 p`` and ``chi2 + p ln N``
@@ -79,6 +80,9 @@ class DispersionFit:
     theta_deg, residual
         Per curve (row, in the order of ``wavelength_nm``) the angles and data minus fit,
         ``(curves, angles)`` (``(curves, 2, angles)`` for s and p); NaN where padded.
+    theta_offset
+        With ``free_theta_offset``: ``(value, stderr)`` of the one angle offset in degrees
+        shared by every curve (the model is evaluated at ``theta_deg + offset``); else None.
     """
 
     model: Dispersion
@@ -107,6 +111,7 @@ class DispersionFit:
     alternatives: tuple[dict[str, float], ...] = ()
     theta_deg: np.ndarray | None = None
     residual: np.ndarray | None = None
+    theta_offset: tuple[float, float] | None = None
 
     @property
     def misfit(self) -> bool:
@@ -140,7 +145,13 @@ class DispersionFit:
                 float(np.max(self.wavelength_nm)),
             ],
             "comparison": list(self.comparison),
-        }
+        } | self._offset_summary()
+
+    def _offset_summary(self) -> dict[str, Any]:
+        if self.theta_offset is None:
+            return {}
+        value, err = self.theta_offset
+        return {"theta_offset_deg": value, "theta_offset_stderr": _finite_or_none(err)}
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -320,6 +331,7 @@ def _one(
     sigma: Any,
     fixed: Mapping[str, float],
     free_scale: bool,
+    free_theta_offset: bool,
     max_steps: int,
 ) -> DispersionFit:
     batch, wavelength = _batch(files, n_i, sigma)
@@ -340,14 +352,17 @@ def _one(
         start: dict[str, Any] = _spectrum_fit(model, free, held, wavelength, table)
         if free_scale:
             start["scale"] = 1.0
+        if free_theta_offset:  # one goniometer zero: shared by every curve
+            start["theta_offset_deg"] = 0.0
         result = fit(
             as_model(model),
             **batch,
             wavelength_nm=wavelength,
             fixed=held,
-            shared=free,
+            shared=free + (("theta_offset_deg",) if free_theta_offset else ()),
             start=start,
             free_scale=free_scale,
+            free_theta_offset=free_theta_offset,
             max_steps=max_steps,
         )
         return _sse(model, result, batch, wavelength), result
@@ -456,7 +471,11 @@ def _summarise(
     sse = _weighted_sse(predicted, batch)
     points = int(used.sum())
     scales = len(wavelength) if "scale" in names else 0
-    parameters = len(free) + scales
+    offset = None
+    if "theta_offset_deg" in names:
+        column = names.index("theta_offset_deg")
+        offset = (float(result.values[0, column]), float(result.stderr[0, column]))
+    parameters = len(free) + scales + (offset is not None)
     absolute = bool(np.all(batch["absolute_sigma"]))
     aic, bic = _information(sse, points, parameters, absolute)
     dof = max(points - parameters, 1)
@@ -485,6 +504,7 @@ def _summarise(
         result=result,
         theta_deg=np.where(np.isfinite(np.asarray(batch["theta_deg"])), batch["theta_deg"], np.nan),
         residual=np.where(used, np.asarray(batch["R"]) - predicted, np.nan),
+        theta_offset=offset,
     )
 
 
@@ -525,9 +545,10 @@ def _predicted(
 ) -> np.ndarray:
     """The fitted reflectance of every curve, in the layout of ``batch["R"]``."""
     scale = result["scale"] if "scale" in result.names else np.ones(len(wavelength))
+    offset = result["theta_offset_deg"][0] if "theta_offset_deg" in result.names else 0.0
     with jax.enable_x64(True):
         params = {name: jnp.asarray(v) for name, v in coefficients.items()}
-        theta = jnp.clip(jnp.asarray(batch["theta_deg"]), 0.0, 90.0)
+        theta = jnp.clip(jnp.asarray(batch["theta_deg"]) + offset, 0.0, 90.0)
         n_i = jnp.asarray(batch["n_i"], jnp.float64)
         program = _reflectance_program(model, batch["polarization"])
         r = program(jnp.cos(jnp.deg2rad(theta)), params, n_i, jnp.asarray(wavelength))
@@ -556,6 +577,7 @@ def fit_dispersion(
     sigma: Any = None,
     fixed: Mapping[str, float] | None = None,
     free_scale: bool = False,
+    free_theta_offset: bool = False,
     max_steps: int = 256,
 ) -> DispersionFit:
     """Fit one dispersion model to every wavelength and angle of one or more files.
@@ -577,6 +599,8 @@ def fit_dispersion(
         ``{name: value}``: coefficients held (``wp_eV`` of a Drude–Lorentz model, say).
     free_scale
         Fit a detector scale per curve (each wavelength its own normalisation).
+    free_theta_offset
+        Fit one angle offset (a goniometer zero) shared by every curve of every file.
 
     Raises
     ------
@@ -588,7 +612,9 @@ def fit_dispersion(
     if not files:
         raise ValueError("measurements: give one file or more")
     options: dict[str, Any] = {"n_i": n_i, "sigma": sigma, "fixed": dict(fixed or {}),
-                               "free_scale": free_scale, "max_steps": max_steps}  # fmt: skip
+                               "free_scale": free_scale,
+                               "free_theta_offset": free_theta_offset,
+                               "max_steps": max_steps}  # fmt: skip
     if not (isinstance(model, str) and model.strip().lower() == "auto"):
         chosen = from_spec(model) if isinstance(model, str) else model
         return _one(chosen, files, **options)
