@@ -142,3 +142,23 @@ def test_python_m_reports_a_verbs_refusal_in_one_line(tmp_path: Path) -> None:
     )  # fmt: skip
     assert run.returncode == 2, run.stderr
     assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("extra", [["--radians"], ["--percent"], ["--delimiter", ";"]])
+def test_reading_options_a_psi_delta_file_would_ignore_are_refused(
+    capsys: pytest.CaptureFixture[str], extra: list[str]
+) -> None:
+    """A psi/Delta file has one format: an option that would change how it is read (angles
+    in radians, say) is refused, not silently dropped."""
+    argv = ["fit", str(PSI_DELTA), "--stack", str(STACKS / "oxide_film_fit.toml"), *extra]
+    code, _, err = _run(argv, capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert f"{extra[0]} does not apply to a psi/Delta file" in err
+
+
+def test_a_psi_delta_file_without_a_stack_says_how_to_fit_it(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code, _, err = _run(["fit", str(PSI_DELTA)], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "an ellipsometry file" in err and "--stack STACK.toml" in err

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ._cli_common import UsageError, format_value, read_options
+from ._read_ellipsometry import is_ellipsometry
 from ._report import complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
 from ._resume import ResumePlan, plan_resume
@@ -42,6 +43,11 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     progress = _Progress(len(inputs), "reading")
     for i, path in enumerate(inputs):
         progress.update(i, path.name)
+        if is_ellipsometry(path):
+            raise UsageError(
+                f"{path}: psi and Delta columns (an ellipsometry file): fit a layer stack to "
+                "it with --stack STACK.toml (docs/stacks.md)"
+            )
         data = read_measurements(path, **options)
         if args.n_i is not None and data.n_i_line is not None and data.n_i != args.n_i:
             raise MeasurementError(

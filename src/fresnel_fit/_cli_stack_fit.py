@@ -41,8 +41,23 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError("--model does not apply to --stack fits: the stack file is the model")
 
 
+#: Reading options of ``fit`` and their defaults: a psi/Delta file has one format
+#: (docs/stacks.md), so any of them given with one would be silently ignored.
+_READING = {"delimiter": None, "decimal": None, "encoding": None, "columns": None,
+            "skip_rows": 0, "percent": False, "radians": False, "polarization": None,
+            "strict": False}  # fmt: skip
+
+
 def _read(args: argparse.Namespace, path: Path) -> Any:
     if is_ellipsometry(path):
+        for name, default in _READING.items():
+            if getattr(args, name, default) != default:
+                option = "--" + name.replace("_", "-")
+                raise UsageError(
+                    f"{path}: {option} does not apply to a psi/Delta file, which is read in "
+                    "its one format (columns theta_deg, wavelength_nm, psi_deg, delta_deg, in "
+                    "degrees: docs/stacks.md)"
+                )
         return read_ellipsometry(path)
     return read_measurements(path, **read_options(args))
 
