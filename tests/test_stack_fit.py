@@ -171,6 +171,7 @@ def test_a_detector_scale_is_a_misfit_until_it_is_fitted(tmp_path: Path) -> None
     for name, value in truth.items():
         assert abs(found.values[name] - value) < 4 * found.stderr[name], name
     assert found.num_parameters == 3 and "scale" in found.summary()["parameters"]
+    assert np.nanmax(np.abs(found.residual)) < 4e-3  # data minus the scaled fit
 
 
 def test_an_angle_offset_of_psi_and_delta_is_fitted(tmp_path: Path) -> None:
@@ -187,6 +188,7 @@ def test_an_angle_offset_of_psi_and_delta_is_fitted(tmp_path: Path) -> None:
     assert not found.flagged, found.reason
     assert found.values["theta_offset_deg"] == pytest.approx(0.3, abs=1e-6)
     assert found.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
+    assert np.nanmax(np.abs(found.residual)) < 1e-6  # data minus the offset fit
     with pytest.raises(ValueError, match="free_scale: psi and Delta are ratios"):
         ff.fit_stack(OXIDE, data, free_scale=True)
 

@@ -47,7 +47,7 @@ from .._read_ellipsometry import Ellipsometry
 from ..fit._api import DEFAULT_SOLVER, _model_for, _setup
 from ..fit._batch import Layout, pack_solution, unpack_solutions
 from ..fit._model import Model, Parameter
-from ..fit._one import VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
+from ..fit._one import VAGUE, Curve, Setup, Solution, _predict, solve_curve, z_of_params
 from ..fit._result import AMBIGUOUS_DELTA, MISFIT_P
 from ._describe import Medium, Stack, StackParameter
 
@@ -347,7 +347,7 @@ def _predicted(setup: Setup, curve: Curve, values: Array) -> Array:
     """The model at every point of the curve, for physical parameter values ``(P,)``."""
     params = {name: values[i] for i, name in enumerate(setup.model.names)}
     cos = jnp.cos(jnp.deg2rad(curve.theta_deg))
-    return setup.model.reflectance(cos, params, curve.n_i, setup.polarization, curve.wavelength_nm)
+    return _predict(setup, params, curve, cos)  # with the scale and angle offset, if free
 
 
 @functools.lru_cache(maxsize=32)
