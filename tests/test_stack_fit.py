@@ -193,6 +193,42 @@ def test_an_angle_offset_of_psi_and_delta_is_fitted(tmp_path: Path) -> None:
         ff.fit_stack(OXIDE, data, free_scale=True)
 
 
+def test_an_opaque_layer_is_flagged_when_its_bound_fits_as_well(tmp_path: Path) -> None:
+    """700 nm of an absorber (n = 4 + 0.6i: light dies within about 100 nm) on glass: every
+    thickness above about 560 nm gives the same R, so the curvature's error bar (880 +- 243)
+    misleads. Its bound of 2000 nm fits within delta chi2 < 4: flagged, and said why."""
+    absorber = 4.0 + 0.6j
+    truth = Stack("air", [Layer(absorber, 700.0, name="f")], 1.52)
+    angles, wavelengths = [0.0, 30.0, 60.0], np.linspace(500, 700, 21)
+    theta, w = (a.reshape(-1) for a in np.meshgrid(angles, wavelengths, indexing="ij"))
+    with jax.enable_x64(True):
+        r = np.asarray(truth.reflectance(np.cos(np.radians(theta)), w))
+    r = r + np.random.default_rng(0).normal(0.0, 1e-3, r.shape)
+    rows = ["wavelength_nm,theta_deg,R,sigma"]
+    rows += [f"{a},{b},{float(c)!r},0.001" for a, b, c in zip(w, theta, r, strict=True)]
+    (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
+    free = Stack("air", [Layer(absorber, StackParameter(100.0, 0.0, 2000.0), name="f")], 1.52)
+    found = ff.fit_stack(free, ff.read_measurements(tmp_path / "r.csv"))
+    assert found.poorly_determined and found.flagged
+    assert "f.thickness_nm = 2000, its bound, fits within delta chi2 < 4" in found.reason
+
+
+@pytest.mark.parametrize(
+    ("upper", "words"),
+    [(1e5, "not every period was tried; narrow its bounds"), (math.inf, "give it a max")],
+)
+def test_a_start_grid_that_may_miss_a_period_is_flagged(
+    tmp_path: Path, upper: float, words: str
+) -> None:
+    """0-100 um: 400 grid points are 250 nm apart, wider than the film's 216 nm period, so a
+    period's basin may hold none; no upper bound: the grid stops at a guess. Either fit is
+    flagged with what to do, whatever it found."""
+    stack = Stack("air", [Layer(N_FILM, StackParameter(100.0, 0.0, upper), name="oxide")], N_SUB)
+    data = ff.read_ellipsometry(_psi_delta_file(tmp_path / "s.csv", [60.0, 70.0], 420.0))
+    found = ff.fit_stack(stack, data)
+    assert found.poorly_determined and words in found.reason
+
+
 HEADER = "theta_deg,wavelength_nm,psi_deg,delta_deg"
 
 

@@ -296,22 +296,49 @@ def _fringes(axes: list[_Axis], data: _Data) -> float:
     return sum(float(axis.values[-1]) / axis.period * span for axis in axes)
 
 
-def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]:
-    """Candidates ``(C, parameters)``: the thickness grids crossed (coarsened to at most
-    MAX_CANDIDATES), every other parameter at its start; and the grid's shape."""
-    base = np.array([p.starts[0] for p in model.parameters], float)
-    if not axes:
-        return base[None, :], (1,)
-    per_axis = int(MAX_CANDIDATES ** (1 / len(axes)))
-    grids = [
+def _coarsened(axes: list[_Axis]) -> list[np.ndarray]:
+    """Each axis's grid as scored: coarsened so that the crossed grids hold at most
+    MAX_CANDIDATES points."""
+    per_axis = int(MAX_CANDIDATES ** (1 / max(len(axes), 1)))
+    return [
         a.values if a.values.size <= per_axis else np.linspace(a.values[0], a.values[-1], per_axis)
         for a in axes
     ]
-    mesh = np.meshgrid(*grids, indexing="ij")
+
+
+def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]:
+    """Candidates ``(C, parameters)``: the thickness grids crossed (:func:`_coarsened`),
+    every other parameter at its start; and the grid's shape."""
+    base = np.array([p.starts[0] for p in model.parameters], float)
+    if not axes:
+        return base[None, :], (1,)
+    mesh = np.meshgrid(*_coarsened(axes), indexing="ij")
     candidates = np.repeat(base[None, :], mesh[0].size, axis=0)
     for axis, values in zip(axes, mesh, strict=True):
         candidates[:, axis.column] = values.reshape(-1)
     return candidates, mesh[0].shape
+
+
+def _search_gaps(model: Model, axes: list[_Axis]) -> list[str]:
+    """Where the start grid may have missed a period: a step wider than half the period
+    (a period's basin may hold no grid point), or no upper bound (the grid stops at a
+    guess). Either way the fit found the best of what it tried, not of every period."""
+    gaps = []
+    for axis, grid in zip(axes, _coarsened(axes), strict=True):
+        p = model.parameters[axis.column]
+        step = float(np.max(np.diff(grid))) if grid.size > 1 else math.inf
+        if step > axis.period / 2:
+            gaps.append(
+                f"{p.name}: the start grid's step ({step:.3g} nm) is wider than half its "
+                f"period ({axis.period:.3g} nm), so not every period was tried; narrow its "
+                "bounds"
+            )
+        if not math.isfinite(p.upper):
+            gaps.append(
+                f"{p.name}: no upper bound, so the start grid stopped at {grid[-1]:.4g} nm; "
+                "give it a max"
+            )
+    return gaps
 
 
 def _local_minima(sse: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -586,8 +613,45 @@ def fit_stack(
         solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
         best = int(np.argmin(solutions.sse))
         residual = np.asarray(_residual_program(setup)(curve, jnp.asarray(solutions.values[best])))
+        unit = _best([_row(solutions, best)], found.absolute)[1]
+        boxed = _limited_by_bounds(setup, curve, _row(solutions, best), unit)
+    boxed += _search_gaps(model, axes)
     tried = (len(candidates), len(solutions.sse), ruled_out)
-    return _summarise(stack, setup, found, solutions, best, residual, tried)
+    return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
+
+
+def _row(solutions: Solution, i: int) -> Solution:
+    return Solution(*(np.asarray(field)[i] for field in solutions))
+
+
+#: How many error bars from the fit a bound must lie for its fitting as well to be news.
+FAR_FROM_BOUND = 3.0
+
+
+def _limited_by_bounds(setup: Setup, curve: Curve, best: Solution, unit: float) -> list[str]:
+    """The flags of free parameters that only their bounds limit: a bound more than
+    FAR_FROM_BOUND error bars from the fit at which, every other parameter held, chi-squared
+    is within AMBIGUOUS_DELTA of the best. The curvature's error bar then understates how
+    far the parameter may lie (an absorbing layer thicker than light crosses: every
+    thickness beyond fits alike). Held at the best, the others make the bound's chi-squared
+    at least its profile's, so a flag is never raised by the test itself."""
+    values, stderr = np.asarray(best.values, float), np.asarray(best.stderr, float)
+    candidates, bounds = [], []
+    for j, p in enumerate(setup.model.parameters):
+        for bound in (p.lower, p.upper):
+            reach = FAR_FROM_BOUND * stderr[j]
+            if math.isfinite(bound) and math.isfinite(reach) and abs(bound - values[j]) > reach:
+                candidates.append(np.where(np.arange(values.size) == j, bound, values))
+                bounds.append((p.name, bound))
+    if not candidates:
+        return []
+    sse = np.asarray(_score_program(setup)(curve, jnp.asarray(np.stack(candidates))))
+    return [
+        f"{name} = {bound:g}, its bound, fits within delta chi2 < {AMBIGUOUS_DELTA:g} of the "
+        f"best: the data do not limit it on that side, and its error bar understates its reach"
+        for (name, bound), chi2 in zip(bounds, sse, strict=True)
+        if chi2 - float(best.sse) < AMBIGUOUS_DELTA * unit
+    ]
 
 
 def _solve_minima(
@@ -661,6 +725,7 @@ def _summarise(
     best: int,
     residual: np.ndarray,
     starts: tuple[int, int, int],
+    boxed: list[str],
 ) -> StackFit:
     names = setup.model.names
     sse = solutions.sse
@@ -670,7 +735,7 @@ def _summarise(
     alternatives = _alternatives(names, solutions, sse, best, unit)
     converged = bool(solutions.code[best] == 0) and math.isfinite(sse[best])
     vague = int(solutions.vague[best])
-    reasons = [words for bit, words in enumerate(VAGUE) if vague >> bit & 1]
+    reasons = [words for bit, words in enumerate(VAGUE) if vague >> bit & 1] + boxed
     chi2 = float(sse[best])
     p = float(scipy.special.gammaincc(max(dof, 1) / 2, chi2 / 2)) if data.absolute else math.nan
     misfit = bool(data.absolute and p < MISFIT_P)
@@ -692,7 +757,7 @@ def _summarise(
         num_parameters=len(names),
         converged=converged,
         misfit=misfit,
-        poorly_determined=vague != 0,
+        poorly_determined=vague != 0 or bool(boxed),
         ambiguous=bool(alternatives),
         alternatives=alternatives,
         message=message,
