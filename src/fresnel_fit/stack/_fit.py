@@ -614,7 +614,7 @@ def fit_stack(
         best = int(np.argmin(solutions.sse))
         residual = np.asarray(_residual_program(setup)(curve, jnp.asarray(solutions.values[best])))
         unit = _best([_row(solutions, best)], found.absolute)[1]
-        boxed = _limited_by_bounds(setup, curve, _row(solutions, best), unit)
+        boxed = _limited_by_bounds(setup, (curve, rough), _row(solutions, best), unit)
     boxed += _search_gaps(model, axes)
     tried = (len(candidates), len(solutions.sse), ruled_out)
     return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
@@ -628,13 +628,17 @@ def _row(solutions: Solution, i: int) -> Solution:
 FAR_FROM_BOUND = 3.0
 
 
-def _limited_by_bounds(setup: Setup, curve: Curve, best: Solution, unit: float) -> list[str]:
+def _limited_by_bounds(
+    setup: Setup, curves: tuple[Curve, Curve], best: Solution, unit: float
+) -> list[str]:
     """The flags of free parameters that only their bounds limit: a bound more than
     FAR_FROM_BOUND error bars from the fit at which, every other parameter held, chi-squared
     is within AMBIGUOUS_DELTA of the best. The curvature's error bar then understates how
     far the parameter may lie (an absorbing layer thicker than light crosses: every
     thickness beyond fits alike). Held at the best, the others make the bound's chi-squared
-    at least its profile's, so a flag is never raised by the test itself."""
+    at least its profile's, so a flag is never raised by the test itself. ``curves``: every
+    point, and the thinned copy, whose chi-squared is a lower bound of every point's and
+    rules most bounds out first."""
     values, stderr = np.asarray(best.values, float), np.asarray(best.stderr, float)
     candidates, bounds = [], []
     for j, p in enumerate(setup.model.parameters):
@@ -645,7 +649,14 @@ def _limited_by_bounds(setup: Setup, curve: Curve, best: Solution, unit: float) 
                 bounds.append((p.name, bound))
     if not candidates:
         return []
-    sse = np.asarray(_score_program(setup)(curve, jnp.asarray(np.stack(candidates))))
+    sse = np.full(len(candidates), -np.inf)
+    curve, rough = curves
+    for data in [rough] if rough is curve else [rough, curve]:  # the thinned copy first
+        left = np.flatnonzero(sse - float(best.sse) < AMBIGUOUS_DELTA * unit)
+        if left.size == 0:
+            break
+        found = _score_program(setup)(data, jnp.asarray(np.stack(candidates)[left]))
+        sse[left] = np.asarray(found)
     return [
         f"{name} = {bound:g}, its bound, fits within delta chi2 < {AMBIGUOUS_DELTA:g} of the "
         f"best: the data do not limit it on that side, and its error bar understates its reach"
