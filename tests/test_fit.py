@@ -306,10 +306,10 @@ def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
     r = np.stack([_curves(n, k) for n, k in truth]) + rng.normal(0, 1e-3, (len(truth), THETA.size))
     whole = ff.fit_nk(THETA, r, sigma=1e-3)
     monkeypatch.setattr(_batch, "CHUNK", 8)
-    monkeypatch.setattr(_batch, "ROUND_STEPS", 2)
+    monkeypatch.setattr(_batch, "ROUND_STEPS", 1)
     chunked = ff.fit_nk(THETA, r, sigma=1e-3)
     assert whole.converged.all() and chunked.converged.all()
-    assert (chunked.num_steps > 2 + 4).any()  # some needed a third round (caps 2, 4, 8, ...)
+    assert (chunked.num_steps > 1 + 2).any()  # some needed a third round (caps 1, 2, 4, ...)
     np.testing.assert_allclose(chunked.values, whole.values, rtol=1e-7, atol=1e-7)
     np.testing.assert_allclose(chunked.stderr, whole.stderr, rtol=1e-5, atol=1e-9)
 

@@ -338,8 +338,10 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         model predicted no more; or, at a well-conditioned accepted point, when the model
         predicts no more than that for the next step (Newton's decrement).
     initial_damping
-        ``lambda`` at the start, relative to ``max diag(J^T J)``. Small, as fits here start
-        from a scored grid: Gauss-Newton steps from the first step, damping only on failure.
+        ``lambda`` at the start, relative to each parameter's diagonal of ``J^T J``
+        (Marquardt's scaling), so free of the units of the residuals and parameters: the same
+        steps whatever sigma is. Small, as fits here start from a scored grid: Gauss-Newton
+        steps from the first step, damping only on failure.
     deferred_start
         Evaluate the residuals and Jacobian at the start in the first iteration of the
         solve's loop instead of in ``init``. The compiled solve then holds one copy of
@@ -361,7 +363,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     atol: float
     norm: Callable[[Any], Array] = max_norm
     ftol: float = 1e-10
-    initial_damping: float = 1e-9
+    initial_damping: float = 1e-6
     deferred_start: bool = False
     ill_conditioned: float = 1e6
     ill_ftol: float = 1e-4
@@ -402,7 +404,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
                 result=optx.RESULTS.successful,
             )
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap)
-        damping = self.initial_damping * small_max(diagonal(state.jtj))
+        damping = jnp.asarray(self.initial_damping, y.dtype)
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
         numbers = state.numbers.at[_NUMBERS["damping"]].set(damping)
@@ -449,7 +451,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         accept = fresh | (jnp.isfinite(trial.loss) & (actual > 0) & (rho > 1e-4))
         shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
         damping = jnp.where(accept, state.damping * shrink, state.damping * state.growth)
-        start = self.initial_damping * small_max(diagonal(trial.jtj))
+        start = jnp.asarray(self.initial_damping, y.dtype)
         damping = jnp.where(fresh, jnp.where(state.damping > 0, state.damping, start), damping)
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)

@@ -66,10 +66,6 @@ MAX_STARTS = 4
 #: bounds allow: a copy that resolves every fringe has the file's basins.
 THINNED_POINTS = 64
 SAMPLES_PER_FRINGE = 6
-#: The solver's damping at a fit's start, relative to each parameter's diagonal of J^T J
-#: (Marquardt's scaling): Gauss-Newton steps from the first. The engine's own start is
-#: relative to the largest diagonal too, which in psi and Delta over sigma is thousands.
-START_DAMPING = 1e-6
 #: Lowest index a free ``n`` may take: the stack's formulas need ``n > 0``.
 N_FLOOR = 1e-3
 
@@ -365,7 +361,7 @@ def _curve(data: _Data, start: Array) -> Curve:
         fixed=jnp.zeros(start.shape[-1]),
         start=start,
         given=jnp.asarray(True),
-        damping=jnp.asarray(START_DAMPING),
+        damping=jnp.asarray(0.0),  # the solver's own start
         step_cap=jnp.asarray(0.0),
     )
 
