@@ -61,6 +61,22 @@ def test_noise_free_f0_recovered_to_1e_10():
     np.testing.assert_allclose(fit["f0"], f0, rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("model", ["nk", "ior"])
+def test_the_steps_do_not_depend_on_the_units_of_sigma(model):
+    """sigma only weighs the residuals: a million-fold smaller sigma scales chi-squared, not
+    the minimum, so the solver takes the same steps to the same point. (Its starting damping
+    had been relative to the largest diagonal of J^T J, which scales with 1 / sigma**2:
+    gold took 6 steps at sigma 1e-3 and 81 at 1e-9.)"""
+    fit = ff.fit_nk if model == "nk" else ff.fit_ior
+    truth = (0.424, 2.47) if model == "nk" else (1.5, 0.0)
+    r = _curves(*truth) + np.random.default_rng(3).normal(0, 1e-9, THETA.size)
+    coarse, fine = fit(THETA, r, sigma=1e-3), fit(THETA, r, sigma=1e-9)
+    assert coarse.converged and fine.converged
+    assert int(fine.num_steps) == int(coarse.num_steps) <= 6
+    np.testing.assert_allclose(fine.values, coarse.values, rtol=1e-9)
+    np.testing.assert_allclose(fine.stderr, 1e-6 * coarse.stderr, rtol=1e-2)
+
+
 def test_dielectric_data_fitted_as_conductor_converge_to_k_zero():
     r = np.stack([_curves(x, 0.0) for x in DIELECTRICS.values()])
     fit = ff.fit_nk(THETA, r)
