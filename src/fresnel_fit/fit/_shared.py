@@ -448,20 +448,8 @@ def best_of_starts(
     if len(solved) == 1:
         return solved[0]
     bests = [s[0] for s in solved]
-    flat = group.size
-    rows = np.arange(flat)
-    count = int(group.max()) + 1
-    totals = np.stack(
-        [
-            np.where(
-                np.bincount(group, weights=~s[4], minlength=count) == 0,
-                np.bincount(group, weights=s[0].sse, minlength=count),
-                np.inf,
-            )
-            for s in solved
-        ]
-    )
-    totals = np.where(np.isnan(totals), np.inf, totals)
+    rows = np.arange(group.size)
+    totals = np.stack([_group_chi2(s[0], s[4], group) for s in solved])  # (starts, groups)
     chosen = np.argmin(totals, axis=0)[group]  # each curve's group's best start
     best = Solution(*(np.stack(field)[chosen, rows] for field in zip(*bests, strict=True)))
     curve_sse = np.stack([b.sse for b in bests])
@@ -476,6 +464,14 @@ def best_of_starts(
     best_row = offsets[chosen] + np.stack([s[3] for s in solved])[chosen, rows]
     converged = np.stack([s[4] for s in solved])[chosen, rows]
     return best, pool, owner, best_row, converged
+
+
+def _group_chi2(solution: Solution, converged: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Each group's chi-squared: the sum of its curves', inf where any did not converge."""
+    count = int(group.max()) + 1
+    failed = np.bincount(group, weights=~converged, minlength=count) > 0
+    total = np.bincount(group, weights=solution.sse, minlength=count)
+    return np.where(failed | np.isnan(total), np.inf, total)
 
 
 def _group_dof(plan: Plan, m: np.ndarray, group: np.ndarray) -> np.ndarray:
