@@ -66,6 +66,8 @@ MAX_STARTS = 4
 #: bounds allow: a copy that resolves every fringe has the file's basins.
 THINNED_POINTS = 64
 SAMPLES_PER_FRINGE = 6
+#: How many error bars from the fit a bound must lie for its fitting as well to be news.
+FAR_FROM_BOUND = 3.0
 #: Lowest index a free ``n`` may take: the stack's formulas need ``n > 0``.
 N_FLOOR = 1e-3
 
@@ -617,11 +619,8 @@ def fit_stack(
 
 
 def _row(solutions: Solution, i: int) -> Solution:
+    """Minimum ``i`` of stacked solutions."""
     return Solution(*(np.asarray(field)[i] for field in solutions))
-
-
-#: How many error bars from the fit a bound must lie for its fitting as well to be news.
-FAR_FROM_BOUND = 3.0
 
 
 def _limited_by_bounds(
