@@ -231,19 +231,22 @@ def _shared_names(args: argparse.Namespace) -> tuple[str, ...]:
     return names
 
 
+def _fit_keywords(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of ``fit`` that per-wavelength and dispersion fits both take."""
+    return {
+        "n_i": args.n_i,
+        "free_scale": args.free_scale,
+        "free_theta_offset": args.free_theta_offset,
+        "max_steps": args.max_steps,
+    }
+
+
 def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
     """``fit --dispersion``: one dispersion model over every wavelength of the files."""
     from .dispersion import fit_dispersion
 
     try:
-        found = fit_dispersion(
-            data,
-            args.dispersion,
-            n_i=args.n_i,
-            free_scale=args.free_scale,
-            free_theta_offset=args.free_theta_offset,
-            max_steps=args.max_steps,
-        )
+        found = fit_dispersion(data, args.dispersion, **_fit_keywords(args))
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = {"file": ", ".join(d.path for d in data), **found.summary()}
@@ -351,13 +354,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
         progress.update(start, todo[start].path)
         chunk = todo[start : start + args.files_per_batch]
         group = fit_measurements(
-            chunk,
-            args.model,
-            n_i=args.n_i,
-            free_scale=args.free_scale,
-            free_theta_offset=args.free_theta_offset,
-            shared=_shared_names(args),
-            max_steps=args.max_steps,
+            chunk, args.model, shared=_shared_names(args), **_fit_keywords(args)
         )
         group = [complete_record(r, args.model) for r in group]
         records += group
