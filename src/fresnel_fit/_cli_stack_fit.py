@@ -41,17 +41,12 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError("--model does not apply to --stack fits: the stack file is the model")
 
 
-#: Reading options of ``fit`` and their defaults: a psi/Delta file has one format
-#: (docs/stacks.md), so any of them given with one would be silently ignored.
-_READING = {"delimiter": None, "decimal": None, "encoding": None, "columns": None,
-            "skip_rows": 0, "percent": False, "radians": False, "polarization": None,
-            "strict": False}  # fmt: skip
-
-
 def _read(args: argparse.Namespace, path: Path) -> Any:
+    options = read_options(args)
     if is_ellipsometry(path):
-        for name, default in _READING.items():
-            if getattr(args, name, default) != default:
+        # a psi/Delta file has one format: a reading option given would be silently dropped
+        for name, value in options.items():
+            if value:  # every reading option's default is empty or false
                 option = "--" + name.replace("_", "-")
                 raise UsageError(
                     f"{path}: {option} does not apply to a psi/Delta file, which is read in "
@@ -59,7 +54,7 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
                     "degrees: docs/stacks.md)"
                 )
         return read_ellipsometry(path)
-    return read_measurements(path, **read_options(args))
+    return read_measurements(path, **options)
 
 
 def _text(path: str, found: StackFit) -> None:
