@@ -737,7 +737,7 @@ def _summarise(
     sse = solutions.sse
     points = int(solutions.num_points[best])
     dof = points - len(names)
-    unit = 1.0 if data.absolute else float(sse[best]) / max(dof, 1)
+    unit = _best([_row(solutions, best)], data.absolute)[1]
     alternatives = _alternatives(names, solutions, sse, best, unit)
     converged = bool(solutions.code[best] == 0) and math.isfinite(sse[best])
     vague = int(solutions.vague[best])
