@@ -596,3 +596,95 @@ def test_fixing_k_at_zero_gives_the_dielectric_fit():
     assert right(held, {"n": GOLD_550[0]}) and held["k"] == GOLD_550[1]
     with pytest.raises((ValueError, KeyError), match="kappa"):
         ff.fit_nk(FULL, gold, sigma=SIGMA, fixed={"kappa": 1.0})  # names the unknown one
+
+
+# --- nuisance parameters at the edges -------------------------------------------------------
+def test_an_angle_offset_never_takes_a_measured_angle_past_grazing():
+    """Data to 88 degrees, a goniometer zero of +1.5 and a 7 % low scale: an offset past
+    2 degrees would put the 88-degree point beyond grazing, where a model held at 90
+    reflects exactly ``scale`` and so pins it (the fit had ended 46 sigma from the scale,
+    unflagged). The offset stays within 90 - 88, and the fit is right or flagged."""
+    theta = np.linspace(5.0, 88.0, 25)
+    rng = np.random.default_rng(8)
+    r = 0.93 * reflectance(theta + 1.5, 1.5) + rng.normal(0.0, SIGMA, theta.shape)
+    fit = ff.fit_ior(theta, r, sigma=SIGMA, free_scale=True, free_theta_offset=True)
+    assert fit["theta_offset_deg"] <= 90.0 - theta.max()
+    assert right(fit, {"n": 1.5, "scale": 0.93, "theta_offset_deg": 1.5}, 4.0) or flagged(fit)
+    if fit["theta_offset_deg"] == 90.0 - theta.max():
+        assert "rests on a bound" in str(fit.reason)
+
+
+def test_a_shared_scale_above_one_is_found_where_the_data_exceed_one():
+    """Two dielectric-like metals 5 % high, one scale shared: with the scale held at its
+    start of 1, a curve above R = 1 has no minimum but n, k -> 0 (the fit had stopped at
+    scale 1, a misfit). The group starts again from its curves' own scales."""
+    theta = np.linspace(5.0, 85.0, 25)
+    rng = np.random.default_rng(4)
+    truths = [(2.0, 0.5), (0.15, 3.5)]
+    clean = np.stack([reflectance(theta, n, k) for n, k in truths])
+    r = 1.05 * clean + rng.normal(0.0, SIGMA, clean.shape)
+    assert r.max() > 1.0
+    fit = ff.fit_nk(theta, r, sigma=SIGMA, free_scale=True, shared=("scale",))
+    assert not flagged(fit).any()
+    assert np.all(np.abs(fit["scale"] - 1.05) < 4 * fit.error("scale"))
+    assert right(fit, {"n": [n for n, _ in truths], "k": [k for _, k in truths]}, 4.0).all()
+
+
+def test_a_fit_with_nuisance_parameters_runs_inside_jit_on_its_first_call():
+    """The nuisance parameters' start grid is made in numpy: inside a trace, jnp would give
+    tracers that cannot become the model's grid."""
+    theta = np.linspace(5.0, 85.0, 25)
+    r = 0.97 * reflectance(theta, 0.31, 2.47)  # a scale and an index no other test uses
+    with jax.enable_x64(True):
+        values = jax.jit(lambda r: ff.solve(ff.CONDUCTOR, theta, r, free_scale=True).values)(r)
+    np.testing.assert_allclose(values, [0.31, 2.47, 0.97], rtol=1e-6)
+
+
+# --- bad parameters and inputs --------------------------------------------------------------
+def test_bad_parameters_and_models_are_refused_in_one_line():
+    theta = np.linspace(5.0, 85.0, 25)
+    r = reflectance(theta, 1.5)
+    cases = [
+        (lambda: ff.Parameter("n", "log", 0.0, starts=(-1.0,)), "start -1 lies outside"),
+        (lambda: ff.Parameter("g", "identity", 0.0, 1.0, starts=(5.0,)), r"\[0, 1\]"),
+        (lambda: ff.fit_nk(theta, r, fixed={"n": 0.0}), r"fixed\['n'\]: must lie in \(0, inf\)"),
+        (lambda: ff.fit_nk(theta, r, start={"n": 1.5, "k": -2.5}), r"start\['k'\]"),
+        (lambda: ff.fit_ior(theta, r, bounds={"n": (1.0, 2.0)}, start={"n": 3.0}), r"\[1, 2\]"),
+        (lambda: ff.fit("conductor", theta, r), "expected an ff.Model"),
+        (lambda: ff.fit_ior([], []), "at least one angle"),
+        (lambda: ff.fit_ior(np.zeros((0, 5)), np.zeros((0, 5))), "at least one angle"),
+    ]
+    for make, words in cases:
+        with pytest.raises((ValueError, TypeError), match=words) as error:
+            make()
+        assert "\n" not in str(error.value)
+
+
+def test_a_user_model_is_checked_for_names_it_cannot_have():
+    def rough(cos_theta, n, scale):
+        return scale * ff.dielectric(cos_theta, n)
+
+    log = ff.Parameter("n", "log", 0.0, starts=(1.5,))
+    with pytest.raises(ValueError, match="'n' is named twice"):
+        ff.Model.from_function(rough, [log, log])
+    model = ff.Model.from_function(rough, [log, ff.Parameter("scale", "log", 0.0)])
+    theta = np.linspace(5.0, 85.0, 25)
+    with pytest.raises(ValueError, match="free_scale: model 'user' has a parameter 'scale'"):
+        ff.fit(model, theta, reflectance(theta, 1.5), free_scale=True)
+
+
+def test_a_parameter_without_starts_starts_inside_its_domain():
+    assert ff.Parameter("n", "log", 0.0).starts == (1.0,)
+    assert ff.Parameter("f", "sin2", 0.0, 1.0).starts == (0.5,)
+    assert ff.Parameter("d", "identity", 10.0).starts == (10.0,)
+    assert ff.Parameter("x", "identity", 1.0, 4.0, starts=2.0).starts == (2.0,)
+
+
+def test_shared_names_one_parameter_as_a_string():
+    theta = np.linspace(5.0, 85.0, 25)
+    rng = np.random.default_rng(5)
+    r = 0.97 * np.stack([reflectance(theta, n) for n in (1.5, 1.7)])
+    r = r + rng.normal(0.0, SIGMA, r.shape)
+    by_name = ff.fit_ior(theta, r, sigma=SIGMA, free_scale=True, shared="scale")
+    by_tuple = ff.fit_ior(theta, r, sigma=SIGMA, free_scale=True, shared=("scale",))
+    np.testing.assert_array_equal(by_name.values, by_tuple.values)

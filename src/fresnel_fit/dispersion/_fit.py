@@ -24,7 +24,7 @@ import scipy.optimize
 from .._compile import jit
 from ..fit._api import fit
 from ..fit._measurements import _padded
-from ..fit._model import CONDUCTOR, DIELECTRIC
+from ..fit._model import CONDUCTOR, DIELECTRIC, incidence_cos
 from ..fit._one import VAGUE
 from ..fit._result import AMBIGUOUS_DELTA, FitResult
 from ..io import Measurements
@@ -548,10 +548,10 @@ def _predicted(
     offset = result["theta_offset_deg"][0] if "theta_offset_deg" in result.names else 0.0
     with jax.enable_x64(True):
         params = {name: jnp.asarray(v) for name, v in coefficients.items()}
-        theta = jnp.clip(jnp.asarray(batch["theta_deg"]) + offset, 0.0, 90.0)
+        cos = incidence_cos(jnp.asarray(batch["theta_deg"]), offset)
         n_i = jnp.asarray(batch["n_i"], jnp.float64)
         program = _reflectance_program(model, batch["polarization"])
-        r = program(jnp.cos(jnp.deg2rad(theta)), params, n_i, jnp.asarray(wavelength))
+        r = program(cos, params, n_i, jnp.asarray(wavelength))
     shape = (-1,) + (1,) * (np.ndim(batch["R"]) - 1)
     out: np.ndarray = np.asarray(r) * np.asarray(scale).reshape(shape)
     return out

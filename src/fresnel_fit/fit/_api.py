@@ -101,6 +101,11 @@ def _setup_for(
     max_steps: int,
 ) -> Setup:
     """What a fit of ``model`` with these options is compiled for (one per request)."""
+    if not isinstance(model, Model):
+        raise TypeError(
+            f"model: expected an ff.Model (ff.SCHLICK, ff.DIELECTRIC, ff.CONDUCTOR or "
+            f"ff.Model.from_function), got {model!r}"
+        )
     effective = _model_for(model, bounds, free_scale, free_theta_offset)
     free = _free(effective, fixed)
     return _setup(effective, free, polarization, solver or DEFAULT_SOLVER, int(max_steps))
@@ -118,8 +123,8 @@ def _arrays(
         )
     theta = np.asarray(theta_deg, dtype=np.float64)
     r = np.asarray(R, dtype=np.float64)
-    if theta.ndim < 1:
-        raise ValueError("theta_deg: expected at least one angle")
+    if theta.ndim < 1 or theta.shape[-1] == 0 or r.size == 0:
+        raise ValueError("theta_deg and R: expected at least one angle and one curve")
     curve_ndim = 2 if polarization == "sp" else 1
     if polarization == "sp" and (r.ndim < 2 or r.shape[-2] != 2):
         raise ValueError(
@@ -201,8 +206,8 @@ def _curves(
     for i, p in enumerate(model.parameters):
         if p.name in fixed:
             v = values[:, i] = _per_curve(fixed[p.name], batch, f"fixed[{p.name!r}]")
-            if not _every(np.isfinite(v) & (v >= p.lower) & (v <= p.upper)):
-                raise ValueError(f"fixed[{p.name!r}]: must lie in [{p.lower:g}, {p.upper:g}]")
+            if not _every(p.contains(v)):
+                raise ValueError(f"fixed[{p.name!r}]: must lie in {p.domain}")
         elif p.default is not None:
             values[:, i] = p.default
     given = np.zeros(flat, bool)
@@ -215,9 +220,11 @@ def _curves(
                 f"start: give a value for each fitted parameter {setup.free}, got {tuple(start)}"
             )
         full = values.copy()
-        for i, name in enumerate(model.names):
-            if name in start:
-                full[:, i] = _per_curve(start[name], batch, f"start[{name!r}]")
+        for i, p in enumerate(model.parameters):
+            if p.name in start:
+                v = full[:, i] = _per_curve(start[p.name], batch, f"start[{p.name!r}]")
+                if not _every(p.contains(v)):
+                    raise ValueError(f"start[{p.name!r}]: must lie in {p.domain}")
         with jax.enable_x64(True):
             z = np.asarray(z_of_params(setup, jnp.asarray(full)))
         given[:] = True
@@ -297,7 +304,7 @@ def fit(
         Names of fitted parameters that take one value for all curves of a group (a global
         fit: ``("scale",)`` for one detector normalisation over every wavelength), solved
         jointly with each curve's own parameters; their error bars and every curve's include
-        the uncertainty of the shared values.
+        the uncertainty of the shared values. A string is one name.
     groups
         With ``shared``: a label per curve (batch shape); curves of one label share. Default:
         the whole batch is one group.
@@ -332,7 +339,7 @@ def fit(
     if int(max_steps) < 1:
         raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
     curves = _curves(setup, theta, r, weight, batch, n_i, absolute, fixed, start, wavelength_nm)
-    shared = tuple(shared)
+    shared = (shared,) if isinstance(shared, str) else tuple(shared)  # "scale": one name
     with jax.enable_x64(True):
         if shared:
             plan, group = _shared_plan(setup, shared, groups, batch, fixed)
@@ -431,11 +438,13 @@ def _search_shared(
     """:func:`_search` for a fit with shared parameters. A shared parameter with one start
     (a scale, an offset) starts there; one with a grid of starts at the median over its
     group of the curves' own fits, and at each basin's best of them where they lie in
-    several (:func:`_members_starts`). Each group keeps its start of least chi-squared."""
+    several (:func:`_members_starts`). Where a group then misfits, the one-start parameters
+    start again at the median of the curves' own fits (a scale far from 1). Each group
+    keeps its start of least chi-squared."""
     parameters = [plan.full.free_parameters[j] for j in plan.shared_index]
     start = np.zeros((plan.groups, len(parameters)))
     given = curves.given.any()
-    own_fit = None
+    own: tuple[Solution, Solution, np.ndarray] | None = None
     for col, p in enumerate(parameters):
         if given:  # the caller's start, each group's first curve's
             where = plan.full.free.index(p.name)
@@ -447,25 +456,49 @@ def _search_shared(
         if len(p.starts) == 1:
             start[:, col] = np.asarray(p.to_z(jnp.asarray(p.starts[0])))
             continue
-        if own_fit is None:
-            own_fit, own_pool, own_owner, _ = _search(plan.full, curves)
-        z = own_fit.z[:, plan.full.free.index(p.name)]
-        for g in range(plan.groups):
-            values = z[(group == g) & (own_fit.problem == 0)]
-            start[g, col] = np.median(values) if values.size else 0.0
+        if own is None:
+            own = _search(plan.full, curves)[:3]
+        start[:, col] = _medians(plan, own[0], group, p.name)
     starts = [start]
-    if own_fit is not None:
-        starts += _members_starts(plan, (own_pool, own_owner), curves, group, start)
-    if plan.own_index.size:  # each start's joint fit; each group keeps its least chi2
-        solved = [_shared.solve_shared(plan, curves, group, [z], _search) for z in starts]
-        best, pool, owner, best_row, converged = _shared.best_of_starts(solved, group)
-    else:
-        best, pool, owner, best_row, converged = _shared.solve_shared(
-            plan, curves, group, starts, _search
-        )
+    if own is not None:
+        starts += _members_starts(plan, (own[1], own[2]), curves, group, start)
+    solved = _solve_starts(plan, curves, group, starts)
+    single = [c for c, p in enumerate(parameters) if len(p.starts) == 1]
+    if single and not given and _any_misfit(_shared.best_of_starts(solved, group)[0]):
+        if own is None:
+            own = _search(plan.full, curves)[:3]
+        again = start.copy()
+        for col in single:
+            again[:, col] = _medians(plan, own[0], group, parameters[col].name)
+        solved += _solve_starts(plan, curves, group, [again])
+    best, pool, owner, best_row, converged = _shared.best_of_starts(solved, group)
     not_converged = RESULT_NAMES.index("max_steps_reached")
     best = best._replace(code=np.where(converged, best.code, not_converged))
     return best, pool, owner, best_row
+
+
+def _any_misfit(solution: Solution) -> bool:
+    return bool(_misfit(solution, p_value(solution)).any())
+
+
+def _medians(plan: _shared.Plan, own_fit: Solution, group: np.ndarray, name: str) -> np.ndarray:
+    """Each group's median, in internal z, of its curves' own fits of parameter ``name``."""
+    z = own_fit.z[:, plan.full.free.index(name)]
+    out = np.zeros(plan.groups)
+    for g in range(plan.groups):
+        values = z[(group == g) & (own_fit.problem == 0)]
+        out[g] = np.median(values) if values.size else 0.0
+    return out
+
+
+def _solve_starts(
+    plan: _shared.Plan, curves: Curve, group: np.ndarray, starts: list[np.ndarray]
+) -> list[tuple[Solution, Solution, np.ndarray, np.ndarray, np.ndarray]]:
+    """The joint fit from ``starts``: one fit each where curves have own parameters to
+    search, else one joint solve of every start (:func:`_shared.solve_shared`)."""
+    if plan.own_index.size:
+        return [_shared.solve_shared(plan, curves, group, [z], _search) for z in starts]
+    return [_shared.solve_shared(plan, curves, group, starts, _search)]
 
 
 def _members_starts(

@@ -20,6 +20,7 @@ from ._model import (
     SCHLICK,
     THETA_OFFSET,
     Model,
+    incidence_cos,
     with_nuisance,
 )
 from ._result import AMBIGUOUS_DELTA
@@ -183,9 +184,9 @@ def predicted_reflectance(record: dict[str, Any]) -> Callable[[np.ndarray], np.n
     polarization = record["polarization"]
 
     def evaluate(theta_deg: np.ndarray) -> np.ndarray:
-        theta = np.asarray(theta_deg, dtype=np.float64) + params.get(THETA_OFFSET.name, 0.0)
+        theta = np.asarray(theta_deg, dtype=np.float64)
         with jax.enable_x64(True):
-            cos = jnp.cos(jnp.deg2rad(jnp.clip(jnp.asarray(theta), 0.0, 90.0)))
+            cos = incidence_cos(jnp.asarray(theta), params.get(THETA_OFFSET.name, 0.0))
             model_params = {k: jnp.asarray(v) for k, v in params.items() if k not in NUISANCE}
             r = base.reflectance(cos, model_params, jnp.asarray(record["n_i"]), polarization)
             out: np.ndarray = np.asarray(r) * params.get(SCALE.name, 1.0)

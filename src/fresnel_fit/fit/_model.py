@@ -35,7 +35,7 @@ from .._conductor import conductor_sp, conductor_unpolarized, short_form_sp
 from .._dielectric import dielectric_sp
 from .._schlick import schlick_weight
 
-__all__ = ["CONDUCTOR", "DIELECTRIC", "SCHLICK", "Model", "Parameter"]
+__all__ = ["CONDUCTOR", "DIELECTRIC", "SCHLICK", "Model", "Parameter", "incidence_cos"]
 
 TRANSFORMS = ("log", "square", "sin2", "identity")
 #: R(cos_theta, params, n_i, polarization[, wavelength_nm]); "sp" returns (2, angles): R_s
@@ -58,7 +58,8 @@ class Parameter:
         The domain. ``"log"`` needs ``lower >= 0``, ``"square"`` ``lower == 0`` (or more),
         ``"sin2"`` both finite.
     starts
-        Values tried as starts (crossed with the other parameters' starts).
+        Values tried as starts (crossed with the other parameters' starts), inside the
+        domain; default one: the middle of a finite domain, else 1 (log) or 0.
     index
         The starts are relative to the incident index ``n_i`` (multiplied by it).
     default
@@ -69,11 +70,15 @@ class Parameter:
     transform: str = "identity"
     lower: float = -math.inf
     upper: float = math.inf
-    starts: tuple[float, ...] = (0.0,)
+    starts: tuple[float, ...] = ()  # none given: see _inside
     index: bool = False
     default: float | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.starts, (int, float)):  # one start, given as a number
+            object.__setattr__(self, "starts", (float(self.starts),))
+        elif not self.starts:
+            object.__setattr__(self, "starts", (self._inside(),))
         if self.transform not in TRANSFORMS:
             raise ValueError(f"parameter {self.name!r}: transform must be one of {TRANSFORMS}")
         if not self.lower < self.upper:
@@ -84,6 +89,36 @@ class Parameter:
             math.isfinite(self.lower) and math.isfinite(self.upper)
         ):
             raise ValueError(f"parameter {self.name!r}: a sin2 domain needs finite bounds")
+        outside = [s for s in self.starts if not self.contains(s)]
+        if outside:
+            raise ValueError(
+                f"parameter {self.name!r}: start {outside[0]:g} lies outside its domain "
+                f"{self.domain}; give starts= inside it"
+            )
+
+    def _inside(self) -> float:
+        """A start when none is given: the middle of a finite domain (geometric for a log
+        one), else 1 for a log parameter and 0 (or the finite bound) otherwise."""
+        lo, hi = self.lower, self.upper
+        if math.isfinite(lo) and math.isfinite(hi):
+            return math.sqrt(lo * hi) if self.transform == "log" and lo > 0 else (lo + hi) / 2
+        if self.transform == "log":
+            return max(1.0, 2 * lo)
+        return float(np.clip(0.0, lo, hi))
+
+    @property
+    def domain(self) -> str:
+        """The domain in words: ``(0, inf)`` for a log parameter from 0, which ``exp``
+        never reaches, and for infinite ends; closed ends elsewhere."""
+        open_low = not math.isfinite(self.lower) or (self.transform == "log" and self.lower == 0)
+        left, right = "(["[not open_low], ")]"[math.isfinite(self.upper)]
+        return f"{left}{self.lower:g}, {self.upper:g}{right}"
+
+    def contains(self, value: Any) -> Any:
+        """Whether ``value`` (a number or an array) lies in the domain."""
+        v = np.asarray(value, float)
+        above = v > self.lower if self.transform == "log" and self.lower == 0 else v >= self.lower
+        return np.isfinite(v) & above & (v <= self.upper)
 
     def bounded(self, lower: float, upper: float) -> Parameter:
         """This parameter restricted to ``[lower, upper]`` (a user's bounds)."""
@@ -185,6 +220,12 @@ class Model:
     twin: Callable[[Mapping[str, Array], Array], dict[str, Array]] | None = None
     spectral: bool = False
     difference: Callable[[Array, Array], Array] | None = None
+
+    def __post_init__(self) -> None:
+        names = [p.name for p in self.parameters]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"model {self.name!r}: parameter {twice[0]!r} is named twice")
 
     def residual(self, predicted: Array, measured: Array) -> Array:
         """Predicted minus measured, as this model compares them (see ``difference``)."""
@@ -382,6 +423,14 @@ THETA_OFFSET = Parameter("theta_offset_deg", "identity", -10.0, 10.0, starts=(0.
 NUISANCE = (SCALE.name, THETA_OFFSET.name)
 
 
+def incidence_cos(theta_deg: Array, offset: Array | float) -> Array:
+    """cos of the angle of incidence at the goniometer reading ``theta_deg`` and zero
+    ``offset``, held within [0, 90]: past grazing no light reaches the surface, so fits keep
+    every measured angle at most there (``_one.box``); below normal incidence R is flat to
+    second order, and its mirror image would give near-normal data a second basin."""
+    return jnp.cos(jnp.deg2rad(jnp.clip(theta_deg + offset, 0.0, 90.0)))
+
+
 def with_nuisance(model: Model, *, scale: bool, theta_offset: bool) -> Model:
     """``model`` with the nuisance parameters asked for appended: ``scale`` (the measured R
     is ``scale * R``: a detector's normalisation) and ``theta_offset_deg`` (the model is
@@ -390,6 +439,13 @@ def with_nuisance(model: Model, *, scale: bool, theta_offset: bool) -> Model:
     extra = tuple(p for p, on in ((SCALE, scale), (THETA_OFFSET, theta_offset)) if on)
     if not extra:
         return model
+    for p in extra:
+        if p.name in model.names:
+            option = "free_scale" if p is SCALE else "free_theta_offset"
+            raise ValueError(
+                f"{option}: model {model.name!r} has a parameter {p.name!r} of its own; "
+                "rename it, or leave the option off"
+            )
     columns = np.array([p.starts[0] for p in extra], float)
 
     def widen(starts: Array) -> Array:
@@ -398,10 +454,12 @@ def with_nuisance(model: Model, *, scale: bool, theta_offset: bool) -> Model:
         )
         return jnp.concatenate([starts, constant], axis=-1)
 
+    grid = model.grid()  # in numpy: a model may be made inside a trace (jax.jit of a fit)
+    constant = np.broadcast_to(columns, (grid.shape[0], len(extra)))
     extra_starts = model.extra_starts
     return dataclasses.replace(
         model,
         parameters=model.parameters + extra,
-        starts=np.asarray(widen(jnp.asarray(model.grid()))),
+        starts=np.concatenate([grid, constant], axis=-1),
         extra_starts=None if extra_starts is None else lambda *a: widen(extra_starts(*a)),
     )

@@ -22,7 +22,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
-from ._model import NUISANCE, SCALE, THETA_OFFSET, Model, Parameter
+from ._model import NUISANCE, SCALE, THETA_OFFSET, Model, Parameter, incidence_cos
 from ._solver import diagonal, residual_and_normal, small_inverse
 
 #: Where ``k**2`` is the coordinate, the derivative is taken at ``k >= K_FLOOR`` (see
@@ -73,10 +73,13 @@ VAGUE = (
     f"fewer than {POINTS_PER_PARAMETER} points per free parameter",
     "a parameter has no effect on these data",
     "no degrees of freedom left",
+    "an error bar is wider than its parameter's bounds",
+    "a parameter rests on a bound (the data pull it further)",
 )
 #: The bits of the two that count points (a joint fit sets them for a whole group).
 VAGUE_FEW = VAGUE.index(f"fewer than {POINTS_PER_PARAMETER} points per free parameter")
 VAGUE_NO_DOF = VAGUE.index("no degrees of freedom left")
+VAGUE_WIDE, VAGUE_BOUND = len(VAGUE) - 2, len(VAGUE) - 1
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -178,8 +181,7 @@ def _params(setup: Setup, q: Array, fixed: Array, floor: bool) -> dict[str, Arra
 def _predict(setup: Setup, params: Mapping[str, Array], curve: Curve, cos: Array) -> Array:
     """The model's R at the curve's angles, nuisance parameters applied."""
     if THETA_OFFSET.name in params:
-        theta = curve.theta_deg + params[THETA_OFFSET.name]
-        cos = jnp.cos(jnp.deg2rad(jnp.clip(theta, 0.0, 90.0)))
+        cos = incidence_cos(curve.theta_deg, params[THETA_OFFSET.name])
     model_params = {k: v for k, v in params.items() if k not in NUISANCE}
     r = _evaluate(
         setup.model, setup.model.reflectance, cos, model_params, curve, setup.polarization
@@ -348,6 +350,22 @@ def _basin_starts(setup: Setup, curve: Curve, cos: Array) -> tuple[Array, Array,
 
 
 # --- the solve and its summary --------------------------------------------------------------
+def box(setup: Setup, curve: Curve) -> tuple[Array, Array]:
+    """The solver's box on the curve's internal z: each free parameter's domain, and for an
+    angle offset at most 90 degrees less the largest measured angle. Past grazing no light
+    reflects: a model held at 90 there would let the offset lock onto that point."""
+    lower, upper = (
+        jnp.asarray(bound, float)
+        for bound in zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
+    )
+    if THETA_OFFSET.name in setup.free:
+        measured = (curve.weight > 0).reshape(-1, curve.theta_deg.shape[-1]).any(axis=0)
+        largest = jnp.max(jnp.where(measured, curve.theta_deg, -jnp.inf))
+        j = setup.free.index(THETA_OFFSET.name)
+        upper = upper.at[j].min(90.0 - largest)
+    return lower, upper
+
+
 def solve_curve(setup: Setup, curve: Curve) -> Solution:
     """Fit one curve from its best scored start (or ``curve.start`` where ``given``)."""
     clean, cos, problem, m = _checked(setup, curve)
@@ -359,12 +377,12 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
         weighted: Array = (setup.model.residual(model_r, clean.R) * clean.weight).reshape(-1)
         return weighted
 
-    lower, upper = zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
+    lower, upper = box(setup, clean)
     options = {
         "damping": clean.damping,
         "step_cap": clean.step_cap,
-        "lower_bound": jnp.asarray(lower, cos.dtype),
-        "upper_bound": jnp.asarray(upper, cos.dtype),
+        "lower_bound": lower.astype(cos.dtype),
+        "upper_bound": upper.astype(cos.dtype),
     }
     deferred = getattr(setup.solver, "deferred_start", False)
     sol: Any = optx.least_squares(
@@ -487,6 +505,7 @@ def _summary(
     correlation = jnp.where((eye > 0) & jnp.isfinite(stderr)[:, None], 1.0, correlation)
     condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
     vague = _vague(setup, values_free, stderr, condition, m, dof, charged)
+    vague = vague | _bounded(setup, z, stderr, curve)
     diff = jnp.where(
         curve.weight > 0,
         r.reshape(curve.R.shape) / jnp.where(curve.weight > 0, curve.weight, 1.0),
@@ -638,6 +657,19 @@ def _vague(
         dof <= 0,
     ]
     return sum((b.astype(jnp.int32) << i for i, b in enumerate(bits)), jnp.int32(0))
+
+
+def _bounded(setup: Setup, z: Array, stderr: Array, curve: Curve) -> Array:
+    """The VAGUE bits of a fit that its bounds limit. An error bar wider than the box says
+    the data do not confine the parameter at all; a parameter on a bound of its box sits
+    where the data pull it past, so its curvature error bar describes no minimum (``k`` at
+    0 is the exception: its upper limit reports that)."""
+    lower, upper = box(setup, curve)
+    square = np.array([p.transform == "square" for p in setup.free_parameters])
+    width = np.array([p.upper - p.lower for p in setup.free_parameters])
+    wide = jnp.any(jnp.isfinite(stderr) & (stderr > width))
+    on_bound = jnp.any(((z <= lower) & ~square) | (z >= upper))
+    return (wide.astype(jnp.int32) << VAGUE_WIDE) | (on_bound.astype(jnp.int32) << VAGUE_BOUND)
 
 
 def _embed(

@@ -45,6 +45,7 @@ from ._one import (
     _checked,
     _predict_q,
     _summary,
+    box,
     q_of_z,
 )
 from ._solver import residual_and_normal
@@ -106,9 +107,16 @@ def _residual_fn(plan: Plan, clean: Curve, cos: Array) -> Callable[[Array, Any],
     return residuals
 
 
-def _bounds(setup: Setup) -> tuple[np.ndarray, np.ndarray]:
-    lower, upper = zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
-    return np.array(lower), np.array(upper)
+def _boxes(plan: Plan, clean: Curve, group: Array) -> tuple[tuple[Array, Array], ...]:
+    """The solver's box (``_one.box``) of each curve's own parameters, ``(N, own)``, and of
+    each group's shared ones, ``(G, shared)``: the box that every member's allows."""
+    lower, upper = jax.vmap(functools.partial(box, plan.full))(clean)
+    o, s = plan.own_index, plan.shared_index
+    shared = (
+        jax.ops.segment_max(lower[:, s], group, num_segments=plan.groups),
+        jax.ops.segment_min(upper[:, s], group, num_segments=plan.groups),
+    )
+    return (lower[:, o], upper[:, o]), shared
 
 
 # --- step 2: the joint solve ----------------------------------------------------------------
@@ -194,7 +202,6 @@ def _damping(state: Joint, better: Array, actual: Array, predicted: Array) -> tu
 @functools.lru_cache(maxsize=16)
 def _joint_program(plan: Plan) -> Any:
     """The jitted joint solve of a padded batch of curves (every curve and group at once)."""
-    lower, upper = _bounds(plan.full)
     o, s = plan.own_index, plan.shared_index
 
     def per_curve(curve: Curve) -> tuple[Curve, Array]:
@@ -213,6 +220,7 @@ def _joint_program(plan: Plan) -> Any:
     ) -> tuple[Joint, Array]:
         """The joint solution and each curve's chi-squared there."""
         clean, cos = jax.vmap(per_curve)(curves)
+        own_box, shared_box = _boxes(plan, clean, group)
         total = functools.partial(jax.ops.segment_sum, segment_ids=group, num_segments=plan.groups)
 
         def blocks_at(own: Array, shared: Array) -> tuple[Array, ...]:
@@ -235,8 +243,8 @@ def _joint_program(plan: Plan) -> Any:
         def body(state: Joint) -> Joint:
             state = jax.lax.cond(state.stale, refreshed, lambda state: state, state)
             d_own, d_shared = _step(plan, state.blocks, group, state.damping)
-            own = jnp.clip(state.own + d_own, lower[o], upper[o])
-            shared = jnp.clip(state.shared + d_shared, lower[s], upper[s])
+            own = jnp.clip(state.own + d_own, *own_box)
+            shared = jnp.clip(state.shared + d_shared, *shared_box)
             new = group_sse(own, shared)
             better = jnp.isfinite(new) & (new < state.sse) & ~state.done
             taken = (own - state.own, (shared - state.shared)[group])
