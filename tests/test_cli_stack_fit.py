@@ -122,7 +122,7 @@ def test_bad_files_exit_2_with_one_line_and_write_nothing(
     assert not out_csv.exists()
     missing = tmp_path / "none.toml"
     code, _, err = _run(["fit", str(PSI_DELTA), "--stack", str(missing)], capsys)
-    assert code == 2 and f"--stack {missing}" in err and err.count("\n") == 1
+    assert code == 2 and f"--stack: {missing}: cannot read" in err and err.count("\n") == 1
     held = tmp_path / "held.toml"
     held.write_text('ambient = "air"\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = 90\n')
     code, _, err = _run(["fit", str(PSI_DELTA), "--stack", str(held)], capsys)
@@ -162,3 +162,35 @@ def test_a_psi_delta_file_without_a_stack_says_how_to_fit_it(
     code, _, err = _run(["fit", str(PSI_DELTA)], capsys)
     assert code == 2 and err.count("\n") == 1
     assert "an ellipsometry file" in err and "--stack STACK.toml" in err
+
+
+@pytest.mark.parametrize(
+    ("toml", "words"),
+    [
+        ("n = 2.0\nk = -0.1\n", "layer[0]: k = -0.1: an index needs k >= 0"),
+        ("n = -2.0\n", "layer[0]: n = -2: an index needs n > 0"),
+    ],
+)
+def test_a_held_index_the_stack_cannot_have_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], toml: str, words: str
+) -> None:
+    """It had printed thickness 0 +- undetermined, 'chi2/dof: not tested (no sigma)' of a
+    file with sigma, and exit 1."""
+    stack = tmp_path / "bad.toml"
+    stack.write_text(
+        'ambient = "air"\nsubstrate = "bk7"\n[[layer]]\n' + toml
+        + "thickness_nm = {start = 100, min = 0, max = 500}\n"
+    )  # fmt: skip
+    code, out, err = _run(["fit", str(REFLECTANCE), "--stack", str(stack)], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert f"--stack: {stack}: {words}" in err
+
+
+def test_a_psi_delta_file_missing_a_column_names_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "psi.csv"
+    path.write_text("theta_deg,wavelength_nm,psi_deg\n70,600,30\n65,600,31\n")
+    stack = str(STACKS / "oxide_film_fit.toml")
+    code, _, err = _run(["fit", str(path), "--stack", stack], capsys)
+    assert code == 2 and "missing column 'delta_deg'" in err and err.count("\n") == 1

@@ -230,6 +230,7 @@ def test_a_start_grid_that_may_miss_a_period_is_flagged(
 
 
 HEADER = "theta_deg,wavelength_nm,psi_deg,delta_deg"
+FREE_D = StackParameter(100.0, 0.0, 600.0)
 
 
 # --- bad input ------------------------------------------------------------------------------
@@ -251,6 +252,9 @@ HEADER = "theta_deg,wavelength_nm,psi_deg,delta_deg"
         ("70,600,30,1\n", "missing header row"),
         ("theta_deg,wavelength_nm,psi_deg,delta_deg\n", "no data rows"),
         ("# n_i=zero\ntheta_deg,wavelength_nm,psi_deg,delta_deg\n70,600,30,1\n", "n_i='zero'"),
+        (HEADER + "\n1.13,600,30,10\n1.22,600,31,12\n", "theta_deg: every angle lies within"),
+        (HEADER + "\n70,0.6,30,10\n", "wavelength 0.6 nm is below 10 nm; looks like µm"),
+        (HEADER + "\n70,600,0.52,-1.9\n65,600,0.55,-2.1\n", "psi_deg and delta_deg"),
     ],
 )  # fmt: skip
 def test_bad_ellipsometry_files_get_one_line(tmp_path: Path, text: str, words: str) -> None:
@@ -299,6 +303,51 @@ def test_refusals_name_the_problem(tmp_path: Path) -> None:
     far.write_text("theta_deg,wavelength_nm,psi_deg,delta_deg\n70,900,30,10\n65,900,31,12\n")
     with pytest.raises(ValueError, match="substrate: bk7 is tabulated over 380-780 nm"):
         ff.fit_stack(glass, ff.read_ellipsometry(far))
+
+
+@pytest.mark.parametrize(
+    ("stack", "words"),
+    [
+        (lambda: Stack("air", [Layer(Medium(n=2.0, k=-0.1), FREE_D)], N_SUB), "k = -0.1"),
+        (lambda: Stack("air", [Layer(Medium(n=-2.0), FREE_D)], N_SUB), "n = -2"),
+        (
+            lambda: Stack(Medium(n=1.0, k=0.1), [Layer(2.0, FREE_D)], N_SUB),
+            r"ambient has n \+ ik = 1 \+ 0.1i",
+        ),
+    ],
+)
+def test_media_the_formulas_do_not_hold_for_are_refused(
+    tmp_path: Path, stack: object, words: str
+) -> None:
+    """An index with n <= 0 or k < 0, or an absorbing ambient, makes every reflectance no
+    number: refused in one line (the fit had reported thickness 0 +- inf as 'not
+    converged')."""
+    data = ff.read_ellipsometry(_psi_delta_file(tmp_path / "p.csv", [70.0], 150.0))
+    with pytest.raises(ValueError, match=words) as error:
+        ff.fit_stack(stack(), data)  # type: ignore[operator]
+    assert "\n" not in str(error.value)
+
+
+def test_a_film_matching_its_substrate_has_no_thickness_to_report(tmp_path: Path) -> None:
+    """A film of the substrate's own index: R does not depend on its thickness, whose error
+    bar (6.6e14 nm) is far wider than its bounds; flagged, not 'converged' (it was)."""
+    rows = ["wavelength_nm,theta_deg,R,sigma"]
+    rng = np.random.default_rng(2)
+    for w in np.arange(400.0, 761.0, 40.0):
+        for t in (0.0, 20.0, 40.0, 60.0):
+            r = np.mean(
+                [
+                    tmm.coh_tmm(p, [1.0, 1.52], [np.inf, np.inf], math.radians(t), w)["R"]
+                    for p in "sp"
+                ]
+            )
+            rows.append(f"{w},{t},{float(r + rng.normal(0, 1e-3))!r},0.001")
+    path = tmp_path / "matched.csv"
+    path.write_text("\n".join(rows) + "\n")
+    matched = Stack("air", [Layer(1.52, StackParameter(100.0, 0.0, 800.0), name="film")], 1.52)
+    found = ff.fit_stack(matched, ff.read_measurements(path))
+    assert found.poorly_determined and found.flagged
+    assert "wider than its parameter's bounds" in found.reason or "no effect" in found.reason
 
 
 def test_r_s_and_r_p_files_are_fitted_jointly(tmp_path: Path) -> None:

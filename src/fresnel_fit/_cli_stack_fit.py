@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         stack = Stack.from_toml(Path(args.stack))
     except (OSError, ValueError) as error:
-        raise UsageError(f"--stack {args.stack}: {error}") from None
+        raise UsageError(f"--stack: {error}") from None  # the reader names the file
     try:
         data = [(path, _read(args, Path(path))) for path in args.files]
     except MeasurementError as error:

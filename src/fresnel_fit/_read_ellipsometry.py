@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._read import MICRONS_BELOW, RADIANS_BELOW
 from ._table import MeasurementError, Numbers, check_names, decode, lines, split
 
 __all__ = ["ELLIPSOMETRY_COLUMNS", "Ellipsometry", "EllipsometryCurve", "read_ellipsometry"]
@@ -64,7 +65,8 @@ class Ellipsometry:
 
 
 def is_ellipsometry(path: str | os.PathLike[str]) -> bool:
-    """Whether a file's header names psi and Delta columns (so that ``fit`` reads it here)."""
+    """Whether a file's header names a psi or a Delta column (so that ``fit`` reads it here,
+    and a refusal names what this format needs, not a reflectance)."""
     try:
         text = decode(Path(path))
     except MeasurementError:
@@ -72,8 +74,8 @@ def is_ellipsometry(path: str | os.PathLike[str]) -> bool:
     for _, line in lines(text):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
-            names = {c.lower() for c in split(stripped, _delimiter(stripped))}
-            return {"psi_deg", "delta_deg"} <= names
+            names = [c.lower() for c in split(stripped, _delimiter(stripped))]
+            return any(name.startswith(("psi", "delta")) for name in names)
     return False
 
 
@@ -93,7 +95,9 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
         One line naming the file, line and column: a missing or unknown column, a ragged
         row, a cell that is not a finite number, theta outside [0, 90), psi outside
         [0, 90], |Delta| above 360, a wavelength <= 0, a sigma <= 0, the same angle and
-        wavelength twice, no data rows.
+        wavelength twice, no data rows; columns that look like radians (every angle below
+        1.6 degrees; every psi below 1.6 and |Delta| below pi) or wavelengths in µm (below
+        10 nm).
     """
     path = Path(path)
     text = decode(path)
@@ -118,6 +122,7 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
             table[row, col] = number(cell, at, name)
     columns = {name: table[:, i] for i, name in enumerate(names)}
     _check_values(path, columns, line_numbers)
+    _check_units(path, columns, line_numbers)
     return Ellipsometry(
         path=str(path), n_i=n_i, n_i_line=n_i_line, curves=_curves(columns, line_numbers)
     )
@@ -195,6 +200,32 @@ def _check_values(path: Path, columns: dict[str, np.ndarray], line_numbers: np.n
         raise MeasurementError(
             f"{path}, line {line_numbers[same[1]]}: theta {twice[1]:g} deg at {twice[0]:g} nm "
             f"is also on line {line_numbers[same[0]]}"
+        )
+
+
+def _check_units(path: Path, columns: dict[str, np.ndarray], line_numbers: np.ndarray) -> None:
+    """Refuse what looks written in other units than the columns name, as the reflectance
+    reader does: a fit of such a file would give a plausible number for another sample."""
+    theta = columns["theta_deg"]
+    if 0 < theta.max() < RADIANS_BELOW:
+        raise MeasurementError(
+            f"{path}, column theta_deg: every angle lies within [0, {theta.max():g}] degrees; "
+            "looks like radians: write the angles in degrees"
+        )
+    small = np.flatnonzero(columns["wavelength_nm"] < MICRONS_BELOW)
+    if small.size:
+        i = int(small[0])
+        raise MeasurementError(
+            f"{path}, line {line_numbers[i]}, column wavelength_nm: wavelength "
+            f"{columns['wavelength_nm'][i]:g} nm is below {MICRONS_BELOW:g} nm; looks like µm: "
+            "write the wavelengths in nm"
+        )
+    psi, delta = columns["psi_deg"], np.abs(columns["delta_deg"])
+    if psi.max() < RADIANS_BELOW and delta.max() <= np.pi + 5e-5:
+        raise MeasurementError(
+            f"{path}, columns psi_deg and delta_deg: every psi lies within [0, {psi.max():g}] "
+            f"and every |Delta| within {delta.max():g} degrees; looks like radians: write both "
+            "in degrees"
         )
 
 

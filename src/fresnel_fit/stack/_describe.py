@@ -79,6 +79,12 @@ class Medium:
         given = [x is not None for x in (self.n, self.material, self.dispersion)]
         if sum(given) != 1:
             raise ValueError("a medium needs exactly one of n, material or dispersion")
+        if self.n is not None:
+            n, k = _start(self.n), _start(self.k)
+            if not n > 0:
+                raise ValueError(f"n = {n:g}: an index needs n > 0")
+            if not k >= 0:
+                raise ValueError(f"k = {k:g}: an index needs k >= 0 (n + ik, k absorbs)")
         if self.material is not None and self.material.lower() not in CONSTANTS:
             materials.load(self.material)  # a KeyError naming the library, now
         if self.dispersion is not None:

@@ -243,6 +243,7 @@ def _check(stack: Stack, data: _Data, parameters: int) -> None:
     stack's, wavelengths outside a material's table, too few points for the ``parameters``
     fitted."""
     stack.check_wavelengths(data.wavelength_nm)
+    _check_media(stack, data)
     ambient = complex(_indices(stack, float(data.wavelength_nm[0]))[0])
     if data.n_i is not None and not math.isclose(data.n_i, ambient.real, rel_tol=1e-9):
         raise ValueError(
@@ -255,6 +256,25 @@ def _check(stack: Stack, data: _Data, parameters: int) -> None:
             f"{data.path}: {points} points for {parameters} free parameters; a fit "
             "needs more points than parameters"
         )
+
+
+def _check_media(stack: Stack, data: _Data) -> None:
+    """Refuse media the stack's formulas are not defined for, at the data's wavelengths
+    (free parameters at their starts): n <= 0, k < 0, or an absorbing ambient, whose
+    reflectance would be no number and the fit no fit."""
+    wavelength_nm = np.unique(data.wavelength_nm)
+    with jax.enable_x64(True):
+        index = np.asarray(stack.indices(jnp.asarray(wavelength_nm, jnp.float64)))
+    for j, label in enumerate(stack.labels):
+        n, k = index[:, j].real, index[:, j].imag
+        bad = ~((n > 0) & (k >= 0)) | ((j == 0) & (k != 0))
+        if bad.any():
+            w = int(np.argmax(bad))
+            need = "k = 0 (a transparent ambient)" if j == 0 else "n > 0 and k >= 0"
+            raise ValueError(
+                f"{data.path}: the stack's {label} has n + ik = {n[w]:g} + {k[w]:g}i at "
+                f"{wavelength_nm[w]:g} nm; the stack needs {need} there"
+            )
 
 
 # --- starts and programs -------------------------------------------------------------------

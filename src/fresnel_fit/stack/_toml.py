@@ -81,7 +81,7 @@ class _Reader:
         if isinstance(raw, bool):
             raise self.fail(key, f"expected a medium, got {raw!r}", 'write "air", 1.5 or a table')
         if isinstance(raw, (int, float)):
-            return Medium.of(float(raw))
+            return self.guard(key, lambda: Medium.of(float(raw)), "give an index n > 0")
         if isinstance(raw, str):
             return self.guard(key, lambda: Medium.of(raw), "use a name of fresnel_fit.materials")
         if not isinstance(raw, dict):
@@ -112,9 +112,8 @@ class _Reader:
                 f"{key}.material", lambda: Medium.of(name), "use a name of fresnel_fit.materials"
             )
         if "n" in raw:
-            return Medium(
-                n=self.number(f"{key}.n", raw["n"]), k=self.number(f"{key}.k", raw.get("k", 0.0))
-            )
+            n, k = self.number(f"{key}.n", raw["n"]), self.number(f"{key}.k", raw.get("k", 0.0))
+            return self.guard(key, lambda: Medium(n=n, k=k), "give n > 0 and k >= 0")
         spec = raw["dispersion"]
         if not isinstance(spec, str):
             raise self.fail(
