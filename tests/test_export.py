@@ -406,3 +406,39 @@ def test_out_over_the_input_or_into_a_missing_folder_is_refused(tmp_path, capsys
     missing = tmp_path / "no" / "gold.mtlx"
     assert main(["export", "--material", "gold", "--format", "mtlx", "--out", str(missing)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def _half_metal(path: Path) -> Path:
+    """Transparent (n = 1.5) below 560 nm, a metal (0.2 + 4i) above: sRGB's blue F0 of this
+    colour is below 0, which one index per channel cannot hold (it had been written as the
+    index of air, reflecting nothing)."""
+    w = np.arange(360.0, 841.0, 20.0)
+    metal = w >= 560.0
+    n, k = np.where(metal, 0.2, 1.5), np.where(metal, 4.0, 0.0)
+    rows = "".join(f"{a:g},{b:g},{c:g}\n" for a, b, c in zip(w, n, k, strict=True))
+    path.write_text("wavelength_nm,n,k\n" + rows)
+    return path
+
+
+@pytest.mark.parametrize(
+    "options",
+    [["--format", "mtlx"], ["--format", "mitsuba", "--rgb"],
+     ["--format", "mtlx", "--bsdf", "generalized_schlick"]],
+)  # fmt: skip
+def test_an_rgb_export_far_from_the_exact_colour_is_refused(tmp_path, capsys, options):
+    table = _half_metal(tmp_path / "half.csv")
+    out = tmp_path / "half.out"
+    out.write_text("before")
+    assert main(["export", "--nk-csv", str(table), *options, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "misses the exact colour by up to" in err and err.count("\n") == 1
+    assert out.read_text() == "before"
+    spectrum = ff.load_nk_csv(table)
+    source = (spectrum.wavelength_nm, spectrum.n, spectrum.k)
+    kwargs = {"format": options[1]} | ({"rgb": True} if "--rgb" in options else {})
+    kwargs |= {"bsdf": options[3]} if "--bsdf" in options else {}
+    with pytest.raises(ValueError, match="raise max_rgb_error"):
+        ff.export(source, **kwargs)
+    made = ff.export(source, **kwargs, max_rgb_error=2.0)  # asked for: written as it is
+    assert max(made.max_rgb_error) > 0.05
+    assert ff.export(source, format="mitsuba").max_rgb_error is None  # the spectrum is exact

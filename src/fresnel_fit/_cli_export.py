@@ -13,7 +13,7 @@ from typing import Any
 
 from ._cli_common import UsageError
 from ._colour import COLOURSPACES
-from ._export import BSDFS, FORMATS, Spectrum, check_options, export, spectrum_of
+from ._export import BSDFS, FORMATS, MAX_RGB_ERROR, Spectrum, check_options, export, spectrum_of
 from ._results_file import ResultsFileError, check_spectrum_rows
 from ._write import atomic_write_bytes, check_output_path, output_lock
 from .io import load_nk_csv
@@ -47,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--allow-flagged",
         action="store_true",
         help="use a fit that was flagged (refused otherwise)",
+    )
+    parser.add_argument(
+        "--max-rgb-error",
+        type=float,
+        default=MAX_RGB_ERROR,
+        metavar="E",
+        help="refuse an RGB export further than E from the exact colour (default: %(default)s)",
     )
     parser.add_argument("--out", metavar="FILE", help="write the file here (default: stdout)")
 
@@ -101,15 +108,19 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--{error!s}") from None
     source_file, spectrum = _source(args)
     target = _check_out(args, source_file)
-    made = export(
-        (spectrum.wavelength_nm, spectrum.n, spectrum.k),
-        format=args.format,
-        bsdf=args.bsdf,
-        rgb=args.rgb,
-        colourspace=args.colourspace,
-        illuminant=args.illuminant,
-        name=spectrum.name,
-    )
+    try:
+        made = export(
+            (spectrum.wavelength_nm, spectrum.n, spectrum.k),
+            format=args.format,
+            bsdf=args.bsdf,
+            rgb=args.rgb,
+            colourspace=args.colourspace,
+            illuminant=args.illuminant,
+            name=spectrum.name,
+            max_rgb_error=args.max_rgb_error,
+        )
+    except ValueError as error:
+        raise UsageError(str(error).replace("max_rgb_error", "--max-rgb-error")) from None
     if made.max_rgb_error is not None:
         worst = ", ".join(f"{c} {e:.2g}" for c, e in zip("RGB", made.max_rgb_error, strict=True))
         print(

@@ -46,6 +46,9 @@ SPAN_NM = (380.0, 780.0)
 D_LINE_NM = 587.56
 #: OpenPBR's defaults, written where n and k do not decide a value (a metal's unused
 #: dielectric index, a dielectric's diffuse colour).
+#: The largest |R - exact colour| an RGB export may have by default: the library's
+#: materials stay within 0.033 in every format; beyond this the file shows another colour.
+MAX_RGB_ERROR = 0.05
 OPENPBR_IOR = 1.5
 OPENPBR_BASE_COLOR = (0.8, 0.8, 0.8)
 
@@ -231,6 +234,7 @@ def export(
     illuminant: str = "D65",
     name: str | None = None,
     allow_flagged: bool = False,
+    max_rgb_error: float = MAX_RGB_ERROR,
 ) -> Export:
     """A material as a file a renderer loads: ``format`` ``"mtlx"``, ``"mitsuba"`` or
     ``"openpbr"`` (docs/export.md gives the mappings and their errors).
@@ -249,12 +253,17 @@ def export(
         Of the RGB values, as in :func:`rgb_f0`.
     name
         The material's identifier in the file (default: the source's name).
+    max_rgb_error
+        The largest deviation over 0-90 degrees from the exact colour an RGB export may
+        have (``Export.max_rgb_error``): a colour that one value per channel cannot hold
+        (a channel's F0 outside ``[0, 1]`` in the colourspace) is refused, not written.
 
     Raises
     ------
     ValueError
         One line: an unknown format, BSDF, material or colourspace, an option of another
-        format, a flagged fit, a spectrum not covering 380-780 nm.
+        format, a flagged fit, a spectrum not covering 380-780 nm, an RGB export beyond
+        ``max_rgb_error``.
 
     Examples
     --------
@@ -267,10 +276,27 @@ def export(
     spectrum = spectrum_of(source, name=name, allow_flagged=allow_flagged)
     options = {"colourspace": colourspace, "illuminant": illuminant}
     if format == "mtlx":
-        return _materialx(spectrum, bsdf, options)
-    if format == "mitsuba":
-        return _mitsuba_rgb(spectrum, options) if rgb else _mitsuba_spectral(spectrum)
-    return _openpbr(spectrum, options)
+        made = _materialx(spectrum, bsdf, options)
+    elif format == "mitsuba":
+        made = _mitsuba_rgb(spectrum, options) if rgb else _mitsuba_spectral(spectrum)
+    else:
+        made = _openpbr(spectrum, options)
+    _check_rgb_error(made, colourspace, max_rgb_error)
+    return made
+
+
+def _check_rgb_error(made: Export, colourspace: str, limit: float) -> None:
+    if made.max_rgb_error is None:
+        return
+    worst = int(np.argmax(made.max_rgb_error))
+    error = made.max_rgb_error[worst]
+    if not error <= limit:
+        raise ValueError(
+            f"{made.name}: the {made.format} file's {'RGB'[worst]} channel ({colourspace}) "
+            f"misses the exact colour by up to {error:.2g} over 0-90 deg (limit {limit:g}); "
+            "export the spectrum (Mitsuba without rgb), choose another colourspace, or "
+            "raise max_rgb_error"
+        )
 
 
 def _exact(spectrum: Spectrum, options: dict[str, str]) -> np.ndarray:
