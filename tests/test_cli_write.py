@@ -134,6 +134,10 @@ def _garbage_n(text):
     return _blank_n(text).replace(",dielectric,,", ",dielectric,1.5x,")
 
 
+def _negative_n(text):
+    return _blank_n(text).replace(",dielectric,,", ",dielectric,-1.5,")
+
+
 def _duplicate_row(text):
     row = next(line for line in text.splitlines() if "glass_1.csv," in line)
     return text + row + "\n"
@@ -147,6 +151,7 @@ DAMAGED = [
     (_cut_last_row, "cut short (no end of line)"),
     (_blank_n, "column n: an empty cell is not a number; delete the line to refit its file"),
     (_garbage_n, "column n: '1.5x' is not a number"),
+    (_negative_n, "column n: -1.5 lies outside (0, inf): not a fit's value"),
     (_duplicate_row, "repeats line"),
     (_without_header, "written without the options header"),
 ]
@@ -287,8 +292,26 @@ def test_a_failed_first_write_leaves_nothing(capsys, inputs, tmp_path, monkeypat
 
     monkeypatch.setattr(_write.tempfile, "mkstemp", fail)
     status, _, err = _fit(capsys, inputs[0], "--out", tmp_path / "r.csv")
-    assert status == 2 and "nothing was written" in _one_line(err)
+    assert status == 2 and "it was not written" in _one_line(err)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_plot_that_cannot_be_written_says_the_results_were(capsys, inputs, tmp_path, monkeypatch):
+    """--out is written before --plot: a plot that then fails must not read as if nothing
+    had been written (it had said 'nothing was written' beside a new results file)."""
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    real = _write.atomic_write_bytes
+
+    def fail_png(path, data):
+        if str(path).endswith(".png"):
+            raise _write._cannot(Path(path), OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+        return real(path, data)
+
+    monkeypatch.setattr(_write, "atomic_write_bytes", fail_png)
+    status, _, err = _fit(capsys, inputs[0], "--model", "dielectric", "--out", out, "--plot", png)
+    line = _one_line(err)
+    assert status == 2 and f"{png}: cannot write" in line
+    assert f"the results were written to {out}" in line and out.exists()
 
 
 def test_outputs_get_the_usual_permissions(capsys, inputs, tmp_path):
@@ -381,3 +404,47 @@ def test_two_runs_with_disjoint_inputs_keep_every_row(inputs, tmp_path):
     assert sorted(Path(r.split(",")[0]).name for r in rows) == sorted(
         [p.name for p in inputs[:4]] + ["spectral.csv"] * 3
     )
+
+
+def test_a_results_file_reached_through_a_link_is_the_one_written(capsys, inputs, tmp_path):
+    """--out through a symbolic link replaces the file it points to, locked beside that
+    file: the link had been replaced by a file of its own, the shared file left behind."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    real, link = shared / "results.csv", tmp_path / "link.csv"
+    assert _fit(capsys, inputs[0], "--model", "dielectric", "--out", real)[0] == 0
+    link.symlink_to(real)
+    status = _fit(capsys, *inputs[:2], "--model", "dielectric", "--out", link, "--resume")[0]
+    assert status == 0 and link.is_symlink() and link.resolve() == real
+    assert str(inputs[1]) in real.read_text()
+    assert sorted(p.name for p in shared.iterdir()) == ["results.csv"]  # no temporary, lock
+    assert _write.lock_path(link) == _write.lock_path(real)
+
+
+def test_an_interrupted_run_says_so_in_one_line(capsys, inputs, tmp_path, monkeypatch):
+    """Ctrl-C during the second group: one line (it had been a traceback), exit 130, and
+    the results file holds the first group whole."""
+    from fresnel_fit import _cli_fit
+
+    real, calls = _cli_fit.fit_measurements, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(_cli_fit, "fit_measurements", interrupted)
+    out = tmp_path / "r.csv"
+    args = (*inputs[:2], "--model", "dielectric", "--out", out, "--files-per-batch", "1")
+    status, _, err = _fit(capsys, *args)
+    assert status == 130 and "Traceback" not in err
+    assert (
+        _one_line(err)
+        .rstrip()
+        .endswith(
+            f"interrupted; {out} is whole, as last written (--resume fits the files it lacks)"
+        )
+    )
+    assert str(inputs[0]) in out.read_text() and str(inputs[1]) not in out.read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]

@@ -1,17 +1,32 @@
 """What every command shares: the error that means bad input, the reading options of files,
-and how a value and its error are printed. The verbs' modules import these, never the CLI."""
+how a value and its error are printed, and the order of a fit's outputs. The verbs'
+modules import these, never the CLI."""
 
 from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from typing import Any
 
-__all__ = ["UsageError", "format_value", "read_options"]
+from ._write import OutputError
+
+__all__ = ["UsageError", "format_value", "plot_after_results", "read_options"]
 
 
 class UsageError(Exception):
     """Bad input: reported as one line on stderr with exit status 2."""
+
+
+def plot_after_results(args: argparse.Namespace, draw: Callable[[], None]) -> None:
+    """Draw ``--plot`` once ``--out`` is written: a plot that cannot be written says that
+    the results file was (its own error speaks only of the plot)."""
+    try:
+        draw()
+    except OutputError as error:
+        if args.out is None:
+            raise
+        raise OutputError(f"{error}; the results were written to {args.out}") from None
 
 
 def read_options(args: argparse.Namespace) -> dict[str, Any]:

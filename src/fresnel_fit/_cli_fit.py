@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._cli_common import UsageError, format_value, read_options
+from ._cli_common import UsageError, format_value, plot_after_results, read_options
 from ._read_ellipsometry import is_ellipsometry
 from ._report import complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
@@ -286,7 +286,8 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
     if args.plot is not None:
         from .dispersion._plot import plot_dispersion
 
-        plot_dispersion(args.plot, found, title=f"{summary['file']}: {found.model.name}")
+        title = f"{summary['file']}: {found.model.name}"
+        plot_after_results(args, lambda: plot_dispersion(args.plot, found, title=title))
     # as for per-wavelength fits: a fit that did not converge, or a misfit, fails the run
     return 0 if found.converged and not found.misfit else 1
 
@@ -369,7 +370,8 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
     elif records:
         _print_table(records)
     if args.plot is not None and records:
-        _plot(args.plot, records, [c for d in todo for c in d.curves])
+        curves_fitted = [c for d in todo for c in d.curves]
+        plot_after_results(args, lambda: _plot(args.plot, records, curves_fitted))
     # a fit that did not converge, or whose model does not describe its data, fails the run
     return 0 if all(r["converged"] and not r["misfit"] for r in records) else 1
 

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ._cli_common import UsageError, format_value, read_options
+from ._cli_common import UsageError, format_value, plot_after_results, read_options
 from ._read import read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
 from ._results_file import write_results
@@ -132,5 +132,6 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from .stack._plot import plot_stack_fits
 
-        plot_stack_fits(args.plot, [(p, f, m) for (p, f), (_, m) in zip(fits, data, strict=True)])
+        panels = [(p, f, m) for (p, f), (_, m) in zip(fits, data, strict=True)]
+        plot_after_results(args, lambda: plot_stack_fits(args.plot, panels))
     return 0 if all(f.converged and not f.misfit for _, f in fits) else 1

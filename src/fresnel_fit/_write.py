@@ -87,7 +87,7 @@ def _cannot(target: Path, error: OSError) -> OutputError:
         errno.EACCES: "choose a folder you may write to",
         errno.EPERM: "choose a folder you may write to",
     }.get(error.errno or 0, "check the folder")
-    state = "it is unchanged" if target.exists() else "nothing was written"
+    state = "it is unchanged" if target.exists() else "it was not written"
     return OutputError(f"{target}: cannot write ({why}); {state}; {hint}")
 
 
@@ -100,7 +100,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
         Disk full, read-only file system, no permission, ...: the temporary file is removed
         and ``path`` is left as it was.
     """
-    target = Path(path)
+    target = _through_links(Path(path))
     folder = target.parent if str(target.parent) else Path(".")
     mode = _new_file_mode(target)
     try:
@@ -133,8 +133,16 @@ def atomic_write_figure(fig: Any, path: str | os.PathLike[str], **savefig: Any) 
 
 
 def lock_path(target: Path) -> Path:
-    """The lock file of an output: a hidden sibling, ``.<name>.lock``."""
-    return target.parent / f".{target.name}.lock"
+    """The lock file of an output: a hidden sibling, ``.<name>.lock``, of the file a link
+    points to (two runs that reach one file through links lock each other)."""
+    real = _through_links(target)
+    return real.parent / f".{real.name}.lock"
+
+
+def _through_links(path: Path) -> Path:
+    """The file a symbolic link (or a chain of them) points to; other paths as given. A
+    write replaces that file, not the link, so every path to it sees the new rows."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
 @contextlib.contextmanager
