@@ -106,8 +106,12 @@ def test_interrupted_run_leaves_whole_groups_and_resumes(
     out = tmp_path / "results.csv"
     run = _run(inputs, out, interrupt=(2, how))
     assert run.returncode != 0
-    if how.startswith("ctrl-c"):
-        assert "KeyboardInterrupt" in run.stderr
+    if how.startswith("ctrl-c"):  # one line, no traceback
+        assert run.returncode == 130 and "Traceback" not in run.stderr
+        assert run.stderr.splitlines()[-1] == (
+            f"fresnel-fit fit: interrupted; {out} is whole, as last written (--resume fits "
+            "the files it lacks)"
+        )
     rows = _rows(out)
     assert len(rows) == whole_groups * PER_BATCH  # the last complete write, never a partial one
     assert all(row["n"] and row["converged"] == "True" for row in rows)

@@ -342,7 +342,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    except KeyboardInterrupt:  # Ctrl-C: every output is replaced whole or not at all
+        print(f"fresnel-fit {args.command}: interrupted{_kept(args)}", file=sys.stderr)
+        return 130
     return status
+
+
+def _kept(args: argparse.Namespace) -> str:
+    """What an interrupted run leaves: outputs replaced whole or untouched."""
+    if args.command == "fit" and getattr(args, "out", None) is not None:
+        return f"; {args.out} is whole, as last written (--resume fits the files it lacks)"
+    return "; no output is half-written"
 
 
 if __name__ == "__main__":
