@@ -22,7 +22,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -302,10 +302,31 @@ def _check_row(where: str, row: dict[str, str], inputs: dict[str, Input]) -> Non
             if not math.isfinite(value):
                 shown = repr(cell) if cell else "an empty cell"
                 raise ResultsFileError(f"{where}, column {name}: {shown} is not a number; {fix}")
+            domain = _domain(model, name)
+            if domain is not None and not domain[0](value):
+                raise ResultsFileError(
+                    f"{where}, column {name}: {cell} {domain[1]}: not a fit's value; {fix}"
+                )
         elif name in _BOOLEAN and cell not in ("True", "False"):
             raise ResultsFileError(f"{where}, column {name}: {cell!r} is not True or False; {fix}")
         elif name in _INTEGER and not cell.isdigit():
             raise ResultsFileError(f"{where}, column {name}: {cell!r} is not a count; {fix}")
+
+
+def _domain(model: Any, name: str) -> tuple[Callable[[float], bool], str] | None:
+    """A column's allowed values and the words of its refusal: a parameter's domain (the
+    model's, or a nuisance parameter's), an error bar's, or a positive quantity's."""
+    from .fit._model import SCALE, THETA_OFFSET  # late, as MODELS in _check_row
+
+    parameters = {p.name: p for p in (*model.parameters, SCALE, THETA_OFFSET)}
+    if name in parameters:
+        p = parameters[name]
+        return (lambda v: bool(p.contains(v))), f"lies outside {p.domain}"
+    if name.endswith(_NUMBER_SUFFIXES) or name in ("rms", "chi2_dof"):
+        return (lambda v: v >= 0), "is negative"
+    if name in ("wavelength_nm", "n_i"):
+        return (lambda v: v > 0), "is not above 0"
+    return None
 
 
 def check_spectrum_rows(path: str | os.PathLike[str], *, allow_flagged: bool = False) -> None:
