@@ -163,3 +163,13 @@ def test_bad_input_is_refused_in_one_line(wavelengths, model, words) -> None:
     with pytest.raises(ValueError) as error:
         ff.fit_dispersion(data, model)
     assert words in str(error.value) and "\n" not in str(error.value)
+
+
+def test_auto_refuses_coefficients_to_hold() -> None:
+    """A held coefficient belongs to one model; auto had dropped it, and any name, silently."""
+    w = np.linspace(450.0, 700.0, 6)
+    data = measurements(np.full(w.size, 1.5 + 0j), w, 1e-3)
+    for fixed in ({"A": 1.7}, {"nonsense": 3.0}):
+        with pytest.raises(ValueError, match="name the model to hold its coefficients") as error:
+            ff.fit_dispersion(data, "auto", fixed=fixed)
+        assert "\n" not in str(error.value)

@@ -606,7 +606,8 @@ def fit_dispersion(
     ------
     ValueError
         One line: fewer than two wavelengths, more coefficients than wavelengths,
-        wavelengths outside the model's range of validity, an unknown name.
+        wavelengths outside the model's range of validity, an unknown name, ``fixed``
+        with ``model="auto"``.
     """
     files = [measurements] if isinstance(measurements, Measurements) else list(measurements)
     if not files:
@@ -618,6 +619,11 @@ def fit_dispersion(
     if not (isinstance(model, str) and model.strip().lower() == "auto"):
         chosen = from_spec(model) if isinstance(model, str) else model
         return _one(chosen, files, **options)
+    if fixed:  # the candidates' coefficients differ: a held one belongs to one model
+        raise ValueError(
+            f"fixed: {sorted(fixed)[0]!r} is a coefficient of one model, and model='auto' "
+            "compares several; name the model to hold its coefficients"
+        )
     return _auto(files, options)
 
 
@@ -627,8 +633,7 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
     errors = []
     for spec in AUTO_CANDIDATES:
         try:
-            unfixed: dict[str, Any] = {**options, "fixed": {}}
-            found = _one(from_spec(spec), files, **unfixed)
+            found = _one(from_spec(spec), files, **options)
         except ValueError as error:
             errors.append(str(error))
             table.append({"dispersion": spec, "error": str(error)})
