@@ -350,6 +350,35 @@ def test_a_film_matching_its_substrate_has_no_thickness_to_report(tmp_path: Path
     assert "wider than its parameter's bounds" in found.reason or "no effect" in found.reason
 
 
+def test_a_free_index_is_tried_on_both_sides_of_its_substrates(tmp_path: Path) -> None:
+    """20 nm of n = 1.40 on 1.52, the index started at 1.6: a solve from there stalls where
+    the film matches its substrate and vanishes (it had ended at n = 1.566, chi2/dof 2560,
+    flagged a misfit of a stack that is right). The index's starts span its bounds."""
+    low = Stack(
+        "air",
+        [Layer(Medium(n=StackParameter(1.6, 1.3, 2.2)), StackParameter(50.0, 0.0, 300.0),
+               name="film")],
+        1.52,
+    )  # fmt: skip
+    rng = np.random.default_rng(0)
+    w, theta = (a.reshape(-1) for a in np.meshgrid(np.arange(450.0, 701.0, 25.0),
+                                                   [30.0, 40.0, 50.0], indexing="ij"))  # fmt: skip
+    truth = {"film.n": 1.40, "film.thickness_nm": 20.0}
+    with jax.enable_x64(True):
+        psi, delta = (np.asarray(x) for x in low.ellipsometry(np.cos(np.radians(theta)), w,
+                                                              values=truth))  # fmt: skip
+    psi, delta = psi + rng.normal(0, 0.02, psi.shape), delta + rng.normal(0, 0.05, delta.shape)
+    rows = [HEADER + ",sigma_psi,sigma_delta"]
+    points = zip(theta, w, psi.tolist(), delta.tolist(), strict=True)
+    rows += [f"{t},{x},{p!r},{d!r},0.02,0.05" for t, x, p, d in points]
+    path = tmp_path / "low.csv"
+    path.write_text("\n".join(rows) + "\n")
+    found = ff.fit_stack(low, ff.read_ellipsometry(path))
+    assert not found.flagged, found.reason
+    for name, value in truth.items():
+        assert abs(found.values[name] - value) < 4 * found.stderr[name], name
+
+
 def test_r_s_and_r_p_files_are_fitted_jointly(tmp_path: Path) -> None:
     """R_s and R_p columns (tmm's) fitted together: the same film as from unpolarised R."""
     rows = ["wavelength_nm,theta_deg,R_s,R_p,sigma_s,sigma_p"]

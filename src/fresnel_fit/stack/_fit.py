@@ -11,7 +11,9 @@ period ``lambda / (2 n)`` at normal incidence, so a fit from one start lands in 
 period it starts near. Each free thickness is tried on a grid of :data:`GRID_STEP` of that
 period (at the shortest wavelength) across its bounds, scored in one program; the best
 :data:`MAX_STARTS` local minima of the grid are solved by the engine, each from its grid
-point. Minima other than the best whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in
+point. A free index ``n`` is crossed with :data:`INDEX_STARTS` values over its bounds, so
+that a layer's index is tried on both sides of its neighbours'. Minima other than the best
+whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in
 sigma**2, or in the residual variance without sigma) are the fit's ``alternatives``: data
 that cannot tell ``d`` from ``d`` plus one period are so flagged ``ambiguous``.
 
@@ -61,6 +63,10 @@ MAX_GRID = 400
 MAX_CANDIDATES = 4096
 #: Local minima of the grid solved by the engine.
 MAX_STARTS = 4
+#: Starts of a free index n besides its own, spread over its bounds within a factor
+#: INDEX_SPAN of its start.
+INDEX_STARTS = 4
+INDEX_SPAN = 2.0
 #: Points of the thinned copy of a file, about (whole wavelengths are kept or dropped), and
 #: at least this many of its wavelengths per interference fringe of the thickest films the
 #: bounds allow: a copy that resolves every fringe has the file's basins.
@@ -324,16 +330,35 @@ def _coarsened(axes: list[_Axis]) -> list[np.ndarray]:
     ]
 
 
+def _index_axes(model: Model) -> list[tuple[int, np.ndarray]]:
+    """Per free real index ``n``, its column and starts: its own and INDEX_STARTS across its
+    bounds (geometric), so that both sides of every neighbour's index are tried. A solve
+    cannot cross a neighbour's index: there the layer vanishes (index matching) and a thin
+    layer's thickness and index trade off, so it stalls on the side it starts."""
+    axes = []
+    for col, p in enumerate(model.parameters):
+        if p.name.rpartition(".")[2] != "n":
+            continue
+        start = p.starts[0]
+        lower = max(p.lower, start / INDEX_SPAN)
+        upper = min(p.upper, start * INDEX_SPAN)
+        axes.append((col, np.unique(np.append(np.geomspace(lower, upper, INDEX_STARTS), start))))
+    return axes
+
+
 def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]:
-    """Candidates ``(C, parameters)``: the thickness grids crossed (:func:`_coarsened`),
-    every other parameter at its start; and the grid's shape."""
+    """Candidates ``(C, parameters)``: the thickness grids crossed (:func:`_coarsened`) and
+    crossed with the free indices' starts (:func:`_index_axes`), every other parameter at
+    its start; and the grid's shape."""
     base = np.array([p.starts[0] for p in model.parameters], float)
-    if not axes:
+    columns = [a.column for a in axes] + [col for col, _ in _index_axes(model)]
+    values = _coarsened(axes) + [v for _, v in _index_axes(model)]
+    if not columns:
         return base[None, :], (1,)
-    mesh = np.meshgrid(*_coarsened(axes), indexing="ij")
+    mesh = np.meshgrid(*values, indexing="ij")
     candidates = np.repeat(base[None, :], mesh[0].size, axis=0)
-    for axis, values in zip(axes, mesh, strict=True):
-        candidates[:, axis.column] = values.reshape(-1)
+    for column, grid in zip(columns, mesh, strict=True):
+        candidates[:, column] = grid.reshape(-1)
     return candidates, mesh[0].shape
 
 
