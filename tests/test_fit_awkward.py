@@ -653,6 +653,10 @@ def test_bad_parameters_and_models_are_refused_in_one_line():
         (lambda: ff.fit("conductor", theta, r), "expected an ff.Model"),
         (lambda: ff.fit_ior([], []), "at least one angle"),
         (lambda: ff.fit_ior(np.zeros((0, 5)), np.zeros((0, 5))), "at least one angle"),
+        (lambda: ff.fit_ior(theta, r.astype(complex)), "R: complex values"),
+        (lambda: ff.fit_ior(theta, r, sigma="small"), "sigma: expected numbers"),
+        (lambda: ff.fit_nk(theta, r, fixed={"k": "zero"}), r"fixed\['k'\]: expected numbers"),
+        (lambda: jax.jit(lambda r: ff.fit_ior(theta, r).values)(r), "fit with ff.solve"),
     ]
     for make, words in cases:
         with pytest.raises((ValueError, TypeError), match=words) as error:
@@ -671,6 +675,17 @@ def test_a_user_model_is_checked_for_names_it_cannot_have():
     theta = np.linspace(5.0, 85.0, 25)
     with pytest.raises(ValueError, match="free_scale: model 'user' has a parameter 'scale'"):
         ff.fit(model, theta, reflectance(theta, 1.5), free_scale=True)
+
+
+def test_a_user_model_in_numpy_is_told_to_use_jax():
+    def numpy_model(cos_theta, n):
+        return np.asarray(ff.dielectric(cos_theta, n))  # numpy: no tracing through it
+
+    model = ff.Model.from_function(numpy_model, [ff.Parameter("n", "log", 0.0)])
+    theta = np.linspace(5.0, 85.0, 25)
+    with pytest.raises(TypeError, match="must be a JAX function") as error:
+        ff.fit(model, theta, reflectance(theta, 1.5))
+    assert "\n" not in str(error.value)
 
 
 def test_a_parameter_without_starts_starts_inside_its_domain():

@@ -3,9 +3,10 @@ the pure :func:`solve` for use inside ``jax.jit``, ``jax.vmap`` and ``jax.grad``
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import jax
@@ -121,8 +122,7 @@ def _arrays(
             f"polarization must be one of {', '.join(map(repr, POLARIZATIONS))}, "
             f"got {polarization!r}"
         )
-    theta = np.asarray(theta_deg, dtype=np.float64)
-    r = np.asarray(R, dtype=np.float64)
+    theta, r = _real(theta_deg, "theta_deg"), _real(R, "R")
     if theta.ndim < 1 or theta.shape[-1] == 0 or r.size == 0:
         raise ValueError("theta_deg and R: expected at least one angle and one curve")
     curve_ndim = 2 if polarization == "sp" else 1
@@ -147,11 +147,24 @@ def _arrays(
     return theta, r, _weight(sigma, r), batch
 
 
+def _real(value: Any, name: str) -> np.ndarray:
+    """``value`` as float64, refused in one line where it is not real numbers (a complex
+    amplitude would lose its imaginary part silently)."""
+    if isinstance(value, jax.core.Tracer):
+        raise TypeError(f"{name}: traced by JAX; inside jax.jit, vmap or grad fit with ff.solve")
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name}: complex values; give real numbers (R is |r|**2)")
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers, got {value!r:.60}") from None
+
+
 def _weight(sigma: Any, r: np.ndarray) -> np.ndarray:
     """``1 / sigma`` in the shape of ``r`` (ones without sigma)."""
     if sigma is None:
         return np.ones(r.shape)
-    s = np.asarray(sigma, dtype=np.float64)
+    s = _real(sigma, "sigma")
     if s.ndim == 0:  # one number: checked and divided as one
         if not s > 0:
             raise ValueError("sigma: every value must be > 0 (inf drops a point)")
@@ -166,7 +179,7 @@ def _weight(sigma: Any, r: np.ndarray) -> np.ndarray:
 
 def _per_curve(value: Any, batch: tuple[int, ...], name: str) -> np.ndarray:
     """``value`` as one float64 a curve, flat (shape ``(curves,)``)."""
-    array = np.asarray(value, dtype=np.float64)
+    array = _real(value, name)
     if array.size == 1:
         return np.full(math.prod(batch), array.reshape(()))
     try:
@@ -242,6 +255,20 @@ def _curves(
         damping=np.zeros(flat),
         step_cap=np.full(flat, float(setup.max_steps)),
     )
+
+
+@contextlib.contextmanager
+def _model_traced(model: Model) -> Iterator[None]:
+    """A model's reflectance is traced by JAX: numpy calls or Python branches on its
+    arguments fail there, with JAX's many-line error; say it in one line."""
+    try:
+        yield
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as error:
+        first = str(error).splitlines()[0]
+        raise TypeError(
+            f"model {model.name!r}: its reflectance must be a JAX function of its arguments "
+            f"(jax.numpy, no numpy or Python branches on them): {first}"
+        ) from None
 
 
 def _every(mask: np.ndarray) -> bool:
@@ -340,7 +367,7 @@ def fit(
         raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
     curves = _curves(setup, theta, r, weight, batch, n_i, absolute, fixed, start, wavelength_nm)
     shared = (shared,) if isinstance(shared, str) else tuple(shared)  # "scale": one name
-    with jax.enable_x64(True):
+    with jax.enable_x64(True), _model_traced(setup.model):
         if shared:
             plan, group = _shared_plan(setup, shared, groups, batch, fixed)
             best, pool, owner, best_row = _search_shared(plan, curves, group)
