@@ -266,6 +266,35 @@ def test_bad_ellipsometry_files_get_one_line(tmp_path: Path, text: str, words: s
     assert "\n" not in message and str(path) in message and words in message
 
 
+@pytest.mark.parametrize(
+    "header",
+    [
+        "AOI,Wavelength (nm),Psi,Delta,psi_err,delta_err",
+        "Angle of incidence (deg);Wavelength/nm;Psi (deg);Delta [deg];sigma_psi;sigma_delta",
+        "theta_rad,wavelength_um,psi_rad,delta_rad,sigma_psi (rad),sigma_delta (rad)",
+    ],
+)
+def test_instruments_column_names_and_units_are_read(tmp_path: Path, header: str) -> None:
+    """The same points under the names and units instruments write: one reading."""
+    points = [(70.0, 600.0, 30.0, -100.0, 0.02, 0.05), (65.0, 400.0, 31.0, 170.0, 0.02, 0.05)]
+    radians, microns = "rad" in header, "um" in header
+    delimiter = ";" if ";" in header else ","
+    rows = [header]
+    for t, w, p, d, sp, sd in points:
+        angles = [math.radians(x) if radians else x for x in (t, p, d, sp, sd)]
+        cells = [angles[0], w / 1000 if microns else w, *angles[1:]]
+        rows.append(delimiter.join(repr(float(c)) for c in cells))
+    path = tmp_path / "e.csv"
+    path.write_text("\n".join(rows) + "\n")
+    data = ff.read_ellipsometry(path)
+    assert data.wavelength_nm.tolist() == pytest.approx([400.0, 600.0])
+    first = data.curves[0]
+    assert first.theta_deg.tolist() == pytest.approx([65.0])
+    assert first.psi_deg.tolist() == pytest.approx([31.0])
+    assert first.delta_deg.tolist() == pytest.approx([170.0])
+    assert first.sigma_delta is not None and first.sigma_delta.tolist() == pytest.approx([0.05])
+
+
 def test_the_reader_groups_by_wavelength_and_keeps_lines(tmp_path: Path) -> None:
     path = tmp_path / "e.csv"
     path.write_text(

@@ -9,10 +9,12 @@ row, then one row per point::
 Columns (case-insensitive, in any order): ``theta_deg``, ``wavelength_nm``, ``psi_deg`` and
 ``delta_deg`` (degrees; ``rho = r_p / r_s = tan(psi) exp(i Delta)``, the convention of
 :func:`fresnel_fit.ellipsometry`, Delta in any 360-degree range), optional ``sigma_psi`` and
-``sigma_delta`` (degrees, > 0). Delimiter: comma, semicolon, tab or whitespace, from the
-header. Rows are grouped by wavelength, one curve per wavelength, each with its angles in
-the file's order. Every problem raises :class:`MeasurementError` naming the file, the line and
-the column.
+``sigma_delta`` (degrees, > 0). Instruments' names are read too (``AOI``, ``Angle (deg)``,
+``Wavelength (nm)``, ``Psi``, ``Delta``, ``psi_err``: :data:`_ALIASES`), with a unit in
+brackets, after a slash or as a suffix: radians and µm are converted. Delimiter: comma,
+semicolon, tab or whitespace, from the header. Rows are grouped by wavelength, one curve per
+wavelength, each with its angles in the file's order. Every problem raises
+:class:`MeasurementError` naming the file, the line and the column.
 """
 
 from __future__ import annotations
@@ -33,6 +35,21 @@ __all__ = ["ELLIPSOMETRY_COLUMNS", "Ellipsometry", "EllipsometryCurve", "read_el
 REQUIRED = ("theta_deg", "wavelength_nm", "psi_deg", "delta_deg")
 OPTIONAL = ("sigma_psi", "sigma_delta")
 ELLIPSOMETRY_COLUMNS = REQUIRED + OPTIONAL
+#: Names instruments write for each column (case-insensitive, spaces or dashes as ``_``),
+#: with a unit in brackets, after a slash or as a suffix (``Psi (deg)``, ``AOI/deg``).
+_ALIASES = {
+    "theta_deg": ("theta", "angle", "aoi", "angle_of_incidence", "incidence_angle"),
+    "wavelength_nm": ("wavelength", "lambda", "wl"),
+    "psi_deg": ("psi",),
+    "delta_deg": ("delta",),
+    "sigma_psi": ("sigma_psi", "psi_sigma", "psi_error", "psi_err", "error_psi", "dpsi"),
+    "sigma_delta": ("sigma_delta", "delta_sigma", "delta_error", "delta_err", "error_delta",
+                    "ddelta"),
+}  # fmt: skip
+#: Each unit a column may be written in, as the factor to this format's.
+_ANGLE_UNITS = {"deg": 1.0, "degree": 1.0, "degrees": 1.0, "°": 1.0, "rad": 180.0 / np.pi}
+_LENGTH_UNITS = {"nm": 1.0, "um": 1000.0, "µm": 1000.0, "μm": 1000.0, "micron": 1000.0}
+_UNIT = re.compile(r"(.+?)\s*(?:[(\[]\s*(.*?)\s*[)\]]|/\s*(\S+))")
 _N_I = re.compile(r"\bn_i\s*=\s*([^\s,;]+)")
 
 
@@ -74,7 +91,7 @@ def is_ellipsometry(path: str | os.PathLike[str]) -> bool:
     for _, line in lines(text):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
-            names = [c.lower() for c in split(stripped, _delimiter(stripped))]
+            names = [c.strip().casefold() for c in split(stripped, _delimiter(stripped))]
             return any(name.startswith(("psi", "delta")) for name in names)
     return False
 
@@ -103,8 +120,8 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
     text = decode(path)
     n_i, n_i_line, header, header_line, rows = _split(path, text)
     delimiter = _delimiter(header)
-    names = [c.lower() for c in split(header, delimiter)]
     where = f"{path}, line {header_line}"
+    names, factors = _header_names(split(header, delimiter))
     _check_header(where, names)
     if not rows:
         raise MeasurementError(f"{path}: no data rows after the header on line {header_line}")
@@ -120,7 +137,7 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
             )
         for col, (name, cell) in enumerate(zip(names, cells, strict=True)):
             table[row, col] = number(cell, at, name)
-    columns = {name: table[:, i] for i, name in enumerate(names)}
+    columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
     _check_values(path, columns, line_numbers)
     _check_units(path, columns, line_numbers)
     return Ellipsometry(
@@ -160,6 +177,42 @@ def _n_i(path: Path, line: int, text: str) -> float:
     if not (np.isfinite(value) and value > 0):
         raise MeasurementError(f"{path}, line {line}: n_i={text!r} must be a number > 0")
     return value
+
+
+def _column(cell: str) -> tuple[str, float] | None:
+    """The column a header cell names and the factor to its unit here, or None."""
+    text, unit = cell.strip().casefold(), None
+    match = _UNIT.fullmatch(text)
+    if match:
+        text, unit = match.group(1), match.group(2) or match.group(3)
+    text = re.sub(r"[\s\-]+", "_", text)
+    if text in ELLIPSOMETRY_COLUMNS and unit is None:
+        return text, 1.0
+    for suffix in (*_ANGLE_UNITS, *_LENGTH_UNITS):
+        if unit is None and text.endswith("_" + suffix):
+            text, unit = text[: -len(suffix) - 1], suffix
+    for name, aliases in _ALIASES.items():
+        if text in aliases or text == name:
+            units = _LENGTH_UNITS if name == "wavelength_nm" else _ANGLE_UNITS
+            default = "nm" if name == "wavelength_nm" else "deg"
+            factor = units.get(unit or default)
+            return None if factor is None else (name, factor)
+    return None
+
+
+def _header_names(cells: list[str]) -> tuple[list[str], dict[str, float]]:
+    """The header's columns by this format's names, and each one's factor to its unit:
+    a name not known, or a unit that does not fit its column, stays as written (and is
+    refused by :func:`_check_header`)."""
+    names, factors = [], {}
+    for cell in cells:
+        found = _column(cell)
+        if found is None:
+            names.append(cell.casefold())
+            continue
+        names.append(found[0])
+        factors[found[0]] = found[1]
+    return names, factors
 
 
 def _check_header(where: str, names: list[str]) -> None:
@@ -210,7 +263,7 @@ def _check_units(path: Path, columns: dict[str, np.ndarray], line_numbers: np.nd
     if 0 < theta.max() < RADIANS_BELOW:
         raise MeasurementError(
             f"{path}, column theta_deg: every angle lies within [0, {theta.max():g}] degrees; "
-            "looks like radians: write the angles in degrees"
+            "looks like radians: name the column theta_rad"
         )
     small = np.flatnonzero(columns["wavelength_nm"] < MICRONS_BELOW)
     if small.size:
@@ -218,14 +271,14 @@ def _check_units(path: Path, columns: dict[str, np.ndarray], line_numbers: np.nd
         raise MeasurementError(
             f"{path}, line {line_numbers[i]}, column wavelength_nm: wavelength "
             f"{columns['wavelength_nm'][i]:g} nm is below {MICRONS_BELOW:g} nm; looks like µm: "
-            "write the wavelengths in nm"
+            "name the column wavelength_um"
         )
     psi, delta = columns["psi_deg"], np.abs(columns["delta_deg"])
     if psi.max() < RADIANS_BELOW and delta.max() <= np.pi + 5e-5:
         raise MeasurementError(
             f"{path}, columns psi_deg and delta_deg: every psi lies within [0, {psi.max():g}] "
-            f"and every |Delta| within {delta.max():g} degrees; looks like radians: write both "
-            "in degrees"
+            f"and every |Delta| within {delta.max():g} degrees; looks like radians: name the "
+            "columns psi_rad and delta_rad"
         )
 
 
