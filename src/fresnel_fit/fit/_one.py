@@ -79,7 +79,9 @@ VAGUE = (
 #: The bits of the two that count points (a joint fit sets them for a whole group).
 VAGUE_FEW = VAGUE.index(f"fewer than {POINTS_PER_PARAMETER} points per free parameter")
 VAGUE_NO_DOF = VAGUE.index("no degrees of freedom left")
-VAGUE_WIDE, VAGUE_BOUND = len(VAGUE) - 2, len(VAGUE) - 1
+#: The bits of the two that its bounds set (:func:`_bounded`).
+VAGUE_WIDE = VAGUE.index("an error bar is wider than its parameter's bounds")
+VAGUE_BOUND = VAGUE.index("a parameter rests on a bound (the data pull it further)")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
