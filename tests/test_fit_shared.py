@@ -306,3 +306,20 @@ def test_a_partly_shared_fit_reports_a_twin_its_data_cannot_exclude() -> None:
         found = sorted([float(fit["n"][i]), fit.alternatives[i][0]["n"]])
         np.testing.assert_allclose(found, [1 / 1.5, 1.5], rtol=1e-3)
         assert "cannot tell n = " in fit.reason[i]
+
+
+def test_a_shared_offset_on_one_members_bound_flags_every_member() -> None:
+    """One goniometer zero for a curve to 88 degrees and one to 70: the group's box stops
+    the offset at 2 degrees (the first curve's grazing); resting there, the shared value
+    describes no minimum for either curve, so both are flagged, not only the first."""
+    theta = np.stack([np.linspace(5.0, 88.0, 25), np.linspace(5.0, 70.0, 25)])
+    rng = np.random.default_rng(8)
+    clean = np.stack([reflectance(t + 1.5, n, 0.0) for t, n in zip(theta, (1.5, 1.6), strict=True)])
+    data = 0.93 * clean + rng.normal(0.0, SIGMA, clean.shape)
+    fit = ff.fit_ior(
+        theta, data, sigma=SIGMA, free_scale=True, free_theta_offset=True,
+        shared=("theta_offset_deg",),
+    )  # fmt: skip
+    np.testing.assert_array_equal(fit["theta_offset_deg"], 2.0)  # on the bound
+    assert fit.poorly_determined.all()
+    assert all("rests on a bound" in reason for reason in fit.reason)

@@ -37,6 +37,7 @@ from jax import Array
 from .._compile import FIT_OPTIONS, Jitted
 from ._one import (
     POINTS_PER_PARAMETER,
+    VAGUE_BOUND,
     VAGUE_FEW,
     VAGUE_NO_DOF,
     Curve,
@@ -334,13 +335,26 @@ def _summary_program(plan: Plan) -> Any:
         # ones too, so the group's few points and its degrees of freedom flag every member.
         charged = total(jnp.where(m > 0, own, 0)) + len(plan.shared)
         few = total(m) < POINTS_PER_PARAMETER * charged
-        group_bits = (few.astype(jnp.int32) << VAGUE_FEW) | (
-            (dof <= 0).astype(jnp.int32) << VAGUE_NO_DOF
+        group_bits = (
+            (few.astype(jnp.int32) << VAGUE_FEW)
+            | ((dof <= 0).astype(jnp.int32) << VAGUE_NO_DOF)
+            | (_shared_on_bound(plan, clean, group, z).astype(jnp.int32) << VAGUE_BOUND)
         )
         fields["vague"] = fields["vague"] | group_bits[group]
         return fields, problem, m
 
     return Jitted(run, FIT_OPTIONS)
+
+
+def _shared_on_bound(plan: Plan, clean: Curve, group: Array, z: Array) -> Array:
+    """Per group, whether a shared value rests on a bound of the group's box, which may be
+    one member's alone (an offset's, from its largest angle): every member is flagged."""
+    lower, upper = _boxes(plan, clean, group)[1]
+    value = jax.ops.segment_max(z[:, plan.shared_index], group, num_segments=plan.groups)
+    square = np.array(
+        [plan.full.free_parameters[j].transform == "square" for j in plan.shared_index]
+    )
+    return jnp.any(((value <= lower) & ~square) | (value >= upper), axis=-1)
 
 
 # --- the driver -----------------------------------------------------------------------------
