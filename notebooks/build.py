@@ -389,7 +389,9 @@ print(f"F0 = {np.round(f0_dl, 4)}; edge at 80 deg = {np.round(edge_dl, 4)}, spre
     ),
     (
         "code",
-        """kk_knots = ff.kramers_kronig_residual(np.asarray(knots), np.asarray(n), np.asarray(k)).relative
+        """# the knots' spectrum is what rgb_f0 integrates: linear between them, on the model's grid
+knot_n, knot_k = (np.interp(wavelengths, knots, np.asarray(x)) for x in (n, k))
+kk_knots = ff.kramers_kronig_residual(np.asarray(wavelengths), knot_n, knot_k).relative
 kk_dl = ff.kramers_kronig_residual(np.asarray(wavelengths), np.asarray(n_dl), np.asarray(k_dl)).relative
 print(f"Kramers-Kronig residual (RMS of eps_1 - KK(eps_2) over RMS |eps|): nine knots {kk_knots:.3g}, "
       f"Drude-Lorentz {kk_dl:.2g}")

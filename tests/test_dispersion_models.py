@@ -11,6 +11,7 @@ import pytest
 import scipy.integrate
 
 import fresnel_fit as ff
+from fresnel_fit.dispersion._kramers_kronig import MIN_WAVELENGTHS
 
 d = ff.dispersion
 SILICA = {"B1": 0.6961663, "C1": 0.0684043**2, "B2": 0.4079426, "C2": 0.1162414**2,
@@ -137,6 +138,28 @@ def test_kramers_kronig_residual_tells_consistent_spectra_from_inconsistent_ones
     assert ff.kramers_kronig_residual(w, np.asarray(n) * ripple, k).relative > 7e-3
     n, k = d.DrudeLorentz(5).nk(w, d.RAKIC["gold"])
     assert ff.kramers_kronig_residual(w, n, np.asarray(k) * ripple).relative > 7e-3
+
+
+def test_kramers_kronig_residual_needs_more_points_than_its_background_can_fit() -> None:
+    """With 6-8 wavelengths the six background terms fitted any spectrum exactly: random
+    n, k came out 'consistent' to 1e-13. The fewest wavelengths now taken leave random
+    spectra far from consistent and a Drude-Lorentz metal at its floor."""
+    rng = np.random.default_rng(0)
+    w = np.linspace(380.0, 780.0, MIN_WAVELENGTHS)
+    for _ in range(20):
+        n, k = rng.uniform(0.2, 2.0, w.size), rng.uniform(0.0, 4.0, w.size)
+        assert ff.kramers_kronig_residual(w, n, k).relative > 0.1
+    n, k = d.DrudeLorentz(5).nk(w, d.RAKIC["gold"])
+    assert ff.kramers_kronig_residual(w, n, k).relative < 3e-3
+    few = np.linspace(380.0, 780.0, MIN_WAVELENGTHS - 1)
+    ones = np.ones(few.size)
+    for args, words in (
+        ((few, ones, ones), "needs 14 or more"),
+        ((w, np.full(w.size, np.nan), np.ones(w.size)), "n: every value finite"),
+        ((w, np.ones(w.size), -np.ones(w.size)), "k: every value finite and >= 0"),
+    ):
+        with pytest.raises(ValueError, match=words):
+            ff.kramers_kronig_residual(*args)
 
 
 def test_tabulated_interpolates_and_knows_its_range() -> None:

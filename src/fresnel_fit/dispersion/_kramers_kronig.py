@@ -33,6 +33,9 @@ from ._base import HC_EV_NM
 
 __all__ = ["KramersKronigResidual", "kramers_kronig_residual"]
 
+#: Fewest wavelengths measured: twice as many points between the ends as background terms.
+MIN_WAVELENGTHS = 14
+
 
 @dataclasses.dataclass(frozen=True)
 class KramersKronigResidual:
@@ -84,7 +87,9 @@ def kramers_kronig_residual(wavelength_nm: Any, n: Any, k: Any) -> KramersKronig
     Parameters
     ----------
     wavelength_nm, n, k
-        The spectrum, at 6 wavelengths or more (any order, each once).
+        The spectrum, at :data:`MIN_WAVELENGTHS` wavelengths or more (any order, each once;
+        ``n > 0`` and ``k >= 0``, finite): the background has six terms, fitted to the
+        points between the ends, and with few more points than terms it fits any spectrum.
 
     Examples
     --------
@@ -97,10 +102,19 @@ def kramers_kronig_residual(wavelength_nm: Any, n: Any, k: Any) -> KramersKronig
     """
     w = np.asarray(wavelength_nm, float)
     n_, k_ = np.asarray(n, float), np.asarray(k, float)
-    if w.ndim != 1 or n_.shape != w.shape or k_.shape != w.shape or w.size < 6:
-        raise ValueError("kramers_kronig_residual: give 1-d wavelength_nm, n, k of one length >= 6")
+    if w.ndim != 1 or n_.shape != w.shape or k_.shape != w.shape:
+        raise ValueError("kramers_kronig_residual: give 1-d wavelength_nm, n, k of one length")
+    if w.size < MIN_WAVELENGTHS:
+        raise ValueError(
+            f"wavelength_nm: {w.size} wavelengths; the residual needs {MIN_WAVELENGTHS} or more "
+            "(with fewer its six background terms fit any spectrum): interpolate onto more"
+        )
     if not np.all(np.isfinite(w) & (w > 0)) or np.unique(w).size != w.size:
         raise ValueError("wavelength_nm: finite, > 0 and each wavelength once")
+    if not np.all(np.isfinite(n_) & (n_ > 0)):
+        raise ValueError("n: every value finite and > 0")
+    if not np.all(np.isfinite(k_) & (k_ >= 0)):
+        raise ValueError("k: every value finite and >= 0 (n + ik, k absorbs)")
     order = np.argsort(-w)  # increasing energy
     energy = HC_EV_NM / w[order]
     eps1 = (n_ * n_ - k_ * k_)[order]
