@@ -134,3 +134,31 @@ def test_schlick_error_of_a_library_material(capsys):
         assert main(["schlick-error", *argv]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and message in err, err
+
+
+def test_rgb_errors_are_the_illuminants_named(capsys):
+    """The Schlick and F82 errors are computed under --illuminant (they had been D65's
+    under any name), and an unknown illuminant is one line (it was a traceback)."""
+    assert main(["rgb", "--material", "gold", "--illuminant", "A", "--json"]) == 0
+    under_a = json.loads(capsys.readouterr().out)
+    expected = ff.renderer_error(*_gold_spectrum(), illuminant="A")
+    assert {k: under_a[k] for k in expected} == pytest.approx(expected)
+    assert under_a["max_rgb_error_schlick"] != pytest.approx(
+        ff.renderer_error(*_gold_spectrum())["max_rgb_error_schlick"]
+    )
+    assert main(["rgb", "--material", "gold", "--illuminant", "XYZ"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--illuminant: unknown 'XYZ'" in err
+
+
+def _gold_spectrum():
+    gold = ff.materials.load("gold")
+    return gold.wavelength_nm, gold.n, gold.k
+
+
+def test_rgb_of_an_index_no_formula_evaluates_is_refused(tmp_path, capsys):
+    path = tmp_path / "huge.csv"
+    path.write_text("wavelength_nm,n,k\n380,1e300,0\n780,1e300,0\n")
+    assert main(["rgb", "--nk-csv", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the spectrum gives no colour" in err

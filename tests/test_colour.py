@@ -187,3 +187,24 @@ def test_rgb_and_materials_commands(capsys):
     assert main(["rgb", "--material", "mithril"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--material" in err
+
+
+@pytest.mark.parametrize(
+    ("call", "words"),
+    [
+        (lambda: ff.rgb_f0([550.0], [0.4], [2.5]), "two wavelengths or more"),
+        (lambda: ff.rgb_f0([900.0, 1000.0], [0.2, 0.2], [5.0, 6.0]), "outside the visible"),
+        (lambda: ff.rgb_reflectance([400.0, 700.0], [1.5, 1.5], [0, 0], [180.0]), "theta_deg"),
+        (lambda: ff.rgb_reflectance([400.0, 700.0], [1.5, 1.5], [0, 0], [-10.0]), "theta_deg"),
+        (lambda: ff.rgb_f0([400.0, 700.0], [1.5, 1.5], [0, 0],
+                           observer="CIE 2015 2 Degree Standard Observer"), "observer"),
+        (lambda: ff.rgb_f0([400.0, 700.0], [1.5, 1.5], [0, 0],
+                           observer="Stockman & Sharpe 2 Degree Cone Fundamentals"), "observer"),
+    ],
+)  # fmt: skip
+def test_colours_that_would_be_made_up_are_refused(call, words):
+    """One wavelength had given grey, an infrared spectrum a colour held from 780 nm, an
+    angle of 180 degrees grazing light, a 2015 observer a KeyError."""
+    with pytest.raises(ValueError, match=words) as error:
+        call()
+    assert "\n" not in str(error.value)

@@ -115,11 +115,19 @@ def rgb_command(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     options = {"colourspace": args.colourspace, "illuminant": args.illuminant}
-    with jax.enable_x64(True):
-        f0 = np.asarray(rgb_f0(wavelength, n, k, **options))
-        tint = np.asarray(rgb_f82_tint(wavelength, n, k, **options))
-        f0_srgb = np.asarray(rgb_f0(wavelength, n, k, illuminant=args.illuminant))
-    errors = renderer_error(wavelength, n, k, colourspace=args.colourspace)
+    try:
+        with jax.enable_x64(True):
+            f0 = np.asarray(rgb_f0(wavelength, n, k, **options))
+            tint = np.asarray(rgb_f82_tint(wavelength, n, k, **options))
+            f0_srgb = np.asarray(rgb_f0(wavelength, n, k, illuminant=args.illuminant))
+        errors = renderer_error(wavelength, n, k, **options)
+    except ValueError as error:  # the illuminant's name: the colourspace's argparse checks
+        raise UsageError(f"--{error}") from None
+    if not np.all(np.isfinite(f0) & np.isfinite(tint)):
+        raise UsageError(
+            f"{label}: the spectrum gives no colour (F0 is not a number): an index the "
+            "formulas cannot evaluate (n <= 0, k < 0, or too large to square); check n and k"
+        )
     out = {
         "material": label,
         "colourspace": args.colourspace,

@@ -61,8 +61,14 @@ def colour_matrix(
         )
     if illuminant not in colour.SDS_ILLUMINANTS:
         raise ValueError(f"illuminant: unknown {illuminant!r} (colour.SDS_ILLUMINANTS)")
-    if observer not in colour.MSDS_CMFS:
-        raise ValueError(f"observer: unknown {observer!r} (colour.MSDS_CMFS)")
+    # XYZ colour matching functions with the illuminants' whites: not cone fundamentals,
+    # RGB matching functions, or the 2015 observers, which colour-science gives no whites
+    observers = [o for o in colour.CCS_ILLUMINANTS if o in colour.MSDS_CMFS]
+    if observer not in observers or illuminant not in colour.CCS_ILLUMINANTS[observer]:
+        raise ValueError(
+            f"observer: {observer!r} with illuminant {illuminant!r} has no XYZ colour matching "
+            f"functions and white here; use one of {', '.join(map(repr, observers[:2]))}"
+        )
     shape = colour.SpectralShape(GRID_NM[0], GRID_NM[-1], GRID_NM[1] - GRID_NM[0])
     cmfs = colour.MSDS_CMFS[observer].copy().align(shape).values  # (L, 3)
     light = colour.SDS_ILLUMINANTS[illuminant].copy().align(shape).values  # (L,)
@@ -76,12 +82,22 @@ def colour_matrix(
 
 
 def _on_grid(wavelength_nm: Any, values: Any) -> Array:
-    """Linear interpolation onto GRID_NM along the last axis (held constant at the ends)."""
+    """Linear interpolation onto GRID_NM along the last axis (held constant at the ends).
+    A spectrum of one wavelength, or none within the grid, would be a colour held from
+    elsewhere: refused."""
     w = np.asarray(wavelength_nm, dtype=np.float64)
-    if w.ndim != 1 or w.size < 1:
-        raise ValueError("wavelength_nm: expected a 1-d array of at least one wavelength")
+    if w.ndim != 1 or w.size < 2:
+        raise ValueError(
+            "wavelength_nm: expected a 1-d array of two wavelengths or more (a colour needs a "
+            "spectrum; at one wavelength, f0_from_ior gives F0)"
+        )
     if not (np.all(np.isfinite(w)) and np.all(w > 0)) or np.any(np.diff(w) <= 0):
         raise ValueError("wavelength_nm: wavelengths must be finite, > 0 and increasing")
+    if w[-1] < GRID_NM[0] or w[0] > GRID_NM[-1]:
+        raise ValueError(
+            f"wavelength_nm: {w[0]:g}-{w[-1]:g} nm lies outside the visible, "
+            f"{GRID_NM[0]:g}-{GRID_NM[-1]:g} nm; a colour needs n, k there"
+        )
     v = jnp.asarray(values)
     v = jnp.broadcast_to(v, (*v.shape[:-1], w.size)) if v.ndim else jnp.broadcast_to(v, w.shape)
     interp = functools.partial(jnp.interp, jnp.asarray(GRID_NM, v.dtype), jnp.asarray(w, v.dtype))
@@ -127,6 +143,10 @@ def rgb_reflectance(
     matrix = colour_matrix(colourspace, illuminant, observer)
     n_grid = _on_grid(wavelength_nm, jnp.asarray(n))
     k_grid = _on_grid(wavelength_nm, jnp.asarray(k, n_grid.dtype))
+    if not isinstance(theta_deg, jax.core.Tracer):
+        theta = np.asarray(theta_deg, float)
+        if not np.all((theta >= 0) & (theta <= 90)):
+            raise ValueError("theta_deg: every angle within [0, 90] degrees")
     cos = jnp.cos(jnp.radians(jnp.asarray(theta_deg, n_grid.dtype)))
     return _rgb(spectral_reflectance(GRID_NM, n_grid, k_grid, cos, n_i=n_i), matrix)
 
@@ -184,6 +204,7 @@ def renderer_error(
     *,
     n_i: float = 1.0,
     colourspace: str = "sRGB",
+    illuminant: str = "D65",
     theta_deg: Any = None,
 ) -> dict[str, float]:
     """How far the renderer's models are from the spectrally exact colour, over angle.
@@ -197,14 +218,11 @@ def renderer_error(
     import colour
 
     theta = np.linspace(0, 90, 181) if theta_deg is None else np.asarray(theta_deg, float)
+    options = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}
     with jax.enable_x64(True):
-        exact = np.asarray(
-            rgb_reflectance(wavelength_nm, n, k, theta, n_i=n_i, colourspace=colourspace)
-        )
-        f0 = np.clip(
-            np.asarray(rgb_f0(wavelength_nm, n, k, n_i=n_i, colourspace=colourspace)), 0, 1
-        )
-        tint = np.asarray(rgb_f82_tint(wavelength_nm, n, k, n_i=n_i, colourspace=colourspace))
+        exact = np.asarray(rgb_reflectance(wavelength_nm, n, k, theta, **options))
+        f0 = np.clip(np.asarray(rgb_f0(wavelength_nm, n, k, **options)), 0, 1)
+        tint = np.asarray(rgb_f82_tint(wavelength_nm, n, k, **options))
         cos = np.cos(np.radians(theta))[:, None]
         models = {
             "schlick": np.asarray(schlick(cos, f0)),
