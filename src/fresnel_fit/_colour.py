@@ -189,7 +189,7 @@ def rgb_f82_tint(
     """Per-channel F82 tint: the exact RGB reflectance at ``cos theta = 1/7`` over
     Schlick's with ``rgb_f0``, so that ``schlick_f82(1/7, rgb_f0, tint)`` is exact there.
     """
-    options = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}
+    options: dict[str, Any] = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}
     f0 = rgb_f0(wavelength_nm, n, k, observer=observer, **options)
     theta_bar = float(np.degrees(np.arccos(MU_BAR)))
     at_bar = rgb_reflectance(wavelength_nm, n, k, theta_bar, observer=observer, **options)
@@ -218,7 +218,7 @@ def renderer_error(
     import colour
 
     theta = np.linspace(0, 90, 181) if theta_deg is None else np.asarray(theta_deg, float)
-    options = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}
+    options: dict[str, Any] = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}
     with jax.enable_x64(True):
         exact = np.asarray(rgb_reflectance(wavelength_nm, n, k, theta, **options))
         f0 = np.clip(np.asarray(rgb_f0(wavelength_nm, n, k, **options)), 0, 1)
