@@ -205,3 +205,21 @@ def test_the_reflectance_is_differentiated_through_the_index_exactly(spec, polar
         for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
             assert np.all(np.isfinite(a))
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_sellmeier_short_of_a_pole_is_a_lossless_reflection_band() -> None:
+    """Malitson's silica at 9-9.5 um, short of its 9.9 um pole: n**2 < 0, so the index is
+    i sqrt(-n**2) (it had been 0, inside the model's stated range)."""
+    silica = {"B1": 0.6961663, "C1": 0.0684043**2, "B2": 0.4079426, "C2": 0.1162414**2,
+              "B3": 0.8974794, "C3": 9.896161**2}  # fmt: skip
+    model = d.Sellmeier(3)
+    with jax.enable_x64(True):
+        for w in (9000.0, 9500.0):
+            lam2 = (w / 1000.0) ** 2
+            n2 = 1 + sum(silica[f"B{j}"] * lam2 / (lam2 - silica[f"C{j}"]) for j in (1, 2, 3))
+            assert n2 < 0
+            index = complex(model(w, silica))
+            assert index.real == 0.0 and index.imag == pytest.approx(np.sqrt(-n2), rel=1e-12)
+            at = jnp.asarray(w)
+            grad = jax.grad(lambda b, at=at: model.nk(at, {**silica, "B3": b})[1])(0.8974794)
+            assert np.isfinite(float(grad)) and float(grad) > 0

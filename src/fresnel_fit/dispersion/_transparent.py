@@ -11,9 +11,8 @@ import dataclasses
 import jax.numpy as jnp
 from jax import Array
 
-from .._safe import safe_sqrt
 from ..fit._model import Parameter
-from ._base import Dispersion, Params, energy_ev
+from ._base import Dispersion, Params, energy_ev, nk_from_epsilon
 
 __all__ = ["Cauchy", "Sellmeier"]
 
@@ -74,7 +73,8 @@ class Cauchy(Dispersion):
 class Sellmeier(Dispersion):
     """Sellmeier's ``n**2 = 1 + sum_j B_j lambda**2 / (lambda**2 - C_j)`` (lambda in um,
     ``C_j`` in um**2: the Schott catalogue's form; Malitson's ``lambda_j**2 = C_j``), one
-    to three terms, ``k = 0``.
+    to three terms, ``k = 0`` (but where ``n**2 < 0``, just short of a pole: there the index
+    is ``i sqrt(-n**2)``, a lossless reflection band).
 
     The lossless limit of Lorentz oscillators at ``sqrt(C_j)``: Kramers–Kronig consistent
     with absorption lines at those wavelengths, outside the fitted range. Valid away from
@@ -117,6 +117,6 @@ class Sellmeier(Dispersion):
         n2 = jnp.ones_like(lam2)
         for j in range(1, self.n_terms + 1):
             n2 = n2 + params[f"B{j}"] * lam2 / (lam2 - params[f"C{j}"])
-        # n**2 <= 0 only on the short side of a pole: n = 0 there, zero gradient, not NaN
-        n = safe_sqrt(n2)
-        return n, jnp.zeros_like(n)
+        # n**2 < 0 on the short side of a pole (a lossless reflection band): the index is
+        # i sqrt(-n**2) there, R = 1; nk_from_epsilon keeps values and gradients finite
+        return nk_from_epsilon(n2, jnp.zeros_like(n2))
