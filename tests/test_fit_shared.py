@@ -210,8 +210,46 @@ def test_cli_shares_a_scale_per_file(tmp_path, capsys) -> None:
     scales = {r["scale"] for r in records}
     assert len(scales) == 1 and abs(scales.pop() - 0.97) < 3 * records[0]["scale_stderr"]
     assert all(r["shared"] == ["scale"] for r in records)
-    assert main(["fit", str(path), "--shared", "scale"]) == 2
+    assert main(["fit", str(path), "--model", "conductor", "--shared", "scale"]) == 2
     assert "add --free-scale" in capsys.readouterr().err
+
+
+def _metal_file(path, angles_at_650=None):
+    data = curves(0.97, seed=11)
+    lines = ["theta_deg,R,sigma,wavelength_nm"]
+    for w, row in zip((450, 500, 550, 600, 650), data, strict=True):
+        keep = slice(None) if w != 650 or angles_at_650 is None else slice(0, angles_at_650)
+        lines += [f"{t:g},{r:.6f},{SIGMA:g},{w}" for t, r in zip(THETA[keep], row[keep],
+                                                                 strict=True)]  # fmt: skip
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("options", "words"),
+    [
+        (["--free-scale", "--shared", "scale"], "--shared with --model auto"),
+        (["--model", "conductor", "--shared", "foo"], "--shared foo: the conductor model has no"),
+        (["--model", "dielectric", "--shared", "k"], "--shared k: the dielectric model has no"),
+    ],
+)
+def test_cli_shared_names_it_cannot_fit_are_one_line(tmp_path, capsys, options, words) -> None:
+    """They had ended in a traceback, exit 1; auto would hold two shared values at once."""
+    path = _metal_file(tmp_path / "metal.csv")
+    assert main(["fit", str(path), *options]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err and "Traceback" not in err
+
+
+def test_cli_a_curve_needs_points_for_its_own_parameters_only(tmp_path, capsys) -> None:
+    """Two points at 650 nm: enough for n and k with the scale shared by the file (the
+    check had counted the shared scale as the curve's own and refused the file)."""
+    path = _metal_file(tmp_path / "metal.csv", angles_at_650=2)
+    code = main(["fit", str(path), "--model", "conductor", "--free-scale", "--shared", "scale",
+                 "--json"])  # fmt: skip
+    records = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(records) == 5
+    assert records[-1]["num_points"] == 2 and records[-1]["poorly_determined"]
 
 
 def test_the_damping_stays_finite_where_no_decrease_was_predicted() -> None:
@@ -323,3 +361,20 @@ def test_a_shared_offset_on_one_members_bound_flags_every_member() -> None:
     np.testing.assert_array_equal(fit["theta_offset_deg"], 2.0)  # on the bound
     assert fit.poorly_determined.all()
     assert all("rests on a bound" in reason for reason in fit.reason)
+
+
+def test_a_joint_fit_with_k_held_at_zero_by_its_bound_converges() -> None:
+    """Two absorbing and two transparent curves, one scale: the transparent curves' k**2
+    sits on its bound 0 with the gradient pushing out. Solved for and clipped, it had given
+    the other parameters steps for a move the box forbids, and the joint solve crawled past
+    its step limit ('did not converge' on every curve, in 3 seeds of 5)."""
+    theta = np.arange(0.0, 89.0, 4.0)
+    truths = [(2.2, 1.6), (2.6, 0.9), (2.35, 0.0), (2.3, 0.0)]
+    clean = np.stack([reflectance(theta, n, k) for n, k in truths])
+    for seed in range(100, 105):
+        rng = np.random.default_rng(seed)
+        data = 0.96 * clean + rng.normal(0.0, SIGMA, clean.shape)
+        fit = ff.fit_nk(theta, data, sigma=SIGMA, free_scale=True, shared=("scale",))
+        assert fit.converged.all() and not fit.misfit.any(), seed
+        assert np.all(np.abs(fit["scale"] - 0.96) < 4 * fit.error("scale"))
+        assert np.all(np.abs(fit["n"] - [n for n, _ in truths]) < 4 * fit.error("n"))

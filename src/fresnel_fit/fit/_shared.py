@@ -171,6 +171,27 @@ def _step(
     return d_own, d_shared
 
 
+def _held(own: Array, box: tuple[Array, Array], g_own: Array) -> Array:
+    """Each curve's own parameters on a bound that the gradient pushes outwards (``k**2``
+    at 0 for a transparent curve): held for the step (projected Newton with an active set,
+    as the one-curve solver does). Solving for them and clipping would give the others a
+    step computed for a move the box forbids, and the joint solve would crawl."""
+    lower, upper = box
+    held: Array = ((own <= lower) & (g_own > 0)) | ((own >= upper) & (g_own < 0))
+    return held
+
+
+def _holding(blocks: tuple[Array, ...], held: Array) -> tuple[Array, ...]:
+    """The normal blocks with the ``held`` own parameters taken out: their rows and columns
+    zero but a unit diagonal, and no gradient, so their step is 0."""
+    a, b, c, g_own, g_shared, sse = blocks
+    either = held[..., :, None] | held[..., None, :]
+    eye = jnp.eye(a.shape[-1], dtype=a.dtype)
+    a = jnp.where(either, eye * held[..., :, None], a)
+    b = jnp.where(held[..., :, None], 0.0, b)
+    return a, b, c, jnp.where(held, 0.0, g_own), g_shared, sse
+
+
 def _predicted(blocks: tuple[Array, ...], d_own: Array, d_shared: Array) -> Array:
     """Each curve's decrease of chi-squared that the linearised residuals predict for the
     step ``(d_own, d_shared)``: ``-(2 g^T d + d^T J^T J d)``."""
@@ -243,7 +264,8 @@ def _joint_program(plan: Plan) -> Any:
 
         def body(state: Joint) -> Joint:
             state = jax.lax.cond(state.stale, refreshed, lambda state: state, state)
-            d_own, d_shared = _step(plan, state.blocks, group, state.damping)
+            held = _held(state.own, own_box, state.blocks[3])
+            d_own, d_shared = _step(plan, _holding(state.blocks, held), group, state.damping)
             own = jnp.clip(state.own + d_own, *own_box)
             shared = jnp.clip(state.shared + d_shared, *shared_box)
             new = group_sse(own, shared)
