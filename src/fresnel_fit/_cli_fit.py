@@ -36,8 +36,12 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
                 raise UsageError(f"--{option} {target}: refusing to write over an input file")
         if not Path(target).resolve().parent.is_dir():
             raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
-    needed = 2 if args.model in ("conductor", "auto") else 1
-    needed += int(args.free_scale) + int(args.free_theta_offset)
+    # a curve needs points for its own parameters; shared ones its file's points determine
+    shared = {n.strip() for n in (args.shared or "").split(",")}
+    own = ["n", "k"] if args.model in ("conductor", "auto") else ["n"]
+    nuisance = {"scale": args.free_scale, "theta_offset_deg": args.free_theta_offset}
+    own += [name for name, on in nuisance.items() if on]
+    needed = sum(name not in shared for name in own) or 1
     options = read_options(args)
     loaded = []
     progress = _Progress(len(inputs), "reading")
@@ -223,11 +227,23 @@ def _resume_plan(args: argparse.Namespace, data: list[Measurements]) -> ResumePl
 def _shared_names(args: argparse.Namespace) -> tuple[str, ...]:
     """--shared as parameter names, checked against what the fit frees."""
     names = tuple(n.strip() for n in args.shared.split(",") if n.strip())
+    if names and args.model == "auto":
+        raise UsageError(
+            "--shared with --model auto: auto chooses a model per curve, but a shared value "
+            "ties a file's curves into one fit of one model; give --model conductor (which "
+            "fits k = 0 too) or --model dielectric"
+        )
     nuisance = {"scale": "--free-scale", "theta_offset_deg": "--free-theta-offset"}
     for name in names:
         option = nuisance.get(name)
         if option and not getattr(args, option[2:].replace("-", "_")):
             raise UsageError(f"--shared {name}: {name} is not fitted; add {option}")
+        fitted = [*MODELS[args.model].names, *nuisance]
+        if name not in fitted:
+            raise UsageError(
+                f"--shared {name}: the {args.model} model has no {name!r}; it fits "
+                f"{', '.join(fitted)}"
+            )
     return names
 
 

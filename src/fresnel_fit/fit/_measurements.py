@@ -53,6 +53,8 @@ def fit_measurements(
     dielectric where k is consistent with 0 and bounded (``k_upper_95`` says how far);
     and, where the two fit alike but k is not bounded (n and k trade off), the conductor,
     flagged ambiguous with the dielectric among its alternatives. ``reason`` says which.
+    With ``shared`` it is refused: its two fits would hold two shared values, and a curve's
+    choice between them no one joint fit.
     """
     files = [measurements] if isinstance(measurements, Measurements) else list(measurements)
     groups: dict[str, list[tuple[int, int, Measurements, Any]]] = {}
@@ -61,6 +63,12 @@ def fit_measurements(
         for curve in data.curves:
             groups.setdefault(data.polarization, []).append((order, number, data, curve))
             order += 1
+    if shared and model == "auto":
+        raise ValueError(
+            "shared: auto chooses a model per curve, but a shared value ties a file's curves "
+            "into one fit of one model; give model='conductor' (which fits k = 0 too) or "
+            "'dielectric'"
+        )
     records: list[dict[str, Any] | None] = [None] * order
     options: dict[str, Any] = {
         "free_scale": free_scale,
