@@ -623,3 +623,21 @@ def test_cli_reads_an_odd_export_like_the_plain_file(capsys, tmp_path):
     assert abs(record["n"] - 1.5) < 1e-6, record
     notes = [line for line in err.splitlines() if ": note: " in line]
     assert len(notes) == 2 and "lines 1-2 before the header" in notes[0] and "'Temp'" in notes[1]
+
+
+def test_a_detector_scale_above_one_is_read_where_the_fit_frees_it(tmp_path, capsys):
+    """A bright metal 3 % high reaches R = 1.03: refused as noise by default, with the
+    option that explains it named, and read by fit --free-scale (it had been refused as
+    'looks like percent', whose advice gave scale = 0.0103)."""
+    from fresnel_fit.cli import main
+
+    theta = np.arange(0.0, 86.0, 5.0)
+    r = 1.03 * np.asarray(ff.conductor(np.cos(np.radians(theta)), 0.05, 3.7))
+    path = tmp_path / "silver.csv"
+    path.write_text("theta_deg,R,sigma\n" + _rows(theta, r, [1e-3] * theta.size, fmt="{!r}"))
+    with pytest.raises(ff.MeasurementError, match="or, for a detector's scale, --free-scale"):
+        ff.read_measurements(path)
+    assert ff.read_measurements(path, r_tolerance=0.25).curves[0].R.max() > 1.02
+    assert main(["fit", str(path), "--model", "conductor", "--free-scale", "--json"]) == 0
+    (record,) = json.loads(capsys.readouterr().out)
+    assert abs(record["scale"] - 1.03) < 4 * record["scale_stderr"]

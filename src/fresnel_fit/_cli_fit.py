@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ._cli_common import UsageError, format_value, plot_after_results, read_options
+from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
 from ._report import complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
@@ -43,6 +44,8 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     own += [name for name, on in nuisance.items() if on]
     needed = sum(name not in shared for name in own) or 1
     options = read_options(args)
+    if args.free_scale:  # a detector's scale may put R above 1, and the fit frees it
+        options["r_tolerance"] = SCALE_TOLERANCE
     loaded = []
     progress = _Progress(len(inputs), "reading")
     for i, path in enumerate(inputs):

@@ -11,6 +11,7 @@ import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,8 @@ __all__ = ["R_TOLERANCE", "Curve", "MeasurementError", "Measurements", "read_mea
 
 #: How far a measured reflectance may lie outside [0, 1] (noise) before it is rejected.
 R_TOLERANCE = 0.02
+#: How far above 1 a reflectance may lie where the fit frees a detector's scale.
+SCALE_TOLERANCE = 0.25
 #: The largest angle of a degrees column all of whose angles lie within [0, pi/2] that is
 #: still read as degrees: below it the column looks like radians.
 RADIANS_BELOW = 1.6
@@ -147,6 +150,7 @@ def read_measurements(
     radians: bool = False,
     polarization: str | None = None,
     strict: bool = False,
+    r_tolerance: float = R_TOLERANCE,
 ) -> Measurements:
     """Read and validate an angle-resolved reflectance file (see :mod:`fresnel_fit.io`).
 
@@ -175,6 +179,9 @@ def read_measurements(
         of ``R_s`` and ``R_p`` only that one is read). None: from the columns.
     strict
         Refuse columns of unknown names rather than ignore them with a note.
+    r_tolerance
+        How far a reflectance may lie outside ``[0, 1]``: noise (default), or a detector's
+        scale that the fit will free (``fit --free-scale`` reads R up to 1.25).
 
     Returns
     -------
@@ -206,7 +213,7 @@ def read_measurements(
     if not rows.count:
         raise MeasurementError(f"{path}: no data rows after the header on line {header.line}")
     values, row_lines = rows.values()
-    options = {"percent": percent, "radians": radians}
+    options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
     curves = _curves(path, layout, values, rows.units, row_lines, options)
     notes = _notes(path, header, ignored, layout)
     warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
@@ -295,10 +302,10 @@ def _angles(path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndar
 
 
 def _reflectance(
-    path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray
+    path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray, tol: float
 ) -> np.ndarray:
-    """Fractions within [0, 1] up to R_TOLERANCE; fractions up to 100 look like percent."""
-    name, tol = column.name, R_TOLERANCE
+    """Fractions within [0, 1] up to ``tol``; fractions up to 100 look like percent."""
+    name = column.name
     if unit == "percent":
         r: np.ndarray = v / 100.0
         bad = (r < -tol) | (r > 1 + tol)
@@ -315,10 +322,12 @@ def _reflectance(
     high = v > 1 + tol
     if high.any() and np.all((v >= -tol) & (v <= 100 * (1 + tol))):
         i = _first(high)
+        scaled = float(np.max(v)) <= 1 + SCALE_TOLERANCE  # a detector's scale, or percent
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {name}: reflectance {v[i]:g} is outside [0, 1] "
             "and every value lies within [0, 100]; looks like percent: use --percent "
             "(or name the column 'R (%)')"
+            + ("; or, for a detector's scale, --free-scale" if scaled else "")
         )
     i = _first(bad)
     raise MeasurementError(
@@ -376,7 +385,7 @@ def _curves(
     values: dict[int, np.ndarray],
     units: dict[int, str | None],
     lines: np.ndarray,
-    options: dict[str, bool],
+    options: dict[str, Any],
 ) -> tuple[Curve, ...]:
     t = layout.theta
     theta = _angles(
@@ -392,7 +401,7 @@ def _curves(
             "percent" if options["percent"] else units[c.index] or "fraction" for c in r_columns
         ]
         r = [
-            _reflectance(path, c, values[c.index], u, lines)
+            _reflectance(path, c, values[c.index], u, lines, options["r_tolerance"])
             for c, u in zip(r_columns, r_units, strict=True)
         ]
         sigma = None
