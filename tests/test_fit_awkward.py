@@ -703,3 +703,18 @@ def test_shared_names_one_parameter_as_a_string():
     by_name = ff.fit_ior(theta, r, sigma=SIGMA, free_scale=True, shared="scale")
     by_tuple = ff.fit_ior(theta, r, sigma=SIGMA, free_scale=True, shared=("scale",))
     np.testing.assert_array_equal(by_name.values, by_tuple.values)
+
+
+def test_a_bright_metal_measured_high_starts_at_the_scale_it_was_scored_at():
+    """Silver-like (0.05 + 3.1i) 1.5 % high, R above 1 near grazing: the scored starts
+    chose their basin at their best scale, but the solve began at scale 1, where no index
+    reaches the data; it ended at n = 0.0003, k = 0 (R = 1 everywhere), a misfit with
+    alternatives at n = 1e13 and 7e57. Started at the scored scale, it finds the metal."""
+    theta = np.arange(0.0, 86.1, 3.0)
+    clean = reflectance(theta, 0.05, 3.1)
+    for seed in (5, 8, 18, 20, 27, 38):  # 6 of 40 draws had ended so
+        rng = np.random.default_rng(seed)
+        r = 1.015 * clean + rng.normal(0.0, SIGMA, theta.shape)
+        fit = ff.fit_nk(theta, r, sigma=SIGMA, free_scale=True)
+        assert not fit.misfit and fit.chi2_dof < 2, seed
+        assert right(fit, {"n": 0.05, "k": 3.1, "scale": 1.015}, 4.0), seed

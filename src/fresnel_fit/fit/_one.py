@@ -299,10 +299,10 @@ def _candidates(setup: Setup, curve: Curve) -> Array:
     return jnp.where(free, candidates, curve.fixed)
 
 
-def _score(setup: Setup, curve: Curve, cos: Array, candidates: Array) -> Array:
+def _score(setup: Setup, curve: Curve, cos: Array, candidates: Array) -> tuple[Array, Array]:
     """Weighted sum of squares of each candidate on the scored points, in float32 (choosing
     a basin needs no more); with a free scale, each at its best scale (closed form, as R is
-    linear in it)."""
+    linear in it), which is returned too (else 1)."""
     low = jnp.float32
     index, counts = _score_index(curve.weight)
     c = cos[index].astype(low)
@@ -321,21 +321,27 @@ def _score(setup: Setup, curve: Curve, cos: Array, candidates: Array) -> Array:
     low_curve = curve._replace(n_i=curve.n_i.astype(low), wavelength_nm=wavelength)
     model_r = _evaluate(setup.model, fn, c[:, None], params, low_curve, setup.polarization)
     target, weight = r[..., None], w[..., None]
+    best_scale = jnp.ones(candidates.shape[0], low)
     if SCALE.name in setup.free:
         axes = tuple(range(model_r.ndim - 1))
         num = jnp.sum(weight**2 * model_r * target, axis=axes)
         den = jnp.sum(weight**2 * model_r * model_r, axis=axes)
-        model_r = model_r * jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 1.0)
+        fitted = (den > 0) & (num > 0)  # the scale's domain is > 0
+        best_scale = jnp.where(fitted, num / jnp.where(fitted, den, 1.0), 1.0)
+        model_r = model_r * best_scale
     misfit = (setup.model.residual(model_r, target) * weight) ** 2
     sse = jnp.sum(misfit.reshape(-1, misfit.shape[-1]), axis=0)
-    return jnp.where(jnp.isfinite(sse), sse, jnp.inf)
+    return jnp.where(jnp.isfinite(sse), sse, jnp.inf), best_scale
 
 
 def _basin_starts(setup: Setup, curve: Curve, cos: Array) -> tuple[Array, Array, Array]:
     """Each basin's best start (internal z), its score, and the best basin."""
     candidates = _candidates(setup, curve)
-    sse = _score(setup, curve, cos, candidates)
+    sse, best_scale = _score(setup, curve, cos, candidates)
     model = setup.model
+    if SCALE.name in setup.free:  # each start at the scale it was scored at
+        column = model.names.index(SCALE.name)
+        candidates = candidates.at[:, column].set(best_scale.astype(candidates.dtype))
     if model.basin is None:
         basin = jnp.zeros(candidates.shape[0], jnp.int32)
     else:
