@@ -161,10 +161,10 @@ class Numbers:
         try:
             value = float(plain)
         except ValueError:
-            shown = text if text.strip() else "an empty cell"
+            shown = repr(text) if text.strip() else "an empty cell"
             hint = " (a decimal comma? give --decimal ,)" if "," in text else ""
             raise MeasurementError(
-                f"{where}, column {column}: {shown!r} is not a number{hint}"
+                f"{where}, column {column}: {shown} is not a number{hint}"
             ) from None
         if not math.isfinite(value):
             raise MeasurementError(f"{where}, column {column}: non-finite value {text!r}")
