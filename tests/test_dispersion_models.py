@@ -223,3 +223,22 @@ def test_sellmeier_short_of_a_pole_is_a_lossless_reflection_band() -> None:
             at = jnp.asarray(w)
             grad = jax.grad(lambda b, at=at: model.nk(at, {**silica, "B3": b})[1])(0.8974794)
             assert np.isfinite(float(grad)) and float(grad) > 0
+
+
+def test_tables_and_wavelengths_no_index_comes_from_are_refused() -> None:
+    w = np.array([400.0, 500.0, 600.0])
+    cases = [
+        (np.array([1.5, -1.0, 1.5]), None, "n must be finite and > 0"),
+        (np.array([1.5, np.nan, 1.5]), None, "n must be finite"),
+        (np.full(3, 1.5), np.array([0.0, np.nan, 0.0]), "k must be finite"),
+    ]
+    for n, k, words in cases:
+        with pytest.raises(ValueError, match=words):
+            d.Tabulated(w, n, k)
+    with pytest.raises(ValueError, match="every wavelength finite and > 0 nm"):
+        d.Drude()(-5.0)
+    gold = ff.materials.load("gold")
+    with pytest.raises(TypeError, match="one wavelength"):
+        gold.at(np.array([500.0, 600.0]))
+    with pytest.raises(TypeError, match="expected a material's name"):
+        ff.materials.load(None)  # type: ignore[arg-type]

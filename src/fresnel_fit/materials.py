@@ -101,6 +101,11 @@ class Material:
 
     def at(self, wavelength_nm: float) -> tuple[float, float]:
         """``(n, k)`` at one wavelength, linearly interpolated (within the tabulated range)."""
+        if np.ndim(wavelength_nm) != 0:
+            raise TypeError(
+                "wavelength_nm: one wavelength; for many, use .dispersion(w) or np.interp on "
+                ".wavelength_nm, .n and .k"
+            )
         lo, hi = self.wavelength_nm[0], self.wavelength_nm[-1]
         if not lo <= wavelength_nm <= hi:
             raise ValueError(f"wavelength_nm: {wavelength_nm:g} is outside {lo:g}-{hi:g} nm")
@@ -165,6 +170,8 @@ def names() -> tuple[str, ...]:
 
 def load(name: str) -> Material:
     """A library material by name or alias, case-insensitively ("gold", "Au", "BK7")."""
+    if not isinstance(name, str):
+        raise TypeError(f"name: expected a material's name, got {name!r}; see names()")
     library = _library()
     wanted = name.strip().lower().replace(" ", "_")
     for material in library.values():

@@ -13,6 +13,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -112,7 +113,12 @@ class Dispersion:
         return n + 1j * k
 
     def __call__(self, wavelength_nm: ArrayLike, params: Params | None = None) -> Array:
-        """``n + ik`` at ``wavelength_nm``; ``params`` default to :meth:`typical`."""
+        """``n + ik`` at ``wavelength_nm``; ``params`` default to :meth:`typical`. A
+        wavelength <= 0 (given, not traced) is refused: the formulas' energies need > 0."""
+        if not isinstance(wavelength_nm, jax.core.Tracer):
+            w = np.asarray(wavelength_nm, float)
+            if not np.all(np.isfinite(w) & (w > 0)):
+                raise ValueError("wavelength_nm: every wavelength finite and > 0 nm")
         return self.index(wavelength_nm, self.typical() if params is None else params)
 
     def check_wavelengths(self, wavelength_nm: ArrayLike) -> None:

@@ -42,10 +42,12 @@ class Tabulated(Dispersion):
             raise ValueError(
                 "Tabulated: give wavelength_nm, n (and k) as 1-d arrays of one length >= 2"
             )
-        if np.any(np.diff(w) <= 0):
-            raise ValueError("Tabulated: wavelength_nm must increase strictly")
-        if np.any(k < 0):
-            raise ValueError("Tabulated: k must be >= 0 (the index is n + ik)")
+        if not np.all(np.isfinite(w) & (w > 0)) or np.any(np.diff(w) <= 0):
+            raise ValueError("Tabulated: wavelength_nm must be finite, > 0 and increase strictly")
+        if not np.all(np.isfinite(n) & (n > 0)):
+            raise ValueError("Tabulated: n must be finite and > 0")
+        if not np.all(np.isfinite(k) & (k >= 0)):
+            raise ValueError("Tabulated: k must be finite and >= 0 (the index is n + ik)")
         object.__setattr__(self, "wavelength_nm", w)
         object.__setattr__(self, "n", n)
         object.__setattr__(self, "k", k)
