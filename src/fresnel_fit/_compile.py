@@ -19,6 +19,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast, overload
 
 import jax
+import numpy as np
 
 __all__ = ["FIT_OPTIONS", "SINGLE_OPTIONS", "VECTOR_WIDTH_VARIABLE", "Jitted", "jit", "options"]
 
@@ -77,6 +78,7 @@ class Jitted:
         return self._top
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        args = tuple(_array_of_numbers(a) for a in args)
         if any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves((args, kwargs))):
             return self._plain(*args, **kwargs)
         top = self._top or self._built()
@@ -91,6 +93,15 @@ class Jitted:
     def lower(self, *args: Any, **kwargs: Any) -> Any:
         """``jax.jit(...).lower``: the compiled program's text and memory analysis."""
         return (self._top or self._built()).lower(*args, **kwargs)
+
+
+def _array_of_numbers(value: Any) -> Any:
+    """A list of numbers as a numpy array, as a user means ``[0.5, 1.0]``: jit would take it
+    for a pytree of scalars, which the functions' dtype rules cannot type. Anything else
+    as it is."""
+    if isinstance(value, list) and all(isinstance(v, (int, float, complex)) for v in value):
+        return np.asarray(value)
+    return value
 
 
 # Typed as jax.jit is: the result keeps the return type, and takes what jit takes (numpy
