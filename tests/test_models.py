@@ -515,8 +515,6 @@ def test_the_branch_free_form_of_g2_is_the_chosen_form_to_the_bit():
 def test_lists_of_numbers_are_arrays():
     """[0.5, 1.0] means an array: jit had taken it for a pytree of scalars and failed with
     'Cannot determine dtype of [JitTracer...]'."""
-    import numpy as np
-
     c = [0.5, 1.0]
     for fn, args in ((ff.dielectric, (1.5,)), (ff.conductor, (0.2, 3.0)), (ff.schlick, (0.04,))):
         np.testing.assert_array_equal(fn(c, *args), fn(np.asarray(c), *args))
