@@ -320,7 +320,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--files-per-batch: must be at least 1, got {args.files_per_batch}")
     if args.max_steps < 1:
         raise UsageError(f"--max-steps: must be at least 1, got {args.max_steps}")
-    _shared_names(args)
+    if args.stack is None and args.dispersion is None:  # those refuse --shared themselves
+        _shared_names(args)
     _check_outputs(args)
     if args.stack is not None:
         from . import _cli_stack_fit
