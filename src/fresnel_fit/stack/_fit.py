@@ -226,10 +226,11 @@ def _thinned(data: _Data, fringes: float) -> _Data:
     )
 
 
-def _indices(stack: Stack, wavelength_nm: float) -> np.ndarray:
-    """The media's indices at one wavelength (free parameters at their starts), compiled
-    once per stack description: a dispersion model evaluated op by op costs a compilation
-    per operation."""
+def _indices(stack: Stack, wavelength_nm: Any) -> np.ndarray:
+    """The media's indices (free parameters at their starts): at one wavelength, shape
+    ``(media,)``, or at each of an array's, ``(wavelengths, media)``. Compiled once per
+    stack description (and shape): a dispersion model evaluated op by op costs a
+    compilation per operation."""
     key = repr(stack)
     program = _INDICES.get(key)
     if program is None:
@@ -237,8 +238,8 @@ def _indices(stack: Stack, wavelength_nm: float) -> np.ndarray:
             _INDICES.pop(next(iter(_INDICES)))
         program = _INDICES[key] = jit(stack.indices)
     with jax.enable_x64(True):
-        index: np.ndarray = np.asarray(program(jnp.asarray([wavelength_nm])))[0]
-    return index
+        index: np.ndarray = np.asarray(program(jnp.atleast_1d(jnp.asarray(wavelength_nm))))
+    return index if np.ndim(wavelength_nm) else index[0]
 
 
 _INDICES: dict[str, Any] = {}
@@ -269,8 +270,7 @@ def _check_media(stack: Stack, data: _Data) -> None:
     (free parameters at their starts): n <= 0, k < 0, or an absorbing ambient, whose
     reflectance would be no number and the fit no fit."""
     wavelength_nm = np.unique(data.wavelength_nm)
-    with jax.enable_x64(True):
-        index = np.asarray(stack.indices(jnp.asarray(wavelength_nm, jnp.float64)))
+    index = _indices(stack, wavelength_nm)
     for j, label in enumerate(stack.labels):
         n, k = index[:, j].real, index[:, j].imag
         bad = ~((n > 0) & (k >= 0)) | ((j == 0) & (k != 0))
