@@ -18,6 +18,7 @@ file with fewer rows than curves is known to be incomplete). Readers that skip `
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -313,15 +314,17 @@ def _check_row(where: str, row: dict[str, str], inputs: dict[str, Input]) -> Non
             raise ResultsFileError(f"{where}, column {name}: {cell!r} is not a count; {fix}")
 
 
+@functools.lru_cache(maxsize=256)
 def _domain(model: Any, name: str) -> tuple[Callable[[float], bool], str] | None:
     """A column's allowed values and the words of its refusal: a parameter's domain (the
-    model's, or a nuisance parameter's), an error bar's, or a positive quantity's."""
+    model's, or a nuisance parameter's), an error bar's, or a positive quantity's. Cached:
+    it is asked for every cell of a file."""
     from .fit._model import SCALE, THETA_OFFSET  # late, as MODELS in _check_row
 
     parameters = {p.name: p for p in (*model.parameters, SCALE, THETA_OFFSET)}
     if name in parameters:
         p = parameters[name]
-        return (lambda v: bool(p.contains(v))), f"lies outside {p.domain}"
+        return (lambda v: bool(p.contains(v)[()])), f"lies outside {p.domain}"
     if name.endswith(_NUMBER_SUFFIXES) or name in ("rms", "chi2_dof"):
         return (lambda v: v >= 0), "is negative"
     if name in ("wavelength_nm", "n_i"):

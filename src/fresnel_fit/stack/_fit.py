@@ -351,8 +351,9 @@ def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]
     crossed with the free indices' starts (:func:`_index_axes`), every other parameter at
     its start; and the grid's shape."""
     base = np.array([p.starts[0] for p in model.parameters], float)
-    columns = [a.column for a in axes] + [col for col, _ in _index_axes(model)]
-    values = _coarsened(axes) + [v for _, v in _index_axes(model)]
+    indices = _index_axes(model)
+    columns = [a.column for a in axes] + [col for col, _ in indices]
+    values = _coarsened(axes) + [v for _, v in indices]
     if not columns:
         return base[None, :], (1,)
     mesh = np.meshgrid(*values, indexing="ij")
