@@ -229,8 +229,9 @@ def _metal_file(path, angles_at_650=None):
     ("options", "words"),
     [
         (["--free-scale", "--shared", "scale"], "--shared with --model auto"),
-        (["--model", "conductor", "--shared", "foo"], "--shared foo: the conductor model has no"),
-        (["--model", "dielectric", "--shared", "k"], "--shared k: the dielectric model has no"),
+        (["--model", "conductor", "--shared", "foo"], "--shared foo: the conductor model fits"),
+        (["--model", "dielectric", "--shared", "k"], "--shared k: the dielectric model fits n,"),
+        (["--model", "schlick", "--shared", "f90"], "fits f0, scale, theta_offset_deg (f90 held)"),
     ],
 )
 def test_cli_shared_names_it_cannot_fit_are_one_line(tmp_path, capsys, options, words) -> None:

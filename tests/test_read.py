@@ -638,6 +638,10 @@ def test_a_detector_scale_above_one_is_read_where_the_fit_frees_it(tmp_path, cap
     with pytest.raises(ff.MeasurementError, match="or, for a detector's scale, --free-scale"):
         ff.read_measurements(path)
     assert ff.read_measurements(path, r_tolerance=0.25).curves[0].R.max() > 1.02
+    negative = tmp_path / "negative.csv"  # a scale multiplies R: below 0 is still refused
+    negative.write_text("theta_deg,R\n0,0.04\n40,-0.2\n80,0.4\n")
+    with pytest.raises(ff.MeasurementError, match=r"noise tolerance 0\.02"):
+        ff.read_measurements(negative, r_tolerance=0.25)
     assert main(["fit", str(path), "--model", "conductor", "--free-scale", "--json"]) == 0
     (record,) = json.loads(capsys.readouterr().out)
     assert abs(record["scale"] - 1.03) < 4 * record["scale_stderr"]

@@ -241,11 +241,13 @@ def _shared_names(args: argparse.Namespace) -> tuple[str, ...]:
         option = nuisance.get(name)
         if option and not getattr(args, option[2:].replace("-", "_")):
             raise UsageError(f"--shared {name}: {name} is not fitted; add {option}")
-        fitted = [*MODELS[args.model].names, *nuisance]
+        model = MODELS[args.model]
+        fitted = [p.name for p in model.parameters if p.default is None] + list(nuisance)
         if name not in fitted:
+            held = [p.name for p in model.parameters if p.default is not None]
             raise UsageError(
-                f"--shared {name}: the {args.model} model has no {name!r}; it fits "
-                f"{', '.join(fitted)}"
+                f"--shared {name}: the {args.model} model fits {', '.join(fitted)}"
+                + (f" ({', '.join(held)} held)" if held else "")
             )
     return names
 

@@ -306,9 +306,10 @@ def _reflectance(
 ) -> np.ndarray:
     """Fractions within [0, 1] up to ``tol``; fractions up to 100 look like percent."""
     name = column.name
+    low = R_TOLERANCE  # a scale only multiplies R: below 0 is noise's, whatever ``tol``
     if unit == "percent":
         r: np.ndarray = v / 100.0
-        bad = (r < -tol) | (r > 1 + tol)
+        bad = (r < -low) | (r > 1 + tol)
         if bad.any():
             i = _first(bad)
             raise MeasurementError(
@@ -316,11 +317,11 @@ def _reflectance(
                 f"[0, 100] % (beyond the noise tolerance {100 * tol:g} %)"
             )
         return r
-    bad = (v < -tol) | (v > 1 + tol)
+    bad = (v < -low) | (v > 1 + tol)
     if not bad.any():
         return v
     high = v > 1 + tol
-    if high.any() and np.all((v >= -tol) & (v <= 100 * (1 + tol))):
+    if high.any() and np.all((v >= -low) & (v <= 100 * (1 + tol))):
         i = _first(high)
         scaled = float(np.max(v)) <= 1 + SCALE_TOLERANCE  # a detector's scale, or percent
         raise MeasurementError(
@@ -332,7 +333,7 @@ def _reflectance(
     i = _first(bad)
     raise MeasurementError(
         f"{path}, line {lines[i]}, column {name}: reflectance {v[i]:g} is outside [0, 1] "
-        f"(beyond the noise tolerance {tol:g})"
+        f"(beyond the noise tolerance {low if v[i] < 0 else tol:g})"
     )
 
 
