@@ -13,7 +13,7 @@ the truth in ``data/synthetic/stack_truth.csv``), in one process:
   every parameter lies within 4 sigma of the truth; and where the warm time goes (its
   private stages, timed apart: the grid's score on the thinned copy of the file, each
   minimum's solve there and its steps, the best's solve on every point, the forward model of
-  the 603 points, the media's indices at one wavelength);
+  the 603 points, the media's indices at the file's wavelengths);
 * pyElli (``Solver2x2``) on the same structure: its ``Cauchy`` (``n0 = A``, ``n1 = 1e4 B``:
   its wavelength in nm and a factor 100) and its ``TaucLorentz`` plus ``EpsilonInf``; its psi
   and Delta of the truth against fresnel-fit's (``Delta_pyElli = -Delta``), and with the
@@ -201,10 +201,10 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
 
     found = sf._from_ellipsometry(data)
     model = sf.stack_model(stack, found.kind)
-    axes = sf._thickness_axes(stack, model, found)
+    shortest = sf._check(stack, found, len(model.names))
+    axes = sf._thickness_axes(stack, model, found, shortest)
     thinned = sf._thinned(found, sf._fringes(axes, found))
     setup = sf._setup(model, model.names, found.polarization, sf.DEFAULT_SOLVER, 256)
-    w_min = float(np.min(found.wavelength_nm))
     lines: list[tuple[str, float, str]] = []
 
     def solve(curve: Any, z: Any, label: str) -> Any:
@@ -216,9 +216,10 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
         return out
 
     with jax.enable_x64(True):
-        seconds, _ = timed(lambda: sf._indices(stack, w_min), repeat)
+        wavelengths = np.unique(found.wavelength_nm)
+        seconds, _ = timed(lambda: sf._indices(stack, wavelengths), repeat)
         lines.append(
-            ("media's indices at one wavelength (compiled once; twice a fit)", seconds, "")
+            ("media's indices at the file's wavelengths (compiled once; once a fit)", seconds, "")
         )
         candidates, shape = sf._grid(model, axes)
         cap = jnp.asarray(256.0)
@@ -243,8 +244,8 @@ def stages(stack: ff.Stack, data: Any, x: dict[str, float], repeat: int) -> list
         best = min(thinned_out, key=lambda out: float(out.sse))
         d = float(best.values[column])
         solve(curve, jnp.asarray(best.z), f"solve from there (d = {d:.1f} nm) on {points} points")
-    total = 2 * lines[0][1] + sum(seconds for _, seconds, _ in lines[1:]) - lines[2][1]
-    lines.append(("sum: the indices twice, the grid, the solves", total, ""))
+    total = sum(seconds for _, seconds, _ in lines) - lines[2][1]
+    lines.append(("sum: the indices, the grid, the solves", total, ""))
     return [f"{label:62} {seconds * 1e3:8.2f} ms{note}" for label, seconds, note in lines]
 
 

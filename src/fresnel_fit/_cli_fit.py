@@ -17,7 +17,13 @@ from ._report import complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
 from ._resume import ResumePlan, plan_resume
 from ._write import check_output_path, output_lock
-from .fit._measurements import CHOICES, MODELS, fit_measurements, predicted_reflectance
+from .fit._measurements import (
+    AUTO_SHARED,
+    CHOICES,
+    MODELS,
+    fit_measurements,
+    predicted_reflectance,
+)
 from .io import MeasurementError, Measurements, read_measurements, write_results
 
 FIT_MODELS = CHOICES
@@ -38,7 +44,7 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
         if not Path(target).resolve().parent.is_dir():
             raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
     # a curve needs points for its own parameters; shared ones its file's points determine
-    shared = {n.strip() for n in (args.shared or "").split(",")}
+    shared = set(_listed(args.shared))
     own = ["n", "k"] if args.model in ("conductor", "auto") else ["n"]
     nuisance = {"scale": args.free_scale, "theta_offset_deg": args.free_theta_offset}
     own += [name for name, on in nuisance.items() if on]
@@ -227,15 +233,16 @@ def _resume_plan(args: argparse.Namespace, data: list[Measurements]) -> ResumePl
     return plan
 
 
+def _listed(text: str | None) -> tuple[str, ...]:
+    """The names of a comma-separated option (``--shared scale,n``)."""
+    return tuple(n.strip() for n in (text or "").split(",") if n.strip())
+
+
 def _shared_names(args: argparse.Namespace) -> tuple[str, ...]:
     """--shared as parameter names, checked against what the fit frees."""
-    names = tuple(n.strip() for n in args.shared.split(",") if n.strip())
+    names = _listed(args.shared)
     if names and args.model == "auto":
-        raise UsageError(
-            "--shared with --model auto: auto chooses a model per curve, but a shared value "
-            "ties a file's curves into one fit of one model; give --model conductor (which "
-            "fits k = 0 too) or --model dielectric"
-        )
+        raise UsageError(f"--shared with --model auto: {AUTO_SHARED}")
     nuisance = {"scale": "--free-scale", "theta_offset_deg": "--free-theta-offset"}
     for name in names:
         option = nuisance.get(name)

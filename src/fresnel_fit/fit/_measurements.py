@@ -31,6 +31,13 @@ MODELS = {"schlick": SCHLICK, "dielectric": DIELECTRIC, "conductor": CONDUCTOR}
 CHOICES = (*MODELS, "auto")
 
 
+#: Why ``model="auto"`` takes no shared parameters (the CLI says it too).
+AUTO_SHARED = (
+    "auto chooses a model per curve, but a shared value ties a file's curves into one fit "
+    "of one model; give the model: conductor (which fits k = 0 too) or dielectric"
+)
+
+
 def fit_measurements(
     measurements: Measurements | Sequence[Measurements],
     model: str | Model = "auto",
@@ -64,11 +71,7 @@ def fit_measurements(
             groups.setdefault(data.polarization, []).append((order, number, data, curve))
             order += 1
     if shared and model == "auto":
-        raise ValueError(
-            "shared: auto chooses a model per curve, but a shared value ties a file's curves "
-            "into one fit of one model; give model='conductor' (which fits k = 0 too) or "
-            "'dielectric'"
-        )
+        raise ValueError(f"shared: {AUTO_SHARED}")
     records: list[dict[str, Any] | None] = [None] * order
     options: dict[str, Any] = {
         "free_scale": free_scale,

@@ -672,12 +672,17 @@ def _bounded(setup: Setup, z: Array, stderr: Array, curve: Curve) -> Array:
     the data do not confine the parameter at all; a parameter on a bound of its box sits
     where the data pull it past, so its curvature error bar describes no minimum (``k`` at
     0 is the exception: its upper limit reports that)."""
-    lower, upper = box(setup, curve)
-    square = np.array([p.transform == "square" for p in setup.free_parameters])
     width = np.array([p.upper - p.lower for p in setup.free_parameters])
     wide = jnp.any(jnp.isfinite(stderr) & (stderr > width))
-    on_bound = jnp.any(((z <= lower) & ~square) | (z >= upper))
-    return (wide.astype(jnp.int32) << VAGUE_WIDE) | (on_bound.astype(jnp.int32) << VAGUE_BOUND)
+    resting = jnp.any(on_bound(z, *box(setup, curve), setup.square))
+    return (wide.astype(jnp.int32) << VAGUE_WIDE) | (resting.astype(jnp.int32) << VAGUE_BOUND)
+
+
+def on_bound(z: Array, lower: Array, upper: Array, square: np.ndarray) -> Array:
+    """Which internal coordinates rest on a bound of their box, but a ``"square"`` one at 0
+    (``k = 0``, whose upper limit reports it)."""
+    at: Array = ((z <= lower) & ~square) | (z >= upper)
+    return at
 
 
 def _embed(

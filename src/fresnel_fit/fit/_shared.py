@@ -47,9 +47,10 @@ from ._one import (
     _predict_q,
     _summary,
     box,
+    on_bound,
     q_of_z,
 )
-from ._solver import residual_and_normal
+from ._solver import pushed_out, residual_and_normal
 
 #: Joint Levenberg-Marquardt: steps, start damping, and the relative decrease of a group's
 #: chi-squared below which it has converged.
@@ -171,19 +172,12 @@ def _step(
     return d_own, d_shared
 
 
-def _held(own: Array, box: tuple[Array, Array], g_own: Array) -> Array:
-    """Each curve's own parameters on a bound that the gradient pushes outwards (``k**2``
-    at 0 for a transparent curve): held for the step (projected Newton with an active set,
-    as the one-curve solver does). Solving for them and clipping would give the others a
-    step computed for a move the box forbids, and the joint solve would crawl."""
-    lower, upper = box
-    held: Array = ((own <= lower) & (g_own > 0)) | ((own >= upper) & (g_own < 0))
-    return held
-
-
 def _holding(blocks: tuple[Array, ...], held: Array) -> tuple[Array, ...]:
-    """The normal blocks with the ``held`` own parameters taken out: their rows and columns
-    zero but a unit diagonal, and no gradient, so their step is 0."""
+    """The normal blocks with the ``held`` own parameters taken out (``k**2`` at 0 for a
+    transparent curve, pushed outwards: :func:`_solver.pushed_out`, as the one-curve solver
+    holds them): their rows and columns zero but a unit diagonal, and no gradient, so their
+    step is 0. Solved for and clipped, they would give the others a step computed for a
+    move the box forbids, and the joint solve would crawl."""
     a, b, c, g_own, g_shared, sse = blocks
     either = held[..., :, None] | held[..., None, :]
     eye = jnp.eye(a.shape[-1], dtype=a.dtype)
@@ -264,7 +258,7 @@ def _joint_program(plan: Plan) -> Any:
 
         def body(state: Joint) -> Joint:
             state = jax.lax.cond(state.stale, refreshed, lambda state: state, state)
-            held = _held(state.own, own_box, state.blocks[3])
+            held = pushed_out(state.own, *own_box, state.blocks[3])
             d_own, d_shared = _step(plan, _holding(state.blocks, held), group, state.damping)
             own = jnp.clip(state.own + d_own, *own_box)
             shared = jnp.clip(state.shared + d_shared, *shared_box)
@@ -373,10 +367,8 @@ def _shared_on_bound(plan: Plan, clean: Curve, group: Array, z: Array) -> Array:
     one member's alone (an offset's, from its largest angle): every member is flagged."""
     lower, upper = _boxes(plan, clean, group)[1]
     value = jax.ops.segment_max(z[:, plan.shared_index], group, num_segments=plan.groups)
-    square = np.array(
-        [plan.full.free_parameters[j].transform == "square" for j in plan.shared_index]
-    )
-    return jnp.any(((value <= lower) & ~square) | (value >= upper), axis=-1)
+    square = plan.full.square[plan.shared_index]
+    return jnp.any(on_bound(value, lower, upper, square), axis=-1)
 
 
 # --- the driver -----------------------------------------------------------------------------

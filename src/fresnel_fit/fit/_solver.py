@@ -204,6 +204,17 @@ def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any
     return r, normal, aux
 
 
+def pushed_out(y: Array, lower: Array | None, upper: Array | None, gradient: Array) -> Array:
+    """The parameters on a bound of the box (None: no bound) that the gradient of the loss,
+    ``J^T r``, pushes outwards: a step holds them (projected Newton with an active set)."""
+    out = jnp.zeros(jnp.shape(y), bool)
+    if lower is not None:
+        out = out | ((y <= lower) & (gradient > 0))
+    if upper is not None:
+        out = out | ((y >= upper) & (gradient < 0))
+    return out
+
+
 def _project(y: Array, options: dict[str, Any]) -> Array:
     """Clip ``y`` to ``options["lower_bound"]`` and ``options["upper_bound"]`` (elementwise,
     ``-inf`` and ``inf`` for none)."""
@@ -429,12 +440,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         # would bias the step of the others, and the iteration would never settle.
         lower, upper = options.get("lower_bound"), options.get("upper_bound")
         if lower is not None or upper is not None:
-            active = jnp.zeros(y.shape, bool)
-            if lower is not None:
-                active = active | ((y <= lower) & (state.gradient > 0))
-            if upper is not None:
-                active = active | ((y >= upper) & (state.gradient < 0))
-            free = ~active
+            free = ~pushed_out(y, lower, upper, state.gradient)
             a = jnp.where(free[:, None] & free[None, :], a, eye * jnp.where(free, 0, 1.0))
             delta = jnp.where(free, _solve_small(a, -jnp.where(free, state.gradient, 0)), 0)
         else:

@@ -13,9 +13,9 @@ period (at the shortest wavelength) across its bounds, scored in one program; th
 :data:`MAX_STARTS` local minima of the grid are solved by the engine, each from its grid
 point. A free index ``n`` is crossed with :data:`INDEX_STARTS` values over its bounds, so
 that a layer's index is tried on both sides of its neighbours'. Minima other than the best
-whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in
-sigma**2, or in the residual variance without sigma) are the fit's ``alternatives``: data
-that cannot tell ``d`` from ``d`` plus one period are so flagged ``ambiguous``.
+whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in sigma**2, or in the residual variance
+without sigma) are the fit's ``alternatives``: data that cannot tell ``d`` from ``d`` plus
+one period are so flagged ``ambiguous``.
 
 A thinned copy of the file (every few wavelengths, all their angles, every fringe resolved:
 :func:`_thinned`) makes this cheap without ruling out anything the data allow. The grid is
@@ -245,13 +245,16 @@ def _indices(stack: Stack, wavelength_nm: Any) -> np.ndarray:
 _INDICES: dict[str, Any] = {}
 
 
-def _check(stack: Stack, data: _Data, parameters: int) -> None:
+def _check(stack: Stack, data: _Data, parameters: int) -> np.ndarray:
     """Refusals that would otherwise give a plausible number: a file's ambient unlike the
-    stack's, wavelengths outside a material's table, too few points for the ``parameters``
-    fitted."""
+    stack's, wavelengths outside a material's table, media the formulas do not hold for,
+    too few points for the ``parameters`` fitted. Returns the media's indices at the
+    file's shortest wavelength, which the start grid's periods take."""
     stack.check_wavelengths(data.wavelength_nm)
-    _check_media(stack, data)
-    ambient = complex(_indices(stack, float(data.wavelength_nm[0]))[0])
+    wavelengths = np.unique(data.wavelength_nm)
+    index = _indices(stack, wavelengths)  # (wavelengths, media)
+    _check_media(stack, data, wavelengths, index)
+    ambient = complex(index[np.searchsorted(wavelengths, data.wavelength_nm[0]), 0])
     if data.n_i is not None and not math.isclose(data.n_i, ambient.real, rel_tol=1e-9):
         raise ValueError(
             f"{data.path}: the file's n_i={data.n_i:g} differs from the stack's ambient, "
@@ -263,14 +266,14 @@ def _check(stack: Stack, data: _Data, parameters: int) -> None:
             f"{data.path}: {points} points for {parameters} free parameters; a fit "
             "needs more points than parameters"
         )
+    shortest: np.ndarray = index[0]
+    return shortest
 
 
-def _check_media(stack: Stack, data: _Data) -> None:
+def _check_media(stack: Stack, data: _Data, wavelength_nm: np.ndarray, index: np.ndarray) -> None:
     """Refuse media the stack's formulas are not defined for, at the data's wavelengths
-    (free parameters at their starts): n <= 0, k < 0, or an absorbing ambient, whose
-    reflectance would be no number and the fit no fit."""
-    wavelength_nm = np.unique(data.wavelength_nm)
-    index = _indices(stack, wavelength_nm)
+    (``index``: the media's there, free parameters at their starts): n <= 0, k < 0, or an
+    absorbing ambient, whose reflectance would be no number and the fit no fit."""
     for j, label in enumerate(stack.labels):
         n, k = index[:, j].real, index[:, j].imag
         bad = ~((n > 0) & (k >= 0)) | ((j == 0) & (k != 0))
@@ -292,10 +295,10 @@ class _Axis(NamedTuple):
     values: np.ndarray  # its grid, ascending
 
 
-def _thickness_axes(stack: Stack, model: Model, data: _Data) -> list[_Axis]:
-    """Per free thickness, its column among the model's parameters, period and grid."""
+def _thickness_axes(stack: Stack, model: Model, data: _Data, index: np.ndarray) -> list[_Axis]:
+    """Per free thickness, its column among the model's parameters, period and grid
+    (``index``: the media's indices at the shortest wavelength)."""
     w_min = float(np.min(data.wavelength_nm))
-    index = _indices(stack, w_min)
     labels = stack.labels
     axes = []
     for col, p in enumerate(model.parameters):
@@ -642,9 +645,9 @@ def fit_stack(
             "(free_theta_offset)"
         )
     model = _model_for(stack_model(stack, found.kind), None, free_scale, free_theta_offset)
-    _check(stack, found, len(model.names))
+    shortest = _check(stack, found, len(model.names))
     setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
-    axes = _thickness_axes(stack, model, found)
+    axes = _thickness_axes(stack, model, found, shortest)
     candidates, shape = _grid(model, axes)
     thinned = _thinned(found, _fringes(axes, found))
     with jax.enable_x64(True):
