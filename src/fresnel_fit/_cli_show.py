@@ -121,8 +121,10 @@ def rgb_command(args: argparse.Namespace) -> int:
             tint = np.asarray(rgb_f82_tint(wavelength, n, k, **options))
             f0_srgb = np.asarray(rgb_f0(wavelength, n, k, illuminant=args.illuminant))
         errors = renderer_error(wavelength, n, k, **options)
-    except ValueError as error:  # the illuminant's name: the colourspace's argparse checks
-        raise UsageError(f"--{error}") from None
+    except ValueError as error:  # the illuminant's name (argparse checks the colourspace's)
+        text = str(error)
+        message = f"--{text}" if text.startswith("illuminant") else f"{label}: {text}"
+        raise UsageError(message) from None
     if not np.all(np.isfinite(f0) & np.isfinite(tint)):
         raise UsageError(
             f"{label}: the spectrum gives no colour (F0 is not a number): an index the "

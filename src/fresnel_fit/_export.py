@@ -44,11 +44,11 @@ BSDFS = ("conductor", "generalized_schlick")
 SPAN_NM = (380.0, 780.0)
 #: OpenPBR's ``specular_ior`` is the index at the Fraunhofer d line (its dispersion section).
 D_LINE_NM = 587.56
-#: OpenPBR's defaults, written where n and k do not decide a value (a metal's unused
-#: dielectric index, a dielectric's diffuse colour).
 #: The largest |R - exact colour| an RGB export may have by default: the library's
 #: materials stay within 0.033 in every format; beyond this the file shows another colour.
 MAX_RGB_ERROR = 0.05
+#: OpenPBR's defaults, written where n and k do not decide a value (a metal's unused
+#: dielectric index, a dielectric's diffuse colour).
 OPENPBR_IOR = 1.5
 OPENPBR_BASE_COLOR = (0.8, 0.8, 0.8)
 

@@ -350,8 +350,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _kept(args: argparse.Namespace) -> str:
     """What an interrupted run leaves: outputs replaced whole or untouched."""
-    if args.command == "fit" and getattr(args, "out", None) is not None:
-        return f"; {args.out} is whole, as last written (--resume fits the files it lacks)"
+    out = getattr(args, "out", None) if args.command == "fit" else None
+    if out is not None and os.path.exists(out):
+        return f"; {out} is whole, as last written (--resume fits the files it lacks)"
     return "; no output is half-written"
 
 
