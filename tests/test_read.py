@@ -645,3 +645,107 @@ def test_a_detector_scale_above_one_is_read_where_the_fit_frees_it(tmp_path, cap
     assert main(["fit", str(path), "--model", "conductor", "--free-scale", "--json"]) == 0
     (record,) = json.loads(capsys.readouterr().out)
     assert abs(record["scale"] - 1.03) < 4 * record["scale_stderr"]
+
+
+# --- cells left empty: not measured -------------------------------------------------------
+def _sp_rows(theta, rs, rp, keep_s, keep_p):
+    """Rows of an s/p file whose R_s (R_p) cell is empty where ``keep_s`` (``keep_p``) is False,
+    as an instrument writes one that measures the two at different angles."""
+    rows = []
+    for t, s, p, ks, kp in zip(theta, rs, rp, keep_s, keep_p, strict=True):
+        cells = [repr(float(t)), repr(float(s)) if ks else "", repr(float(p)) if kp else "nan"]
+        rows.append(",".join([*cells, "0.001" if ks else "", "0.001"]))
+    return "theta_deg,R_s,R_p,sigma_s,sigma_p\n" + "\n".join(rows) + "\n"
+
+
+def test_an_sp_file_with_empty_cells_fits_the_points_it_has(tmp_path, capsys):
+    """R_s at some angles, R_p at others (empty or nan cells), and a row with neither: each
+    measured point is fitted, each missing one is not, and a note counts them (an empty cell
+    had been refused as not a number)."""
+    theta = np.arange(5.0, 86.0, 5.0)
+    c = np.cos(np.radians(theta))
+    rs = np.asarray(ff.conductor(c, 0.3, 3.0, polarization="s"))
+    rp = np.asarray(ff.conductor(c, 0.3, 3.0, polarization="p"))
+    index = np.arange(theta.size)
+    keep_s, keep_p = index % 3 != 1, index % 4 != 2  # row 10 has neither
+    path = tmp_path / "sp.csv"
+    path.write_text(_sp_rows(theta, rs, rp, keep_s, keep_p))
+    data = ff.read_measurements(path)
+    (curve,) = data.curves
+    assert curve.R.shape == (2, theta.size - 1) and 10 not in (curve.lines - 2).tolist()
+    kept = keep_s | keep_p
+    np.testing.assert_array_equal(np.isnan(curve.R[0]), ~keep_s[kept])
+    np.testing.assert_array_equal(np.isnan(curve.sigma[1]), ~keep_p[kept])
+    assert data.notes == (
+        f"{path}: empty reflectance cells (6 in R_s, 4 in R_p): not measured, those points "
+        "are not fitted",
+    )
+    assert main(["fit", str(path), "--model", "conductor", "--json"]) == 0
+    out, err = capsys.readouterr()
+    (record,) = json.loads(out)
+    assert record["num_points"] == keep_s.sum() + keep_p.sum()  # the measured cells
+    assert abs(record["n"] - 0.3) < 1e-6 and abs(record["k"] - 3.0) < 1e-6, record
+    assert "empty reflectance cells (6 in R_s, 4 in R_p)" in err
+
+
+EMPTY_REFUSED = [
+    (
+        "theta_deg,R_s,R_p,sigma_s,sigma_p\n0,0.5,0.5,0.01,\n10,0.5,0.5,0.01,0.01\n",
+        "line 2, column sigma_p: an empty cell where R_p has a value; give its sigma, or "
+        "leave both empty",
+    ),
+    (
+        "theta_deg,R_450,R_550\n0,0.04,\n40,0.05,nan\n80,0.4,\n",
+        "column R_550: no value (every cell is empty or nan); fill or remove it",
+    ),
+    (
+        "wavelength_nm,theta_deg,R\n450,0,0.04\n450,40,0.05\n550,0,\n550,40,nan\n",
+        "lines 4-5: no reflectance at 550 nm (every R cell is empty or nan)",
+    ),
+    ("theta_deg,R\n,0.04\n10,0.05\n", "line 2, column theta_deg: an empty cell is not a number"),
+    (
+        "wavelength_nm,theta_deg,R\n,0,0.04\n",
+        "line 2, column wavelength_nm: an empty cell is not a number",
+    ),
+]
+
+
+@pytest.mark.parametrize(("content", "message"), EMPTY_REFUSED)
+def test_empty_cells_that_leave_nothing_or_a_value_without_sigma_are_refused(
+    tmp_path, content, message
+):
+    path = tmp_path / "m.csv"
+    path.write_text(content)
+    with pytest.raises(ff.MeasurementError) as info:
+        ff.read_measurements(path)
+    assert str(info.value) == f"{path}, {message}" or str(info.value) == f"{path}: {message}"
+
+
+def test_an_empty_cell_in_one_column_of_a_wide_file_drops_that_angle_there_only(tmp_path):
+    path = tmp_path / "wide.csv"
+    path.write_text("theta_deg,R_450,R_550\n0,0.04,0.05\n40,,0.06\n80,0.4,0.41\n")
+    data = ff.read_measurements(path)
+    assert [c.theta_deg.tolist() for c in data.curves] == [[0.0, 80.0], [0.0, 40.0, 80.0]]
+    assert [c.lines.tolist() for c in data.curves] == [[2, 4], [2, 3, 4]]
+    assert not any(np.isnan(c.R).any() for c in data.curves)
+    assert "1 in R_450" in data.notes[0]
+
+
+def test_points_not_measured_carry_no_weight_in_stack_and_dispersion_data(tmp_path):
+    """The stack and dispersion fits take files through their own data paths: there too a
+    point not measured is given sigma = inf (dropped) and a finite placeholder value."""
+    from fresnel_fit.fit._measurements import _padded
+    from fresnel_fit.stack._fit import _from_reflectance
+
+    path = tmp_path / "sp.csv"
+    path.write_text(
+        "wavelength_nm,theta_deg,R_s,R_p\n500,10,0.3,\n500,50,0.4,0.2\n600,10,nan,0.25\n"
+    )
+    data = ff.read_measurements(path)
+    stack = _from_reflectance(data)
+    np.testing.assert_array_equal(stack.sigma, [[1, 1, np.inf], [np.inf, 1, 1]])
+    assert np.isfinite(stack.values).all()
+    batch = _padded([(i, data, c) for i, c in enumerate(data.curves)], None, "sp")
+    np.testing.assert_array_equal(batch["sigma"][0], [[1, 1], [np.inf, 1]])
+    np.testing.assert_array_equal(batch["sigma"][1], [[np.inf, np.inf], [1, np.inf]])
+    assert np.isfinite(batch["R"]).all()

@@ -36,7 +36,10 @@ _N_I = re.compile(r"\bn_i\s*=\s*([^\s,;]+)")
 
 @dataclass(frozen=True)
 class Curve:
-    """One reflectance curve: ``R`` is ``(angles,)``, or ``(2, angles)`` for s and p."""
+    """One reflectance curve: ``R`` is ``(angles,)``, or ``(2, angles)`` for s and p.
+
+    Where a file measured only one of s and p at an angle (an empty cell), the other's ``R``
+    and ``sigma`` are NaN; :func:`fresnel_fit.fit_measurements` drops those points."""
 
     theta_deg: np.ndarray
     R: np.ndarray
@@ -215,7 +218,7 @@ def read_measurements(
     values, row_lines = rows.values()
     options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
     curves = _curves(path, layout, values, rows.units, row_lines, options)
-    notes = _notes(path, header, ignored, layout)
+    notes = _notes(path, header, ignored, layout) + _empty_cells(path, layout, values)
     warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
     return Measurements(
         path=str(path),
@@ -304,7 +307,8 @@ def _angles(path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndar
 def _reflectance(
     path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray, tol: float
 ) -> np.ndarray:
-    """Fractions within [0, 1] up to ``tol``; fractions up to 100 look like percent."""
+    """Fractions within [0, 1] up to ``tol``; fractions up to 100 look like percent. NaN
+    (not measured) passes every check."""
     name = column.name
     low = R_TOLERANCE  # a scale only multiplies R: below 0 is noise's, whatever ``tol``
     if unit == "percent":
@@ -321,9 +325,9 @@ def _reflectance(
     if not bad.any():
         return v
     high = v > 1 + tol
-    if high.any() and np.all((v >= -low) & (v <= 100 * (1 + tol))):
+    if high.any() and np.all(((v >= -low) & (v <= 100 * (1 + tol))) | np.isnan(v)):
         i = _first(high)
-        scaled = float(np.max(v)) <= 1 + SCALE_TOLERANCE  # a detector's scale, or percent
+        scaled = float(np.nanmax(v)) <= 1 + SCALE_TOLERANCE  # a detector's scale, or percent
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {name}: reflectance {v[i]:g} is outside [0, 1] "
             "and every value lies within [0, 100]; looks like percent: use --percent "
@@ -337,13 +341,31 @@ def _reflectance(
     )
 
 
-def _sigma(path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray) -> np.ndarray:
-    bad = ~(v > 0)
+def _sigma(
+    path: Path,
+    column: Column,
+    v: np.ndarray,
+    unit: str,
+    lines: np.ndarray,
+    of: tuple[Column, np.ndarray],
+) -> np.ndarray:
+    """Sigmas > 0 wherever ``of`` (the reflectance column and its values) was measured;
+    NaN where it was not, whatever the cell says."""
+    measured = ~np.isnan(of[1])
+    empty = measured & np.isnan(v)
+    if empty.any():
+        i = _first(empty)
+        raise MeasurementError(
+            f"{path}, line {lines[i]}, column {column.name}: an empty cell where "
+            f"{of[0].name} has a value; give its sigma, or leave both empty"
+        )
+    bad = measured & ~(v > 0)
     if bad.any():
         i = _first(bad)
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {column.name}: sigma must be > 0, got {v[i]:g}"
         )
+    v = np.where(measured, v, np.nan)
     return v / 100.0 if unit == "percent" else v
 
 
@@ -408,26 +430,41 @@ def _curves(
         sigma = None
         if sigma_columns is not None:
             sigma = [
-                _sigma(path, c, values[c.index], units[c.index] or u, lines)
-                for c, u in zip(sigma_columns, r_units, strict=True)
+                _sigma(path, c, values[c.index], units[c.index] or u, lines, (rc, rv))
+                for c, u, rc, rv in zip(sigma_columns, r_units, r_columns, r, strict=True)
             ]
         w = None if wide is None else _wide_wavelength(path, r_columns[0])
-        parts.append((r, sigma, w))
+        parts.append((r_columns, r, sigma, w))
     groups = _groups(wavelength)
     stack = np.stack if layout.polarization == "sp" else (lambda a: a[0])
     curves = []
-    for r, sigma, w in parts:
+    for r_columns, r, sigma, w in parts:
         for at, rows in [(w, slice(None))] if groups is None else groups:
+            # a row none of whose reflectances was measured is no point of this curve
+            kept = np.flatnonzero(~np.all(np.isnan([a[rows] for a in r]), axis=0))
+            if kept.size == 0:
+                raise MeasurementError(_no_values(path, r_columns, at, lines[rows]))
             curves.append(
                 Curve(
-                    theta_deg=theta[rows],
-                    R=stack([a[rows] for a in r]),
-                    sigma=None if sigma is None else stack([a[rows] for a in sigma]),
+                    theta_deg=theta[rows][kept],
+                    R=stack([a[rows][kept] for a in r]),
+                    sigma=None if sigma is None else stack([a[rows][kept] for a in sigma]),
                     wavelength_nm=at,
-                    lines=lines[rows],
+                    lines=lines[rows][kept],
                 )
             )
     return tuple(curves)
+
+
+def _no_values(path: Path, columns: tuple[Column, ...], at: float | None, lines: np.ndarray) -> str:
+    """The refusal of a curve none of whose reflectance cells has a value."""
+    names = " and ".join(c.name for c in columns)
+    if columns[0].wavelength_nm is not None:  # a wide file's column
+        return f"{path}, column {names}: no value (every cell is empty or nan); fill or remove it"
+    if at is None:
+        return f"{path}, column {names}: no value (every cell is empty or nan)"
+    span = f"lines {lines[0]}-{lines[-1]}" if len(lines) > 1 else f"line {lines[0]}"
+    return f"{path}, {span}: no reflectance at {at:g} nm (every {names} cell is empty or nan)"
 
 
 def _groups(
@@ -479,14 +516,32 @@ def _notes(path: Path, header: _Header, ignored: list[str], layout: Layout) -> t
     return tuple(notes)
 
 
+def _empty_cells(path: Path, layout: Layout, values: dict[int, np.ndarray]) -> tuple[str, ...]:
+    """One note counting the reflectance cells left empty (or ``nan``): not measured."""
+    counts = [
+        (c.name, int(np.isnan(values[c.index]).sum())) for r, _, _ in layout.curves for c in r
+    ]
+    counts = [(name, n) for name, n in counts if n]
+    if not counts:
+        return ()
+    shown = ", ".join(f"{n} in {name}" for name, n in counts[:4])
+    more = f" and {len(counts) - 4} other columns" if len(counts) > 4 else ""
+    return (
+        f"{path}: empty reflectance cells ({shown}{more}): not measured, those points are "
+        "not fitted",
+    )
+
+
 def _sigma_warnings(path: Path, layout: Layout, curve: Curve) -> list[str]:
     """Sigma larger than the spread of R itself: likely in other units than R."""
     if curve.sigma is None or curve.theta_deg.size < 3:
         return []
-    spread = float(curve.R.max() - curve.R.min())  # np.ptp, without its overhead per curve
-    if float(curve.sigma.max()) <= spread:  # the median is no larger: no warning
+    measured = ~np.isnan(curve.R)
+    r, sigma = curve.R[measured], curve.sigma[measured]
+    spread = float(r.max() - r.min())  # np.ptp, without its overhead per curve
+    if float(sigma.max()) <= spread:  # the median is no larger: no warning
         return []
-    typical = float(np.median(curve.sigma))
+    typical = float(np.median(sigma))
     if typical <= spread:
         return []
     at = "" if curve.wavelength_nm is None else f" at {curve.wavelength_nm:g} nm"

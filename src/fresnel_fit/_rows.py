@@ -4,6 +4,8 @@ Blocks of plain numbers are parsed by numpy at once (:mod:`fresnel_fit._plain`);
 block is read line by line with the checks that word each error (file, line, column, fix).
 Both fill the same columns, allocated once for the file's number of lines (an upper bound
 on its rows), so that nothing is copied to join blocks and memory grows with the rows read.
+A reflectance or sigma cell that is empty or ``nan`` was not measured and is read as NaN;
+the reader (:mod:`fresnel_fit._read`) drops or masks such points.
 """
 
 from __future__ import annotations
@@ -18,7 +20,11 @@ from ._columns import Column, checked_unit, unit_of
 from ._plain import block_mark, plain_rows
 from ._table import MeasurementError, Numbers, lines, looks_numeric, split
 
-__all__ = ["Rows"]
+__all__ = ["MISSABLE", "Rows"]
+
+#: Quantities whose cells may be left empty (or ``nan``) where nothing was measured: an
+#: instrument that measures s and p at different angles, or skips a reading.
+MISSABLE = frozenset({"R", "R_s", "R_p", "sigma", "sigma_s", "sigma_p"})
 
 
 class Rows:
@@ -99,9 +105,18 @@ class Rows:
                 f"{where}: expected {width} cells ({','.join(self.header)}), found {len(cells)}"
             )
         for j, column in enumerate(self.used):
-            self.store[j, self.count] = self.numbers(cells[column.index], where, column.name)
+            cell = cells[column.index]
+            if column.quantity in MISSABLE and _not_measured(cell):
+                self.store[j, self.count] = np.nan
+            else:
+                self.store[j, self.count] = self.numbers(cell, where, column.name)
         self.lines[self.count] = number
         self.count += 1
+
+
+def _not_measured(cell: str) -> bool:
+    text = cell.strip()
+    return not text or text.casefold() == "nan"
 
 
 def _units_row(cells: list[str]) -> bool:

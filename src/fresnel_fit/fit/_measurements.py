@@ -111,7 +111,8 @@ def fit_measurements(
 def _padded(
     members: list[tuple[int, Measurements, Any]], n_i: float | None, polarization: str
 ) -> dict[str, Any]:
-    """The curves of one layout as one batch: angles padded with sigma = inf (dropped)."""
+    """The curves of one layout as one batch: angles padded, and points not measured (R
+    NaN: an empty cell of an s/p file), given sigma = inf (dropped)."""
     length = max(c.theta_deg.shape[-1] for _, _, c in members)
     shape = (2, length) if polarization == "sp" else (length,)
     count = len(members)
@@ -121,8 +122,9 @@ def _padded(
     for i, (_, _, c) in enumerate(members):
         m = c.theta_deg.shape[-1]
         theta[i, :m] = c.theta_deg
-        r[i, ..., :m] = c.R
-        sigma[i, ..., :m] = 1.0 if c.sigma is None else c.sigma
+        measured = ~np.isnan(c.R)
+        r[i, ..., :m] = np.where(measured, c.R, 0.0)
+        sigma[i, ..., :m] = np.where(measured, 1.0 if c.sigma is None else c.sigma, np.inf)
     return {
         "theta_deg": theta,
         "R": r,

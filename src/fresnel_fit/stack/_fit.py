@@ -168,14 +168,17 @@ def _from_reflectance(data: Measurements) -> _Data:
                 f"{data.path}: no wavelength column; a stack fit needs each curve's wavelength"
             )
     curves = data.curves
+    values = np.concatenate([c.R for c in curves], axis=-1)
+    sigma = np.concatenate(
+        [np.ones_like(c.R) if c.sigma is None else c.sigma for c in curves], axis=-1
+    )
+    measured = ~np.isnan(values)  # NaN: not measured (an empty cell of an s/p file)
     return _Data(
         kind="reflectance",
         polarization=data.polarization,
         theta_deg=np.concatenate([c.theta_deg for c in curves]),
-        values=np.concatenate([c.R for c in curves], axis=-1),
-        sigma=np.concatenate(
-            [np.ones_like(c.R) if c.sigma is None else c.sigma for c in curves], axis=-1
-        ),
+        values=np.where(measured, values, 0.0),
+        sigma=np.where(measured, sigma, np.inf),
         wavelength_nm=np.concatenate([np.full(c.theta_deg.size, c.wavelength_nm) for c in curves]),
         absolute=all(c.sigma is not None for c in curves),
         path=data.path,
