@@ -153,6 +153,9 @@ def test_near_normal_files_are_right_or_flagged_and_metals_never_confident_diele
     for name, r in records.items():
         if record_flagged(r):  # said in words, not only in JSON
             assert _lines(out, name, ("warning:", "error:")), out
+        if r["poorly_determined"] and not (r["misfit"] or r["ambiguous"]):
+            said = " ".join(_lines(out, name, ("warning:",)))
+            assert "measure over a wider range of angles" in said, said
 
 
 def test_near_normal_water_says_which_indices_it_cannot_tell_apart(capsys, tmp_path):

@@ -167,3 +167,47 @@ def test_non_convergence_exits_1_and_still_reports(capsys, tmp_path):
     assert status == 1
     assert "did not converge" in out and "NO" in out
     assert "False" in out_csv.read_text()
+
+
+# --- the advice of a poorly determined fit -----------------------------------------------
+def _vague(reason, **fields):
+    return {"reason": reason, "polarization": "unpolarized", "fixed": [], "shared": [], **fields}
+
+
+TRADE_OFF = "parameters trade off (correlation condition number above 1e3)"
+ADVICE = [
+    # near-normal data: the range is what is missing
+    (_vague(TRADE_OFF), (0, 20), ["measure over a wider range of angles"], []),
+    # 0-85 degrees measured: not a wider range, but what separates the parameters
+    (
+        _vague(TRADE_OFF, scale=0.97),
+        (0, 85),
+        ["hold scale at a calibrated value if one is known", "measure R_s and R_p apart"],
+        ["wider range"],
+    ),
+    (_vague(TRADE_OFF, polarization="sp"), (0, 85), [], ["wider range", "R_s and R_p"]),
+    (
+        _vague("fewer than 4 points per free parameter"),
+        (10, 80),
+        ["measure at more angles"],
+        ["wider range"],
+    ),
+    (
+        _vague("a parameter rests on a bound (the data pull it further)"),
+        (0, 85),
+        ["check the model and its bounds"],
+        ["wider range", "more angles"],
+    ),
+]
+
+
+@pytest.mark.parametrize(("record", "span", "said", "unsaid"), ADVICE)
+def test_a_poorly_determined_fit_is_advised_what_its_data_lack(record, span, said, unsaid):
+    """The warning had always advised a wider range of angles, also to fits measured over
+    0-85 degrees, whose parameters trade off for other reasons."""
+    from fresnel_fit._report import advice
+
+    tip = advice(record, np.linspace(*span, 9))
+    assert all(words in tip for words in said), tip
+    assert not any(words in tip for words in unsaid), tip
+    assert (tip == "") == (not said)

@@ -13,7 +13,7 @@ from typing import Any
 from ._cli_common import UsageError, format_value, plot_after_results, read_options
 from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
-from ._report import complete_record, flags
+from ._report import advice, complete_record, flags
 from ._results_file import ResultsFileError, read_results, resolved
 from ._resume import ResumePlan, plan_resume
 from ._write import check_output_path, output_lock
@@ -139,7 +139,9 @@ def _parameter_text(record: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def _print_table(records: list[dict[str, Any]]) -> None:
+def _print_table(records: list[dict[str, Any]], curves: list[Any]) -> None:
+    """The table of fits, then a line for each fit that is flagged (or has a note); each
+    record's curve gives the angles that the advice of a poorly determined fit reads."""
     print(
         f"{'file':28} {'lambda_nm':>9}  {'model':10} {'parameters':44} {'chi2/dof':>9}  conv  "
         "steps  flags"
@@ -158,7 +160,7 @@ def _print_table(records: list[dict[str, Any]]) -> None:
             "note: without sigma, chi-squared cannot be tested; "
             "errors are scaled by the residual variance"
         )
-    for r in records:
+    for r, curve in zip(records, curves, strict=True):
         where = Path(r["file"]).name + (
             "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
         )
@@ -169,9 +171,10 @@ def _print_table(records: list[dict[str, Any]]) -> None:
         elif r["ambiguous"]:
             print(f"warning: {where}: {r['reason']}")
         elif r["poorly_determined"]:
+            tip = advice(r, curve.theta_deg)
             print(
                 f"warning: {where}: poorly determined ({r['reason']}); do not read the values "
-                "as precise — measure over a wider range of angles"
+                "as precise" + (f" — {tip}" if tip else "")
             )
         elif r["reason"]:
             print(f"note: {where}: {r['reason']}")
@@ -396,10 +399,10 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
     _warn_small_chi2(records)
     if args.json:
         print(json.dumps(records, indent=2, allow_nan=False, default=_json_default))
-    elif records:
-        _print_table(records)
+    curves_fitted = [c for d in todo for c in d.curves]
+    if not args.json and records:
+        _print_table(records, curves_fitted)
     if args.plot is not None and records:
-        curves_fitted = [c for d in todo for c in d.curves]
         plot_after_results(args, lambda: _plot(args.plot, records, curves_fitted))
     # a fit that did not converge, or whose model does not describe its data, fails the run
     return 0 if all(r["converged"] and not r["misfit"] for r in records) else 1

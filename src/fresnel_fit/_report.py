@@ -8,10 +8,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._pbr import f0_from_ior
 
-__all__ = ["FLAG_WORDS", "complete_record", "flags"]
+__all__ = ["FLAG_WORDS", "advice", "complete_record", "flags"]
 
 #: A record's flag fields and the words the table and the plot show for them.
 FLAG_WORDS = {
@@ -25,6 +26,33 @@ def flags(record: dict[str, Any]) -> list[str]:
     """The flags of a fit in words; ``not converged`` first where it did not converge."""
     words = [] if record["converged"] else ["not converged"]
     return words + [word for key, word in FLAG_WORDS.items() if record.get(key)]
+
+
+#: Angles spanning less than this (degrees) cannot separate n from k or from a scale: only
+#: away from normal incidence do s and p, and the index's effects, part.
+NARROW_SPAN_DEG = 45.0
+
+
+def advice(record: dict[str, Any], theta_deg: np.ndarray) -> str:
+    """What would determine a poorly determined fit better, from the reasons it gives and the
+    angles it was measured at (the advice must not ask for a range that is already there)."""
+    reason, tips = record["reason"], []
+    if "points per free parameter" in reason or "no degrees of freedom" in reason:
+        tips.append("measure at more angles")
+    vague = ("trade off", "larger than its value", "wider than its parameter's bounds")
+    narrow = float(np.ptp(theta_deg)) < NARROW_SPAN_DEG
+    if narrow and any(words in reason for words in vague):
+        tips.append("measure over a wider range of angles")
+    elif "trade off" in reason:
+        held = record.get("fixed", ()), record.get("shared", ())
+        free = [n for n in ("scale", "theta_offset_deg") if n in record and n not in held[0]]
+        if free:
+            tips.append(f"hold {' and '.join(free)} at a calibrated value if one is known")
+        if record["polarization"] == "unpolarized":
+            tips.append("measure R_s and R_p apart")
+    if "rests on a bound" in reason:
+        tips.append("check the model and its bounds: the data pull a parameter beyond them")
+    return "; ".join(tips)
 
 
 def complete_record(record: dict[str, Any], chosen: str) -> dict[str, Any]:
