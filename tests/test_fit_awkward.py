@@ -320,6 +320,30 @@ def test_auto_never_reports_a_confident_dielectric_for_a_near_normal_metal(tmp_p
     assert record["reason"], record  # auto says why it chose
 
 
+def test_auto_gives_no_upper_limit_where_fixing_k_at_zero_is_excluded():
+    """Glass (n = 1.2) seen from n_i = 1.5, past its critical angle: the upper limit's
+    parabola in k**2 can call k consistent with 0 where the dielectric's fit, the exact
+    profile at k = 0, raises chi2 by more than 4. auto then chooses the conductor and had
+    printed "k < 7.67e-05 (95 %)" beside "fixing k = 0 raises chi-squared by 4.38 (> 4)"."""
+    theta = np.arange(0.0, 89.1, 3.0)
+    truth = np.asarray(ff.dielectric(np.cos(np.radians(theta)), 1.2, n_i=1.5))
+    rng = np.random.default_rng(4)
+    curves = tuple(
+        ff.io.Curve(theta, truth + rng.normal(0, 1e-3, theta.size), np.full(theta.size, 1e-3),
+                    None, np.arange(theta.size) + 2)
+        for _ in range(40)
+    )  # fmt: skip
+    data = ff.Measurements("tir.csv", "unpolarized", 1.5, 1, curves)
+    conductor = ff.fit_measurements([data], model="conductor")
+    chosen = ff.fit_measurements([data], model="auto")
+    excluded = [
+        i for i, r in enumerate(chosen) if "raises chi-squared" in r["reason"]
+    ]  # fmt: skip
+    assert any(conductor[i]["k_upper_95"] is not None for i in excluded)  # the case occurs
+    for i in excluded:
+        assert chosen[i]["model"] == "conductor" and chosen[i]["k_upper_95"] is None
+
+
 # --- batch independence --------------------------------------------------------------------
 @pytest.mark.parametrize("fit_name", ["fit_ior", "fit_nk"])
 def test_a_curve_fits_alone_as_it_does_in_a_padded_batch(fit_name):

@@ -158,7 +158,12 @@ def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> dict[str, 
     k = f"k = {conductor['k']:.4g}"
     if delta > AMBIGUOUS_DELTA:
         why = f"auto: {k}; fixing k = 0 raises chi-squared by {delta:.3g} (> 4): conductor"
-        return {**conductor, "reason": _join(conductor["reason"], why)}
+        chosen = {**conductor, "reason": _join(conductor["reason"], why)}
+        if chosen.get("k_upper_95") is not None:
+            # the dielectric's fit is the exact profile at k = 0, where the upper limit's
+            # parabola in k**2 is not (near a critical angle R is not regular in k**2)
+            chosen["k_upper_95"] = None
+        return chosen
     upper = conductor.get("k_upper_95")
     if upper is not None and not conductor["poorly_determined"]:
         why = (
