@@ -109,6 +109,15 @@ def test_rgb_of_a_single_wavelength_says_so(tmp_path, capsys):
     one.write_text("wavelength_nm,n,k\n550,0.3,2.5\n")
     assert main(["rgb", "--nk-csv", str(one)]) == 2
     assert "n, k at one wavelength (550 nm)" in capsys.readouterr().err
+    infrared = tmp_path / "infrared.csv"  # the refusal alone: no note of coverage before it
+    infrared.write_text("wavelength_nm,n,k\n1000,0.2,6\n1500,0.3,9\n")
+    assert main(["rgb", "--nk-csv", str(infrared)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "lies outside the visible, 380-780 nm" in err, err
+    part = tmp_path / "part.csv"  # a part of the visible: computed, with the note
+    part.write_text("wavelength_nm,n,k\n500,0.2,6\n600,0.3,7\n")
+    assert main(["rgb", "--nk-csv", str(part)]) == 0
+    assert "covers 500-600 nm" in capsys.readouterr().err
 
 
 def test_version(capsys):

@@ -84,6 +84,7 @@ def _hex(rgb_linear: np.ndarray) -> str:
 def rgb_command(args: argparse.Namespace) -> int:
     from ._colour import renderer_error, rgb_f0, rgb_f82_tint
 
+    note = ""
     if args.material is not None:
         try:
             m = materials.load(args.material)
@@ -108,11 +109,10 @@ def rgb_command(args: argparse.Namespace) -> int:
             data.k,
         )
         low, high = wavelength[0], wavelength[-1]
-        if low > 380 or high < 780:
-            print(
+        if low > 380 or high < 780:  # said once the colour is computed: a refusal is one line
+            note = (
                 f"fresnel-fit rgb: note: {args.nk_csv} covers {low:g}-{high:g} nm; n and k are "
-                "interpolated linearly and held constant beyond, over 380-780 nm",
-                file=sys.stderr,
+                "interpolated linearly and held constant beyond, over 380-780 nm"
             )
     options = {"colourspace": args.colourspace, "illuminant": args.illuminant}
     try:
@@ -130,6 +130,8 @@ def rgb_command(args: argparse.Namespace) -> int:
             f"{label}: the spectrum gives no colour (F0 is not a number): an index the "
             "formulas cannot evaluate (n <= 0, k < 0, or too large to square); check n and k"
         )
+    if note:
+        print(note, file=sys.stderr)
     out = {
         "material": label,
         "colourspace": args.colourspace,
