@@ -44,8 +44,8 @@ def advice(record: dict[str, Any], theta_deg: np.ndarray) -> str:
     if narrow and any(words in reason for words in vague):
         tips.append("measure over a wider range of angles")
     elif "trade off" in reason:
-        held = record.get("fixed", ()), record.get("shared", ())
-        free = [n for n in ("scale", "theta_offset_deg") if n in record and n not in held[0]]
+        fixed = record.get("fixed", ())
+        free = [n for n in ("scale", "theta_offset_deg") if n in record and n not in fixed]
         if free:
             tips.append(f"hold {' and '.join(free)} at a calibrated value if one is known")
         if record["polarization"] == "unpolarized":

@@ -20,7 +20,7 @@ from ._columns import Column, checked_unit, unit_of
 from ._plain import block_mark, plain_rows
 from ._table import MeasurementError, Numbers, lines, looks_numeric, split
 
-__all__ = ["MISSABLE", "Rows"]
+__all__ = ["Rows"]
 
 #: Quantities whose cells may be left empty (or ``nan``) where nothing was measured: an
 #: instrument that measures s and p at different angles, or skips a reading.
