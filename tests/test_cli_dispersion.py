@@ -191,3 +191,24 @@ def test_options_a_dispersion_fit_would_ignore_are_refused(capsys, extra, words)
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_wavelength_left_with_one_point_is_fitted_with_the_others(tmp_path, capsys) -> None:
+    """Every R cell at the first wavelength but one left empty: a dispersion fit, which
+    determines its coefficients from every wavelength at once, fits it (the CLI had refused
+    "1 point(s) at 400 nm; the auto model needs at least 2", a count for one-curve fits and
+    a model not in use). The padded batch keeps the shipped file's shapes."""
+    lines = (SHIPPED / "glass_spectral_noisy.csv").read_text().splitlines()
+    rows = [i for i, line in enumerate(lines) if line.startswith("400.0,")]
+    for i in rows[1:]:
+        w, t, _, _ = lines[i].split(",")
+        lines[i] = f"{w},{t},,"
+    path = tmp_path / "gaps.csv"
+    path.write_text("\n".join(lines) + "\n")
+    status = main(["fit", str(path), "--dispersion", "cauchy", "--json"])
+    out, err = capsys.readouterr()
+    record = json.loads(out)
+    assert status == 0 and record["converged"], (record, err)
+    full = sum(1 for line in lines if line[:1].isdigit())
+    assert record["num_points"] == full - len(rows) + 1
+    assert f"({len(rows) - 1} in R)" in err

@@ -108,7 +108,7 @@ BAD_FILES = [
     (HEADER + "0,abc\n", "line 2, column R: 'abc' is not a number"),
     (HEADER + "0,inf\n", "line 2, column R: non-finite value 'inf'"),
     (HEADER + "0,nan\n", "column R: no value (every cell is empty or nan)"),
-    ("theta_deg,R,sigma\n0,0.04,\n", "line 2, column sigma: an empty cell where R has a value"),
+    ("theta_deg,R,sigma\n0,0.04,\n", "line 2, column sigma: no sigma (an empty or nan cell)"),
     (HEADER + "0,0.04\n95,0.5\n", "line 3, column theta_deg: 95 is outside [0, 90]"),
     (HEADER + "0,1.2\n", "line 2, column R: reflectance 1.2 is outside [0, 1]"),
     ("theta_deg,R,sigma\n0,0.04,0\n10,0.04,0.01\n", "line 2, column sigma: sigma must be > 0"),

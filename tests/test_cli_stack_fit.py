@@ -194,3 +194,23 @@ def test_a_psi_delta_file_missing_a_column_names_it(
     stack = str(STACKS / "oxide_film_fit.toml")
     code, _, err = _run(["fit", str(path), "--stack", stack], capsys)
     assert code == 2 and "missing column 'delta_deg'" in err and err.count("\n") == 1
+
+
+def test_a_reflectance_file_with_empty_cells_is_fitted_on_its_values_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two rows of the shipped file left empty (R and sigma): the stack fit uses the other
+    257 points and prints the reader's note, as ``fit`` without a stack does (the stack
+    fit printed no reader note or warning at all)."""
+    lines = REFLECTANCE.read_text().splitlines()
+    for i in (5, 40):
+        w, t, _, _ = lines[i].split(",")
+        lines[i] = f"{w},{t},,"
+    data = tmp_path / "gaps.csv"
+    data.write_text("\n".join(lines) + "\n")
+    code, out, err = _run(
+        ["fit", str(data), "--stack", str(STACKS / "film_on_glass_fit.toml")], capsys
+    )
+    assert code == 0 and "stack fit of reflectance (257 points" in out, out
+    assert f"note: {data}: reflectance cells with no value (2 in R)" in err, err
+    assert "film.thickness_nm = 247.0" in out

@@ -677,22 +677,31 @@ def test_an_sp_file_with_empty_cells_fits_the_points_it_has(tmp_path, capsys):
     np.testing.assert_array_equal(np.isnan(curve.R[0]), ~keep_s[kept])
     np.testing.assert_array_equal(np.isnan(curve.sigma[1]), ~keep_p[kept])
     assert data.notes == (
-        f"{path}: empty reflectance cells (6 in R_s, 4 in R_p): not measured, those points "
-        "are not fitted",
+        f"{path}: reflectance cells with no value (6 in R_s, 4 in R_p): not measured, those "
+        "points are not fitted",
     )
     assert main(["fit", str(path), "--model", "conductor", "--json"]) == 0
     out, err = capsys.readouterr()
     (record,) = json.loads(out)
     assert record["num_points"] == keep_s.sum() + keep_p.sum()  # the measured cells
     assert abs(record["n"] - 0.3) < 1e-6 and abs(record["k"] - 3.0) < 1e-6, record
-    assert "empty reflectance cells (6 in R_s, 4 in R_p)" in err
+    assert "reflectance cells with no value (6 in R_s, 4 in R_p)" in err
 
 
 EMPTY_REFUSED = [
     (
         "theta_deg,R_s,R_p,sigma_s,sigma_p\n0,0.5,0.5,0.01,\n10,0.5,0.5,0.01,0.01\n",
-        "line 2, column sigma_p: an empty cell where R_p has a value; give its sigma, or "
-        "leave both empty",
+        "line 2, column sigma_p: no sigma (an empty or nan cell) where R_p has a value; give "
+        "its sigma, or leave both empty",
+    ),
+    (
+        "theta_deg,R,sigma\n10,0.5,0.01\n20,0.52,nan\n",
+        "line 3, column sigma: no sigma (an empty or nan cell) where R has a value; give its "
+        "sigma, or leave both empty",
+    ),
+    (  # a wavelength's rows interleaved with another's: its own lines
+        "wavelength_nm,theta_deg,R\n500,0,0.04\n600,0,\n500,40,0.05\n600,40,nan\n",
+        "lines 3, 5: no reflectance at 600 nm (every R cell is empty or nan)",
     ),
     (
         "theta_deg,R_450,R_550\n0,0.04,\n40,0.05,nan\n80,0.4,\n",
@@ -749,3 +758,26 @@ def test_points_not_measured_carry_no_weight_in_stack_and_dispersion_data(tmp_pa
     np.testing.assert_array_equal(batch["sigma"][0], [[1, 1], [np.inf, 1]])
     np.testing.assert_array_equal(batch["sigma"][1], [[np.inf, np.inf], [1, np.inf]])
     assert np.isfinite(batch["R"]).all()
+
+
+# (content, R of the one curve read): shapes instruments and spreadsheets write
+EMPTY_READ = [
+    # tabs at a row's ends delimit empty cells (Excel's tab-delimited and Unicode text)
+    ("theta_deg\tR_s\tR_p\n10\t0.17\t\n20\t\t0.15\n", [[0.17, None], [None, 0.15]]),
+    ("R_s\tR_p\ttheta_deg\n\t0.15\t10\n0.2\t0.1\t20\n", [[None, 0.2], [0.15, 0.1]]),
+    # a spreadsheet's blank rows: delimiters only
+    ("theta_deg,R\n10,0.5\n,\n20,0.52\n,\n", [0.5, 0.52]),
+    # other spellings of a value not measured
+    ("theta_deg,R_s,R_p\n10,0.17,NA\n20,#N/A,0.15\n30,-nan,0.1\n", [[0.17, None, None],
+                                                                     [None, 0.15, 0.1]]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("content", "expected"), EMPTY_READ)
+def test_cells_not_measured_are_read_as_instruments_write_them(tmp_path, content, expected):
+    path = tmp_path / "m.txt"
+    path.write_text(content)
+    (curve,) = ff.read_measurements(path).curves
+    got = np.where(np.isnan(curve.R), -1.0, curve.R)
+    want = np.where(np.equal(expected, None), -1.0, np.array(expected, dtype=object)).astype(float)
+    np.testing.assert_array_equal(got, want)

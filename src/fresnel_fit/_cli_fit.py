@@ -67,7 +67,9 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
                 f"{path}, line {data.n_i_line}: n_i={data.n_i:g} in the file disagrees with "
                 f"--n-i {args.n_i:g}"
             )
-        for curve in data.curves:
+        # a curve's points must determine its own parameters, unless a dispersion fit
+        # determines them from every wavelength at once
+        for curve in data.curves if args.dispersion is None else ():
             if curve.theta_deg.size < needed:
                 at = "" if curve.wavelength_nm is None else f" at {curve.wavelength_nm:g} nm"
                 raise MeasurementError(

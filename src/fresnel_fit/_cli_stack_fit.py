@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 from ._cli_common import UsageError, format_value, plot_after_results, read_options
-from ._read import read_measurements
+from ._read import Measurements, read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
 from ._results_file import write_results
 from ._table import MeasurementError
@@ -107,6 +108,12 @@ def run(args: argparse.Namespace) -> int:
                 f"{path}: --free-scale: psi and Delta are ratios of r_p to r_s, in which a "
                 "detector's scale cancels; --free-theta-offset fits an angle offset"
             )
+    for _, measured in data:  # what the reflectance reader skipped or doubts, as `fit` says it
+        if isinstance(measured, Measurements):
+            for note in measured.notes:
+                print(f"fresnel-fit fit: note: {note}", file=sys.stderr)
+            for warning in measured.warnings:
+                print(f"fresnel-fit fit: warning: {warning}", file=sys.stderr)
     fits = []
     for path, measured in data:
         try:

@@ -356,8 +356,8 @@ def _sigma(
     if empty.any():
         i = _first(empty)
         raise MeasurementError(
-            f"{path}, line {lines[i]}, column {column.name}: an empty cell where "
-            f"{of[0].name} has a value; give its sigma, or leave both empty"
+            f"{path}, line {lines[i]}, column {column.name}: no sigma (an empty or nan cell) "
+            f"where {of[0].name} has a value; give its sigma, or leave both empty"
         )
     bad = measured & ~(v > 0)
     if bad.any():
@@ -463,7 +463,12 @@ def _no_values(path: Path, columns: tuple[Column, ...], at: float | None, lines:
         return f"{path}, column {names}: no value (every cell is empty or nan); fill or remove it"
     if at is None:
         return f"{path}, column {names}: no value (every cell is empty or nan)"
-    span = f"lines {lines[0]}-{lines[-1]}" if len(lines) > 1 else f"line {lines[0]}"
+    if len(lines) == 1:
+        span = f"line {lines[0]}"
+    elif lines[-1] - lines[0] == len(lines) - 1:  # contiguous rows (no blank line between)
+        span = f"lines {lines[0]}-{lines[-1]}"
+    else:  # a wavelength's rows interleaved with others'
+        span = "lines " + ", ".join(map(str, lines[:4])) + (", ..." if len(lines) > 4 else "")
     return f"{path}, {span}: no reflectance at {at:g} nm (every {names} cell is empty or nan)"
 
 
@@ -517,7 +522,7 @@ def _notes(path: Path, header: _Header, ignored: list[str], layout: Layout) -> t
 
 
 def _empty_cells(path: Path, layout: Layout, values: dict[int, np.ndarray]) -> tuple[str, ...]:
-    """One note counting the reflectance cells left empty (or ``nan``): not measured."""
+    """One note counting the reflectance cells left empty (or ``nan``, ``NA``): not measured."""
     counts = [
         (c.name, int(np.isnan(values[c.index]).sum())) for r, _, _ in layout.curves for c in r
     ]
@@ -527,8 +532,8 @@ def _empty_cells(path: Path, layout: Layout, values: dict[int, np.ndarray]) -> t
     shown = ", ".join(f"{n} in {name}" for name, n in counts[:4])
     more = f" and {len(counts) - 4} other columns" if len(counts) > 4 else ""
     return (
-        f"{path}: empty reflectance cells ({shown}{more}): not measured, those points are "
-        "not fitted",
+        f"{path}: reflectance cells with no value ({shown}{more}): not measured, those "
+        "points are not fitted",
     )
 
 

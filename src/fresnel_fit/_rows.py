@@ -4,7 +4,7 @@ Blocks of plain numbers are parsed by numpy at once (:mod:`fresnel_fit._plain`);
 block is read line by line with the checks that word each error (file, line, column, fix).
 Both fill the same columns, allocated once for the file's number of lines (an upper bound
 on its rows), so that nothing is copied to join blocks and memory grows with the rows read.
-A reflectance or sigma cell that is empty or ``nan`` was not measured and is read as NaN;
+A reflectance or sigma cell that is empty, ``nan`` or ``NA`` was not measured, read as NaN;
 the reader (:mod:`fresnel_fit._read`) drops or masks such points.
 """
 
@@ -22,7 +22,7 @@ from ._table import MeasurementError, Numbers, lines, looks_numeric, split
 
 __all__ = ["Rows"]
 
-#: Quantities whose cells may be left empty (or ``nan``) where nothing was measured: an
+#: Quantities whose cells may be left empty (or ``nan``, ``NA``) where nothing was measured: an
 #: instrument that measures s and p at different angles, or skips a reading.
 MISSABLE = frozenset({"R", "R_s", "R_p", "sigma", "sigma_s", "sigma_p"})
 
@@ -88,7 +88,10 @@ class Rows:
             if stripped.startswith("#"):
                 self.on_comment(line_number, stripped)
                 continue
-            self._row(line_number, split(stripped, self.delimiter))
+            # a tab at either end of a row delimits an empty cell: strip only spaces there
+            cells = split(line.strip(" ") if self.delimiter == "\t" else stripped, self.delimiter)
+            if any(cells):  # a row of delimiters only (a spreadsheet's blank row) is blank
+                self._row(line_number, cells)
 
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width
@@ -114,9 +117,13 @@ class Rows:
         self.count += 1
 
 
+#: The spellings of a value not measured, besides an empty cell (casefolded).
+NOT_MEASURED = frozenset({"nan", "-nan", "na", "n/a", "#n/a"})
+
+
 def _not_measured(cell: str) -> bool:
     text = cell.strip()
-    return not text or text.casefold() == "nan"
+    return not text or text.casefold() in NOT_MEASURED
 
 
 def _units_row(cells: list[str]) -> bool:

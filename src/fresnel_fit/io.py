@@ -42,9 +42,10 @@ or ``/unit``; ``columns={"theta_deg": "AOI"}`` maps other names):
 
 Other columns are ignored with a note (``strict=True`` refuses them).
 
-A reflectance cell that is empty or ``nan`` was not measured (an instrument that measures s
-and p at different angles): that point is left out, its sigma cell is ignored, and a note
-counts such cells. An empty angle, wavelength, or sigma beside a measured R is refused.
+A reflectance cell that is empty, ``nan``, ``NA`` or ``#N/A`` was not measured (an
+instrument that measures s and p at different angles): that point is left out, its sigma
+cell is ignored, and a note counts such cells; a row of delimiters only is blank. An empty
+angle, wavelength, or sigma beside a measured R is refused.
 
 Refused as misread (one line naming the file, the column and the fix): a degrees column
 whose every angle lies below 1.6 ("looks like radians: use --radians or name the column
