@@ -770,6 +770,8 @@ EMPTY_READ = [
     # other spellings of a value not measured
     ("theta_deg,R_s,R_p\n10,0.17,NA\n20,#N/A,0.15\n30,-nan,0.1\n", [[0.17, None, None],
                                                                      [None, 0.15, 0.1]]),
+    # a row that starts with #N/A is a row, not a comment: its R_p is kept
+    ("R_s,R_p,theta_deg\n#N/A,0.15,10\n0.2,0.1,20\n", [[None, 0.2], [0.15, 0.1]]),
 ]  # fmt: skip
 
 

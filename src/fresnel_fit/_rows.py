@@ -85,8 +85,8 @@ class Rows:
             stripped = line.strip()
             if not stripped:
                 continue
-            if stripped.startswith("#"):
-                self.on_comment(line_number, stripped)
+            if stripped.startswith("#") and not _not_measured(split(stripped, self.delimiter)[0]):
+                self.on_comment(line_number, stripped)  # (a row may start with #N/A)
                 continue
             # a tab at either end of a row delimits an empty cell: strip only spaces there
             cells = split(line.strip(" ") if self.delimiter == "\t" else stripped, self.delimiter)
