@@ -339,9 +339,11 @@ def test_auto_gives_no_upper_limit_where_fixing_k_at_zero_is_excluded():
     excluded = [
         i for i, r in enumerate(chosen) if "raises chi-squared" in r["reason"]
     ]  # fmt: skip
-    assert any(conductor[i]["k_upper_95"] is not None for i in excluded)  # the case occurs
+    assert excluded  # the case occurs
     for i in excluded:
-        assert chosen[i]["model"] == "conductor" and chosen[i]["k_upper_95"] is None
+        assert chosen[i]["model"] == "conductor" and chosen[i].get("k_upper_95") is None
+        # the conductor's own limit is the exact profile's there, so it gives none either
+        assert conductor[i].get("k_upper_95") is None, conductor[i]
 
 
 # --- batch independence --------------------------------------------------------------------
@@ -524,6 +526,57 @@ def test_k_consistent_with_zero_is_an_upper_limit_from_the_profile_likelihood():
         assert "k_upper_95" in record
         if np.isfinite(limit):
             assert record["k_upper_95"] == pytest.approx(float(limit))
+
+
+def _profile_limit(theta, r, n_i):
+    """The 95 % upper limit of k from chi2 profiled over n by scipy (bounded scalar
+    minimisation of ff.conductor's chi2 at each k, a root of the rise by brentq)."""
+    import scipy.optimize
+
+    cos = np.cos(np.radians(theta))
+
+    def chi2(n, k):
+        return float(np.sum(((np.asarray(ff.conductor(cos, n, k, n_i=n_i)) - r) / SIGMA) ** 2))
+
+    def profile(k):
+        return scipy.optimize.minimize_scalar(
+            lambda n: chi2(n, k), bounds=(0.5, 1.5), method="bounded", options={"xatol": 1e-9}
+        ).fun
+
+    ks = np.geomspace(1e-7, 1e-2, 41)
+    values = np.array([profile(k) for k in ks])
+    least = min(profile(0.0), values.min())
+    above = np.flatnonzero((values - least > 2.7055) & (ks > ks[np.argmin(values)]))[0]
+    rise = lambda k: profile(k) - least - 2.7055  # noqa: E731
+    return scipy.optimize.brentq(rise, ks[above - 1], ks[above], xtol=1e-12)
+
+
+def test_k_upper_limit_past_a_critical_angle_is_the_exact_profiles():
+    # Before: glass -> air (18 angles, 0-85 degrees, k = 0) gave "k < 7e-07 (95 %)" where
+    # the profile's limit is 2.5e-05: under total internal reflection R falls linearly in k,
+    # and the parabola in k**2 is many times too narrow.
+    r = noisy(TIR, 1.0, 0.0, n_i=GLASS, seed=31, replicates=2)
+    fit = ff.fit_nk(np.broadcast_to(TIR, r.shape), r, n_i=GLASS, sigma=SIGMA)
+    for i in range(2):
+        exact = _profile_limit(TIR, r[i], GLASS)
+        assert fit.k_upper_95[i] == pytest.approx(exact, rel=2e-3), (i, fit.k_upper_95, exact)
+        assert not flagged(fit)[i]
+    # coverage: with a true k of 2e-5 the limits lie above it in about 95 % of the draws
+    # (the parabola's lay below it in nearly all)
+    truth = 2e-5
+    r = noisy(TIR, 1.0, truth, n_i=GLASS, seed=32, replicates=60)
+    fit = ff.fit_nk(np.broadcast_to(TIR, r.shape), r, n_i=GLASS, sigma=SIGMA)
+    limited = np.isfinite(fit.k_upper_95)
+    assert limited.sum() >= 45, limited.sum()
+    assert np.mean(fit.k_upper_95[limited] >= truth) >= 0.88, fit.k_upper_95
+    # with n held, the profile is chi2 itself
+    held = ff.fit_nk(TIR, r[0], n_i=GLASS, sigma=SIGMA, fixed={"n": 1.0})
+    ks = np.linspace(0.0, 2e-4, 4001)
+    cos = np.cos(np.radians(TIR))
+    model = np.asarray(ff.conductor(cos[None, :], 1.0, ks[:, None], n_i=GLASS))
+    chi2 = np.sum(((model - r[0]) / SIGMA) ** 2, axis=1)
+    crossing = ks[np.flatnonzero((chi2 - chi2.min() > 2.7055) & (ks > ks[np.argmin(chi2)]))[0]]
+    assert float(held.k_upper_95) == pytest.approx(crossing, abs=1e-7)
 
 
 # --- ambiguity statistics ------------------------------------------------------------------

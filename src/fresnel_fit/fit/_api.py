@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.special
 
-from . import _batch, _shared
+from . import _batch, _profile, _shared
 from ._model import CONDUCTOR, DIELECTRIC, NUISANCE, SCHLICK, Model, with_nuisance
 from ._one import PROBLEMS, RESULT_NAMES, VAGUE, Curve, Setup, Solution, solve_curve, z_of_params
 from ._result import AMBIGUOUS_DELTA, MISFIT_P, FitResult
@@ -58,6 +58,12 @@ def _setup(
             model=model, free=free, polarization=polarization, solver=solver, max_steps=max_steps
         )
     return setup
+
+
+def _holding(setup: Setup, shared: tuple[str, ...], name: str) -> Setup:
+    """``setup`` with ``name`` and the shared parameters held (an exact profile's fits)."""
+    free = tuple(f for f in setup.free if f != name and f not in shared)
+    return _setup(setup.model, free, setup.polarization, setup.solver, setup.max_steps)
 
 
 def _model_for(
@@ -374,6 +380,8 @@ def fit(
             setup = plan.full  # alternatives may differ in shared values too
         else:
             best, pool, owner, best_row, p, misfit = _searched(setup, curves)
+        limited = _profile.resolve(setup, curves, best, functools.partial(_holding, setup, shared))
+        best, pool = limited, (limited if pool is best else pool)
     if batch == () and best.problem[0] != 0:
         raise ValueError(f"cannot fit: {PROBLEMS[int(best.problem[0])]}")
     if shared:
@@ -844,7 +852,9 @@ def solve(
 
     Every basin's best start and the twin of the first solution are solved (under ``vmap``),
     and the solution of least chi-squared is returned: a :class:`Solution` of arrays
-    (``values``, ``stderr``, ``sse``, ``chi2_dof``, ``p_value``, ...). Precision follows the
+    (``values``, ``stderr``, ``sse``, ``chi2_dof``, ``p_value``, ...); its ``upper_95`` is
+    NaN where ``upper_pending`` (the limit's parabola failed its check, past a critical
+    angle), where :func:`fit` takes the exact profile instead. Precision follows the
     inputs (call it with x64 enabled for float64). Data are not checked: give finite
     values, angles in [0, 90] and ``sigma > 0``.
     """

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import jax
@@ -147,6 +147,7 @@ class Solution(NamedTuple):
     basin_scores: Any  # (basins,) their scores (inf for an empty basin)
     runs_z: Any  # the residual signs' runs statistic (see _runs_z): << 0 for a misfit
     upper_95: Any  # (P,) one-sided 95 % upper limit where consistent with the bound, else NaN
+    upper_pending: Any  # (P,) the limit's parabola failed its check: NaN above, see _profile
     twin_z: Any  # (free,) the model's twin of the solution, internal z (the solution: none)
     twin_delta: Any  # delta chi2 of the twin over the solution (inf: none)
 
@@ -406,7 +407,9 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
         code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)
     steps = getattr(sol.state, "steps", sol.stats["num_steps"])
     damping = jnp.asarray(getattr(sol.state, "damping", 0.0), cos.dtype)
-    summary = _summary(setup, sol.value, _normal_at(setup, sol, clean, cos), clean, m)
+    summary = _summary(
+        setup, sol.value, _normal_at(setup, sol, clean, cos), clean, m, _sse_fn(setup, clean, cos)
+    )
     twin_z, twin_delta = _twin(setup, sol.value, summary, clean, cos, residuals)
     return Solution(
         twin_z=twin_z,
@@ -469,17 +472,29 @@ def _normal_at(setup: Setup, sol: Any, curve: Curve, cos: Array) -> tuple[Array,
     return r, packed
 
 
+def _sse_fn(setup: Setup, curve: Curve, cos: Array) -> Callable[[Array], Array]:
+    """The weighted sum of squared residuals of the curve at covariance coordinates q."""
+
+    def sse(q: Array) -> Array:
+        r = setup.model.residual(_predict_q(setup, q, curve, cos), curve.R) * curve.weight
+        return jnp.sum(r * r)
+
+    return sse
+
+
 def _summary(
     setup: Setup,
     z: Array,
     at: tuple[Array, Array],
     curve: Curve,
     m: Array,
+    sse_at: Callable[[Array], Array],
     charged: int | None = None,
 ) -> dict[str, Array]:
     """Covariance, error bars and goodness of fit at ``z``, from the weighted residuals and
-    normal matrix there (:func:`_normal_at`). ``charged``: how many of the free parameters
-    this curve's degrees of freedom pay for (all; fewer where some are shared by curves)."""
+    normal matrix there (:func:`_normal_at`); ``sse_at`` (:func:`_sse_fn`) checks the upper
+    limits' parabola. ``charged``: how many of the free parameters this curve's degrees of
+    freedom pay for (all; fewer where some are shared by curves)."""
     q = q_of_z(setup, z)
     f = len(setup.free)
     charged = f if charged is None else charged
@@ -523,8 +538,9 @@ def _summary(
     values = _params(setup, q, curve.fixed, floor=False)
     full = _embed(setup, stderr, covariance, correlation)
     unit = jnp.where(absolute, 1.0, residual_variance)
-    upper = _upper_limits(setup, q, normal, gradient, unit)
+    upper, pending = _upper_limits(setup, q, normal, gradient, unit, sse, sse_at)
     upper_95 = _embed(setup, upper, covariance, correlation)[0]
+    upper_pending = _embed(setup, pending.astype(upper.dtype), covariance, correlation)[0] > 0
     return dict(
         values=jnp.stack([values[name] for name in setup.model.names]),
         stderr=full[0],
@@ -538,6 +554,7 @@ def _summary(
         condition=jnp.where(jnp.isfinite(condition), condition, jnp.inf),
         vague=vague,
         upper_95=upper_95,
+        upper_pending=upper_pending,
         runs_z=_runs_z(r.reshape(curve.R.shape), curve.weight > 0),
     )
 
@@ -572,9 +589,17 @@ UPPER_DELTA = 2.7055
 CONSISTENT_DELTA = 4.0
 
 
-def _upper_limits(setup: Setup, q: Array, normal: Array, gradient: Array, unit: Array) -> Array:
+def _upper_limits(
+    setup: Setup,
+    q: Array,
+    normal: Array,
+    gradient: Array,
+    unit: Array,
+    sse: Array,
+    sse_at: Callable[[Array], Array],
+) -> tuple[Array, Array]:
     """For each ``"square"`` parameter (``k``) consistent with 0, the 95 % upper limit from
-    its profile likelihood, else NaN.
+    its profile likelihood, else NaN; and where that parabola failed its check (pending).
 
     In ``kappa = k**2`` the reflectance is regular, so chi2 profiled over the other
     parameters is close to the parabola ``chi2_u + (kappa - kappa_hat)**2 / s**2``, whose
@@ -583,22 +608,49 @@ def _upper_limits(setup: Setup, q: Array, normal: Array, gradient: Array, unit: 
     0)`` the best allowed value, the limit is where chi2 rises UPPER_DELTA above chi2 at
     ``kappa_b``: ``kappa_u = kappa_hat + sqrt(UPPER_DELTA s**2 + (kappa_b - kappa_hat)**2)``.
     k is consistent with 0 where fixing it there raises chi2 by less than CONSISTENT_DELTA.
+
+    Past a critical angle R is not regular in ``k**2`` (total internal reflection falls
+    linearly in k), and the parabola can be far too narrow. So chi2 itself is evaluated on
+    the parabola's line of the other parameters at ``kappa = 0`` and at ``kappa_u``; where
+    it disagrees with the parabola the limit is NaN and pending: the batch driver computes
+    the exact profile there (:mod:`._profile`).
     """
-    out = []
+    limits, pending = [], []
     inverse = small_inverse(normal)
     newton = q - inverse @ gradient
+    nan = jnp.full((), jnp.nan, q.dtype)
     for j, square in enumerate(setup.square):
         if not square:
-            out.append(jnp.full((), jnp.nan, q.dtype))
+            limits.append(nan)
+            pending.append(jnp.zeros((), bool))
             continue
         var = inverse[j, j] * unit
         hat = newton[j]
         best = jnp.maximum(hat, 0.0)
-        at_zero = (hat * hat - (best - hat) ** 2) / jnp.where(var > 0, var, 1.0)
-        kappa_u = hat + jnp.sqrt(UPPER_DELTA * var + (best - hat) ** 2)
-        ok = (var > 0) & jnp.isfinite(var) & (at_zero < CONSISTENT_DELTA)
-        out.append(jnp.where(ok, jnp.sqrt(jnp.maximum(kappa_u, 0.0)), jnp.nan))
-    return jnp.stack(out)
+        usable = (var > 0) & jnp.isfinite(var)
+        width = jnp.where(usable, var, 1.0)
+        at_zero = (hat * hat - (best - hat) ** 2) / width
+        kappa_u = hat + jnp.sqrt(UPPER_DELTA * width + (best - hat) ** 2)
+        # the parabola's rise from the solution to kappa = 0 and to kappa_u, and chi2's
+        line = inverse[:, j] / jnp.where(usable, inverse[j, j], 1.0)
+        parabola = ((q[j] - hat) ** 2 - (best - hat) ** 2) / width
+        points = jnp.stack([q - line * q[j], q + line * (kappa_u - q[j])])
+        rise_zero, rise_u = (jax.vmap(sse_at)(points) - sse) / unit  # one evaluation compiled
+        consistent = at_zero < CONSISTENT_DELTA
+        agrees = (consistent == (rise_zero < CONSISTENT_DELTA)) & (
+            ~consistent | _close(rise_u, UPPER_DELTA - parabola)
+        )
+        agrees = agrees | ~usable  # no parabola to check
+        limit = jnp.sqrt(jnp.maximum(kappa_u, 0.0))
+        limits.append(jnp.where(usable & consistent & agrees, limit, nan))
+        pending.append(~agrees)
+    return jnp.stack(limits), jnp.stack(pending)
+
+
+def _close(actual: Array, predicted: Array) -> Array:
+    """A delta chi2 near its prediction: within half a unit and a quarter of itself (the
+    parabola's curvature from the other parameters' nonlinearity stays well inside)."""
+    return jnp.abs(actual - predicted) <= 0.5 + 0.25 * jnp.abs(predicted)
 
 
 def _square_to_value(setup: Setup, values: Array, covariance: Array) -> Array:

@@ -45,6 +45,7 @@ from ._one import (
     Solution,
     _checked,
     _predict_q,
+    _sse_fn,
     _summary,
     box,
     on_bound,
@@ -325,7 +326,7 @@ def _summary_program(plan: Plan) -> Any:
 
     def run(curves: Curve, group: Array, z: Array) -> tuple[dict[str, Array], Array, Array]:
         """The summary's fields, the problem code and the number of points of each curve."""
-        clean, _, r, packed, m, problem = jax.vmap(per_curve)(curves, z)
+        clean, cos, r, packed, m, problem = jax.vmap(per_curve)(curves, z)
         a, b, c, _, _, sse = _blocks(plan, packed)
         total = functools.partial(jax.ops.segment_sum, segment_ids=group, num_segments=plan.groups)
         a_inv = jnp.linalg.inv(_damped(a, jnp.zeros(a.shape[0], a.dtype)))
@@ -343,10 +344,13 @@ def _summary_program(plan: Plan) -> Any:
         scaled = effective * factor[:, None, None]
         scaled = scaled.at[:, -1, -1].set(packed[:, -1, -1])
 
-        def one(z: Array, r: Array, packed: Array, clean: Curve, m: Array) -> dict[str, Array]:
-            return _summary(plan.full, z, (r, packed), clean, m, charged=own)
+        def one(
+            z: Array, r: Array, packed: Array, clean: Curve, cos: Array, m: Array
+        ) -> dict[str, Array]:
+            sse_at = _sse_fn(plan.full, clean, cos)
+            return _summary(plan.full, z, (r, packed), clean, m, sse_at, charged=own)
 
-        fields = jax.vmap(one)(z, r, scaled, clean, m)
+        fields = jax.vmap(one)(z, r, scaled, clean, cos, m)
         # A curve pays only for its own parameters; its group's points pay for the shared
         # ones too, so the group's few points and its degrees of freedom flag every member.
         charged = total(jnp.where(m > 0, own, 0)) + len(plan.shared)

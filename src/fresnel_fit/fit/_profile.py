@@ -1,0 +1,115 @@
+"""Exact profile-likelihood upper limits, where the summary's parabola fails its check.
+
+The summary's upper limit of a ``"square"`` parameter (``k``) is a parabola in ``k**2``;
+past a critical angle R falls linearly in k and that parabola can be many times too narrow,
+which the summary detects and marks pending (``_one._upper_limits``). For those curves
+alone, chi2 with the parameter held is minimised over the others (a batch solve from the
+fit's own values) at 0, then on a bracket grown by BRACKET_GROWTH and bisected in log k, to
+where it rises UPPER_DELTA above its least value. The limit reported is the bracket's
+upper end, so it never understates. Curves that are not pending pay nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from . import _batch
+from ._one import CONSISTENT_DELTA, UPPER_DELTA, Curve, Setup, Solution, z_of_params
+
+#: Factor by which an open bracket grows, and the relative width at which bisection stops.
+BRACKET_GROWTH = 4.0
+BRACKET_RTOL = 1e-3
+#: Bracket steps at most (growths from 1e-12 reach 4**60 times that).
+MAX_STEPS = 80
+#: Where an open bracket starts when the fit's value is 0 and its error bar is no guide.
+SMALLEST = 1e-12
+
+
+def resolve(
+    setup: Setup,
+    curves: Curve,
+    best: Solution,
+    holding: Callable[[str], Setup],
+) -> Solution:
+    """``best`` with every pending upper limit computed from the exact profile.
+
+    ``holding(name)``: the setup of the same fit with ``name`` (and any shared parameter,
+    which stays at its fitted value) held."""
+    pending = np.asarray(best.upper_pending, bool) & (best.problem == 0)[:, None]
+    if not pending.any():
+        return best
+    upper = np.array(best.upper_95, float)
+    for j in np.flatnonzero(pending.any(axis=0)):
+        name = setup.model.names[j]
+        rows = np.flatnonzero(pending[:, j])
+        held = holding(name)
+        # with nothing else to fit, the fit's own setup evaluates chi2, taking no step
+        solver, steps = (setup, 0) if not held.free else (held, held.max_steps)
+        upper[rows, j] = _limits(_Profile(solver, steps, curves, best, rows, j), best, rows, j)
+    return best._replace(upper_95=upper, upper_pending=np.zeros_like(pending))
+
+
+def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndarray:
+    """The exact upper limits of parameter ``j`` of curves ``rows`` (NaN where not
+    consistent with 0)."""
+    unit = np.where(np.isnan(best.chi2_dof[rows]), best.residual_variance[rows], 1.0)
+    unit = np.where(np.isfinite(unit) & (unit > 0), unit, 1.0)
+    at_zero = chi2(np.arange(rows.size), np.zeros(rows.size))
+    lowest = np.fmin(best.sse[rows], at_zero)
+    consistent = (at_zero - lowest) / unit < CONSISTENT_DELTA
+    target = lowest + UPPER_DELTA * unit
+    value = np.where(np.isfinite(best.values[rows, j]), best.values[rows, j], 0.0)
+    lo = np.where(at_zero <= target, 0.0, value)  # chi2 at lo is within the target
+    hi = np.full(rows.size, np.inf)
+    first = np.maximum(np.nan_to_num(best.stderr[rows, j], posinf=0.0), SMALLEST)
+    first = np.maximum(first, BRACKET_GROWTH * lo)
+    going = consistent.copy()
+    for _ in range(MAX_STEPS):
+        open_ = np.isinf(hi)
+        going &= open_ | (hi > lo * (1 + BRACKET_RTOL))
+        if not going.any():
+            break
+        x = np.where(
+            open_,
+            np.where(lo > 0, BRACKET_GROWTH * lo, first),
+            np.where(lo > 0, np.sqrt(lo * np.where(open_, 1.0, hi)), hi / BRACKET_GROWTH),
+        )
+        which = np.flatnonzero(going)
+        above = chi2(which, x[which]) > target[which]
+        hi[which] = np.where(above, x[which], hi[which])
+        lo[which] = np.where(above, lo[which], x[which])
+    # a bracket that never closed (chi2 flat out to 4**60 times the start) has no limit
+    return np.where(consistent & np.isfinite(hi) & ~going, hi, np.nan)
+
+
+class _Profile:
+    """chi2 of curves ``rows`` with parameter ``j`` held at given values, minimised over
+    the others from the fit's values (inf where that solve fails)."""
+
+    def __init__(
+        self, held: Setup, steps: int, curves: Curve, best: Solution, rows: np.ndarray, j: int
+    ):
+        self.held, self.steps, self.j = held, steps, j
+        self.curves = Curve(*(np.asarray(a)[rows] for a in curves))
+        # every parameter the held setup does not fit is held at its fitted value
+        self.values = np.array(best.values[rows], float)
+
+    def __call__(self, which: np.ndarray, x: np.ndarray) -> np.ndarray:
+        values = self.values[which].copy()
+        values[:, self.j] = x
+        picked = Curve(*(a[which] for a in self.curves))
+        z = np.asarray(z_of_params(self.held, values))
+        trial = picked._replace(
+            fixed=values,
+            start=z,
+            given=np.ones(which.size, bool),
+            damping=np.zeros(which.size),
+            step_cap=np.full(which.size, float(self.steps)),
+        )
+        solved = _batch.solve(self.held, trial)
+        # a solve that stopped early still bounds the profile from above
+        ok = (solved.problem == 0) & np.isfinite(solved.sse)
+        chi2: np.ndarray = np.where(ok, solved.sse, np.inf)
+        return chi2
