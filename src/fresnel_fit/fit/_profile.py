@@ -41,7 +41,7 @@ def resolve(
     if not pending.any():
         return best
     upper = np.array(best.upper_95, float)
-    for j in np.flatnonzero(pending.any(axis=0)):
+    for j in map(int, np.flatnonzero(pending.any(axis=0))):
         name = setup.model.names[j]
         rows = np.flatnonzero(pending[:, j])
         held = holding(name)
