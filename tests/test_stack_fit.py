@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import tmm
@@ -134,6 +135,32 @@ def test_index_and_thickness_from_tmm_reflectance(tmp_path: Path) -> None:
     assert found.values["film.thickness_nm"] == pytest.approx(247.0, rel=1e-8)
     refit = found.fitted_stack()
     assert refit.free["film.n"].start == pytest.approx(found.values["film.n"])
+
+
+def test_a_film_under_a_held_layer_is_fitted(tmp_path: Path) -> None:
+    """A known 10 nm cap (held) over an oxide of free thickness: every held thickness had
+    met the candidates' arrays in one list and crashed the fit with a raw TypeError."""
+    rows = ["wavelength_nm,theta_deg,R,sigma"]
+    for w in np.arange(420.0, 741.0, 40.0):
+        for t in (0.0, 20.0, 40.0, 60.0):
+            media, layers = [1.0, 2.0, N_FILM, N_SUB], [np.inf, 10.0, 212.0, np.inf]
+            r = np.mean([tmm.coh_tmm(p, media, layers, math.radians(t), w)["R"] for p in "sp"])
+            rows.append(f"{w},{t},{float(r)!r},0.001")
+    (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
+    capped = Stack(
+        "air",
+        [
+            Layer(2.0, 10.0, name="cap"),
+            Layer(N_FILM, StackParameter(100.0, 0.0, 600.0), name="oxide"),
+        ],
+        N_SUB,
+    )
+    found = ff.fit_stack(capped, ff.read_measurements(tmp_path / "r.csv"))
+    assert not found.flagged, found.reason
+    assert found.values["oxide.thickness_nm"] == pytest.approx(212.0, rel=1e-8)
+    with jax.enable_x64(True):
+        d = capped.thickness_nm({"oxide.thickness_nm": jnp.array([1.0, 2.0, 3.0])})
+    np.testing.assert_array_equal(np.asarray(d), [[10.0, 1.0], [10.0, 2.0], [10.0, 3.0]])
 
 
 def test_noisy_tmm_reflectance_lands_within_its_error_bars(tmp_path: Path) -> None:

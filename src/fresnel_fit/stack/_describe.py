@@ -244,14 +244,16 @@ class Stack:
             medium.check_wavelengths(wavelength_nm, label)
 
     def thickness_nm(self, values: Mapping[str, Any] | None = None) -> Array:
-        """Layer thicknesses, shape ``(L,)``."""
+        """Layer thicknesses, shape ``(..., L)``: ``(L,)`` unless ``values`` holds arrays
+        (a fit's candidates), whose shape leads; held thicknesses broadcast against them."""
         values = values or {}
-        return jnp.asarray(
-            [
-                values.get(f"{label}.thickness_nm", _start(layer.thickness_nm))
-                for label, layer in zip(self.labels[1:-1], self.layers, strict=True)
-            ]
-        ).reshape(len(self.layers))
+        each = [
+            jnp.asarray(values.get(f"{label}.thickness_nm", _start(layer.thickness_nm)))
+            for label, layer in zip(self.labels[1:-1], self.layers, strict=True)
+        ]
+        if not each:
+            return jnp.zeros((0,))
+        return jnp.stack(jnp.broadcast_arrays(*each), axis=-1)
 
     def _args(
         self, wavelength_nm: ArrayLike, values: Mapping[str, Any] | None
