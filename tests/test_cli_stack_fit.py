@@ -129,6 +129,30 @@ def test_bad_files_exit_2_with_one_line_and_write_nothing(
     assert code == 2 and "no free parameter" in err
 
 
+def test_outputs_naming_an_input_are_refused_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--out or --plot onto the stack file or the data had replaced them (the stack file
+    with the results, the data with a PNG)."""
+    stack = tmp_path / "s.toml"
+    stack.write_bytes((STACKS / "oxide_film_fit.toml").read_bytes())
+    data = tmp_path / "d.csv"
+    data.write_bytes(PSI_DELTA.read_bytes())
+    before = {p: p.read_bytes() for p in (stack, data)}
+    for option, target, what in [
+        ("--out", stack, "the stack file"),
+        ("--plot", stack, "the stack file"),
+        ("--plot", data, "an input file"),
+        ("--out", data, "an input file"),
+    ]:
+        code, out, err = _run(
+            ["fit", str(data), "--stack", str(stack), option, str(target)], capsys
+        )
+        assert code == 2 and out == "" and f"refusing to write over {what}" in err, err
+        assert err.count("\n") == 1
+    assert {p: p.read_bytes() for p in (stack, data)} == before
+
+
 def test_python_m_reports_a_verbs_refusal_in_one_line(tmp_path: Path) -> None:
     """`python -m fresnel_fit.cli`: a refusal raised in another module's verb exits 2 with
     one line, as the installed command does (not a traceback)."""

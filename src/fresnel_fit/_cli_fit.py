@@ -14,7 +14,7 @@ from ._cli_common import UsageError, format_value, plot_after_results, read_opti
 from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
 from ._report import advice, complete_record, flags
-from ._results_file import ResultsFileError, read_results, resolved
+from ._results_file import Input, ResultsFileError, read_results, resolved
 from ._resume import ResumePlan, plan_resume
 from ._write import check_output_path, output_lock
 from .fit._measurements import (
@@ -33,16 +33,7 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     """Read and check every input before anything is fitted or written."""
     if args.n_i is not None and not (math.isfinite(args.n_i) and args.n_i > 0):
         raise UsageError(f"--n-i: must be a finite number > 0, got {args.n_i:g}")
-    inputs = [Path(f) for f in args.files]
-    for option in ("out", "plot"):
-        target = getattr(args, option)
-        if target is None:
-            continue
-        for source in inputs:
-            if Path(target).exists() and source.exists() and os.path.samefile(target, source):
-                raise UsageError(f"--{option} {target}: refusing to write over an input file")
-        if not Path(target).resolve().parent.is_dir():
-            raise UsageError(f"--{option} {target}: folder {Path(target).parent} does not exist")
+    inputs = [Path(f) for f in args.files]  # outputs were checked (_check_outputs)
     # a curve needs points for its own parameters; shared ones its file's points determine
     shared = set(_listed(args.shared))
     own = ["n", "k"] if args.model in ("conductor", "auto") else ["n"]
@@ -195,10 +186,17 @@ def _fit_options(args: argparse.Namespace) -> dict[str, Any]:
 def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, outputs that cannot be written and names that cannot be."""
     targets = {}
+    inputs = [(name, "an input file") for name in args.files]
+    if args.stack is not None:
+        inputs.append((args.stack, "the stack file"))
     for option in ("out", "plot"):
         value = getattr(args, option)
-        if value is not None:
-            targets[option] = check_output_path(value, f"--{option}")
+        if value is None:
+            continue
+        targets[option] = check_output_path(value, f"--{option}")
+        for name, what in inputs:
+            if _same_file(value, name):
+                raise UsageError(f"--{option} {value}: refusing to write over {what}")
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(
             f"--out and --plot both name {args.out}: the plot would replace the results; "
@@ -218,6 +216,16 @@ def _check_outputs(args: argparse.Namespace) -> None:
             raise UsageError(f"{name}: given twice (also as {other}); give each file once")
 
 
+def _same_file(a: str, b: str) -> bool:
+    """One file by two names (a link, a hard link, another spelling of its path)."""
+    if resolved(a) == resolved(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist: not the same file
+        return False
+
+
 def _resume_plan(args: argparse.Namespace, data: list[Measurements]) -> ResumePlan:
     """Under the output's lock: what --out holds already, checked against this run."""
     out = Path(args.out)
@@ -229,7 +237,7 @@ def _resume_plan(args: argparse.Namespace, data: list[Measurements]) -> ResumePl
         plan = plan_resume(
             read_results(out),
             _fit_options(args),
-            [(d.path, [c.wavelength_nm for c in d.curves]) for d in data],
+            [(d.path, [c.wavelength_nm for c in d.curves], d.digest) for d in data],
         )
     except ResultsFileError as error:
         raise UsageError(f"--resume: {error}") from None
@@ -395,7 +403,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
         records += group
         if args.out is not None:
             rows += [_csv_row(r) for r in group]
-            curves.update({d.path: len(d.curves) for d in chunk})
+            curves.update({d.path: _input(d) for d in chunk})
             write_results(args.out, rows, inputs=args.files, options=options, curves=curves)
     progress.done()
     _warn_small_chi2(records)
@@ -408,6 +416,11 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
         plot_after_results(args, lambda: _plot(args.plot, records, curves_fitted))
     # a fit that did not converge, or whose model does not describe its data, fails the run
     return 0 if all(r["converged"] and not r["misfit"] for r in records) else 1
+
+
+def _input(data: Measurements) -> Input:
+    """The ``# input`` entry of a file fitted: its name, path, curves and bytes' digest."""
+    return Input(data.path, resolved(data.path), len(data.curves), data.digest)
 
 
 def _csv_row(record: dict[str, Any]) -> dict[str, Any]:

@@ -35,13 +35,16 @@ class OutputError(OSError):
 def check_output_path(path: str | os.PathLike[str], option: str) -> Path:
     """The path of an output file, refused (one line) unless a regular file can go there.
 
-    Refused: an empty name, an existing folder, an existing non-regular file (a device node
-    such as ``/dev/null`` would be replaced by a regular file), a missing folder, a folder
-    the process cannot write to.
+    Refused: an empty name, a name ending in a slash, an existing folder, an existing
+    non-regular file (a device node such as ``/dev/null`` would be replaced by a regular
+    file), a write-protected file (which an atomic rename would replace all the same), a
+    missing folder, a folder the process cannot write to.
     """
     text = os.fspath(path)
     if not text:
         raise OutputError(f"{option} '': empty file name; give a path such as results.csv")
+    if text.endswith(("/", os.sep)):
+        raise OutputError(f"{option} {text}: ends in a slash, a folder's name; give a file name")
     target = Path(text)
     try:
         mode = target.stat().st_mode
@@ -55,6 +58,10 @@ def check_output_path(path: str | os.PathLike[str], option: str) -> Path:
         raise OutputError(
             f"{option} {target}: not a regular file (a device, pipe or socket), which would be "
             "replaced; give a file name"
+        )
+    if mode is not None and not os.access(target, os.W_OK):
+        raise OutputError(
+            f"{option} {target}: the file is write-protected; make it writable or give another name"
         )
     folder = target.parent
     if not folder.is_dir():
