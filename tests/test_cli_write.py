@@ -6,6 +6,7 @@ failures (disk full, read-only file system, no permission) simulated by patching
 Every refusal is one line with exit status 2, and leaves the results file byte for byte.
 """
 
+import csv
 import errno
 import os
 import subprocess
@@ -104,6 +105,31 @@ def test_resume_refits_a_file_with_curves_missing(capsys, inputs, results, tmp_p
     assert sorted(line.split(",")[1] for line in kept) == ["450.0", "550.0", "650.0"]
 
 
+def test_resume_refits_a_file_changed_since_it_was_fitted(capsys, inputs, tmp_path):
+    # Before: the path and the curve count matched, so the old rows were kept ("2 of 2
+    # files already fitted") with n = 1.40 for a file that now holds n = 1.6's curve.
+    first, second = tmp_path / "a.csv", tmp_path / "b.csv"
+    first.write_bytes(inputs[0].read_bytes())
+    second.write_bytes(inputs[1].read_bytes())
+    out = tmp_path / "r.csv"
+    assert _fit(capsys, first, second, "--model", "dielectric", "--out", out)[0] == 0
+    assert '"sha256": "' in out.read_text()
+    first.write_text("theta_deg,R\n" + _curve_rows(1.6))
+    status, _, err = _fit(capsys, first, second, "--model", "dielectric", "--out", out, "--resume")
+    assert status == 0, err
+    assert f"{first}: changed since {out} was written; fitting it again" in err
+    assert "1 of 2 files already fitted" in err
+    with open(out, newline="") as f:
+        rows = {
+            r["file"]: r for r in csv.DictReader(line for line in f if not line.startswith("#"))
+        }
+    assert float(rows[str(first)]["n"]) == pytest.approx(1.6, rel=1e-9)
+    assert float(rows[str(second)]["n"]) == pytest.approx(1.45, rel=1e-9)
+    # unchanged now: nothing is fitted again
+    status, _, err = _fit(capsys, first, second, "--model", "dielectric", "--out", out, "--resume")
+    assert status == 0 and "2 of 2 files already fitted" in err, err
+
+
 def test_resume_names_a_file_relatively_then_absolutely_as_one(
     capsys, inputs, tmp_path, monkeypatch
 ):
@@ -194,6 +220,9 @@ def test_refused_outputs_write_nothing(capsys, inputs, tmp_path):
         (["--out", tmp_path], "is a folder"),
         (["--out", ""], "empty file name"),
         (["--plot", ""], "empty file name"),
+        (["--out", f"{tmp_path / 'new.csv'}/"], "ends in a slash"),  # had written new.csv
+        (["--out", inputs[0]], "refusing to write over an input file"),
+        (["--plot", inputs[0]], "refusing to write over an input file"),
     ]
     for extra, message in cases:
         status, stdout, err = _fit(capsys, inputs[0], *extra)
@@ -213,6 +242,19 @@ def test_a_folder_without_write_permission_is_refused_before_fitting(
     status, _, err = _fit(capsys, inputs[0], "--out", tmp_path / "r.csv")
     assert status == 2 and "no permission to write in folder" in _one_line(err)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_write_protected_results_file_is_refused(capsys, inputs, tmp_path, monkeypatch):
+    # the atomic rename of a write would replace it, as a shell's redirect would not
+    locked = tmp_path / "r.csv"
+    locked.write_text("kept\n")
+    real = os.access
+    monkeypatch.setattr(
+        _write.os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode)
+    )
+    status, _, err = _fit(capsys, inputs[0], "--out", locked)
+    assert status == 2 and "write-protected" in _one_line(err)
+    assert locked.read_text() == "kept\n"
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root may write in any folder")

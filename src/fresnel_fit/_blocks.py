@@ -9,6 +9,7 @@ before, and re-encoded to UTF-8 in memory.
 from __future__ import annotations
 
 import codecs
+import hashlib
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ class Source:
     path: Path
     start: int  # bytes of the file before its text (a UTF-8 byte-order mark)
     lines: int  # an upper bound on its rows
+    digest: str  # SHA-256 of the file's bytes as checked: what a result was fitted to
     text: bytes | None = None  # the whole text as UTF-8, for files decoded whole
 
     def blocks(self) -> Iterator[tuple[int, bytes]]:
@@ -65,11 +67,15 @@ def open_source(path: Path, encoding: str | None) -> Source:
     """The file checked as :func:`~fresnel_fit._table.decode` checks it, with its messages."""
     if encoding is not None or _starts_utf16(path):
         text = decode(path, encoding).encode("utf-8")
-        return Source(path, 0, line_ends(text) + 1, text)
+        with _open(path) as handle:
+            digest = hashlib.sha256(handle.read()).hexdigest()
+        return Source(path, 0, line_ends(text) + 1, digest, text)
     blank, nul, bad, ends = True, None, None, 0
     offset = 0
+    hashed = hashlib.sha256()
     with _open(path) as handle:
         for block in _pieces(handle):
+            hashed.update(block)
             if blank and block.strip():
                 blank = False
             if nul is None and b"\x00" in block:
@@ -93,7 +99,7 @@ def open_source(path: Path, encoding: str | None) -> Source:
     start = len(codecs.BOM_UTF8) if _head(path, 3) == codecs.BOM_UTF8 else 0
     if _blank_text(path, start):
         raise MeasurementError(f"{path}: empty file")
-    return Source(path, start, ends + 1)
+    return Source(path, start, ends + 1, hashed.hexdigest())
 
 
 def _open(path: Path) -> BinaryIO:

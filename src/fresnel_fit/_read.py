@@ -63,6 +63,7 @@ class Measurements:
     curves: tuple[Curve, ...]
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    digest: str = ""  # SHA-256 of the file's bytes as read ("" where not read from a file)
 
 
 # --- the header ------------------------------------------------------------------------
@@ -228,6 +229,7 @@ def read_measurements(
         curves=curves,
         notes=notes,
         warnings=warnings,
+        digest=source.digest,
     )
 
 

@@ -5,13 +5,14 @@ record how they were made, so that ``--resume`` can check them.
 
     # fresnel-fit results 1
     # option model="auto"                       <- one per fit option, the value as JSON
-    # input {"file": "a.csv", "path": "/data/a.csv", "curves": 3}
+    # input {"file": "a.csv", "path": "/data/a.csv", "curves": 3, "sha256": "9f86d0..."}
     file,wavelength_nm,n_i,polarization,model,n,n_stderr,...
     a.csv,450.0,1.0,unpolarized,conductor,1.49,0.002,...
 
 ``file`` is the input as it was named; its ``# input`` line gives the resolved absolute path
-(so a file named relatively, then absolutely, is one file) and its number of curves (so a
-file with fewer rows than curves is known to be incomplete). Readers that skip ``#`` lines
+(so a file named relatively, then absolutely, is one file), its number of curves (so a
+file with fewer rows than curves is known to be incomplete) and the SHA-256 of its bytes as
+fitted (so a file changed since is fitted again). Readers that skip ``#`` lines
 (``ff.load_nk_csv``, ``pandas.read_csv(..., comment="#")``) read the rows as plain CSV.
 """
 
@@ -55,11 +56,13 @@ class ResultsFileError(ValueError):
 
 @dataclass(frozen=True)
 class Input:
-    """One input file of a results file: as named in the rows, resolved, its curve count."""
+    """One input file of a results file: as named in the rows, resolved, its curve count,
+    and the SHA-256 of its bytes as fitted ("" in files written before it was recorded)."""
 
     file: str
     path: str
     curves: int
+    sha256: str = ""
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,9 @@ def format_results(
         out.write(f"{_OPTION}{name}={json.dumps(value, default=str)}\n")
     for file, count in (curves or {}).items():
         item = count if isinstance(count, Input) else Input(file, resolved(file), count)
-        entry = {"file": item.file, "path": item.path, "curves": item.curves}
+        entry: dict[str, Any] = {"file": item.file, "path": item.path, "curves": item.curves}
+        if item.sha256:
+            entry["sha256"] = item.sha256
         out.write(_INPUT + json.dumps(entry) + "\n")
     fields: dict[str, None] = {}
     for record in records:
@@ -229,7 +234,12 @@ def _header_line(
             option_lines[name] = number
         elif line.startswith(_INPUT):
             entry = json.loads(line[len(_INPUT) :])
-            item = Input(str(entry["file"]), str(entry["path"]), int(entry["curves"]))
+            item = Input(
+                str(entry["file"]),
+                str(entry["path"]),
+                int(entry["curves"]),
+                str(entry.get("sha256", "")),
+            )
             if item.file in inputs and inputs[item.file].path != item.path:
                 raise ResultsFileError(
                     f"{where}: input {item.file!r} is listed twice, as {inputs[item.file].path} "

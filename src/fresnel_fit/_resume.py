@@ -1,9 +1,10 @@
 """What ``--resume`` keeps of a results file and what it fits again.
 
 A file is done when the results hold one row per curve it has now (the same wavelengths,
-and the curve count its ``# input`` line recorded); otherwise its rows are dropped and it is
-fitted again. Rows of files not in this run are kept as they are. A results file made with
-other options is refused: mixing its rows with this run's would give a table of two kinds.
+and the curve count its ``# input`` line recorded) and its bytes are those fitted (the
+SHA-256 recorded there); otherwise its rows are dropped and it is fitted again. Rows of
+files not in this run are kept as they are. A results file made with other options is
+refused: mixing its rows with this run's would give a table of two kinds.
 """
 
 from __future__ import annotations
@@ -57,9 +58,10 @@ def check_options(results: ResultsFile, options: Mapping[str, Any]) -> None:
 def plan_resume(
     results: ResultsFile | None,
     options: Mapping[str, Any],
-    inputs: Sequence[tuple[str, Sequence[float | None]]],
+    inputs: Sequence[tuple[str, Sequence[float | None], str]],
 ) -> ResumePlan:
-    """Plan a resumed run over ``inputs`` (each: the name given, its curves' wavelengths)."""
+    """Plan a resumed run over ``inputs`` (each: the name given, its curves' wavelengths,
+    the SHA-256 of its bytes as read now)."""
     plan = ResumePlan()
     if results is None:
         return plan
@@ -69,7 +71,7 @@ def plan_resume(
     for row in results.rows:
         rows_of.setdefault(row["file"], []).append(row)
     dropped: set[str] = set()
-    for name, wavelengths in inputs:
+    for name, wavelengths, digest in inputs:
         entry = by_path.get(resolved(name))
         if entry is None:
             clash = results.inputs.get(name)
@@ -81,13 +83,16 @@ def plan_resume(
             continue
         have = sorted(wavelength_key(r["wavelength_nm"]) for r in rows_of.get(entry.file, []))
         want = sorted("" if w is None else repr(float(w)) for w in wavelengths)
-        if have == want and entry.curves == len(wavelengths):
+        changed = bool(entry.sha256 and digest) and entry.sha256 != digest
+        if have == want and entry.curves == len(wavelengths) and not changed:
             plan.done.add(name)
             continue
         dropped.add(entry.file)
         plan.notes.append(
-            f"{name}: {len(have)} of its {len(wavelengths)} curves are in {results.path}; "
-            "fitting it again"
+            f"{name}: changed since {results.path} was written; fitting it again"
+            if changed
+            else f"{name}: {len(have)} of its {len(wavelengths)} curves are in "
+            f"{results.path}; fitting it again"
         )
     for row in results.rows:
         if row["file"] not in dropped:
