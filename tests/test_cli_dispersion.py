@@ -160,9 +160,26 @@ def test_the_shipped_multi_wavelength_files_are_fitted_right_or_flagged(
     exact = {column: np.array([float(r[column]) for r in truth]) for column in ("n", "k")}
     index = exact["n"] + 1j * exact["k"]
     assert np.all(np.abs(table["n"] + 1j * table["k"] - index) < 0.01 * np.abs(index))
+    header = [line for line in out.read_text().splitlines() if line[:1] == "#"]
+    assert any(line.startswith("# dispersion=") for line in header), header
     if not banded:
         assert record["poorly_determined"] and "trade off" in record["reason"]
+        # the table says so, and what reads it refuses it unless flagged fits are allowed
+        # (it had given a colour and an export, exit 0)
+        assert "# flags=poorly determined" in header, header
+        assert main(["rgb", "--nk-csv", str(out)]) == 2
+        assert "is flagged (poorly determined)" in capsys.readouterr().err
+        assert main(["rgb", "--nk-csv", str(out), "--allow-flagged", "--json"]) == 0
+        capsys.readouterr()
+        data = ff.load_nk_csv(out)
+        assert data.flags and "flagged (poorly determined)" in data.flags[0]
+        with pytest.raises(ValueError, match="is flagged"):
+            ff.export(data, format="mitsuba")
+        with pytest.raises(ValueError, match="covers 400-1000 nm"):  # past the flags
+            ff.export(data, format="mitsuba", allow_flagged=True)
         return
+    flagged = record["poorly_determined"] or record["misfit"] or record["ambiguous"]
+    assert any(line.startswith("# flags=") for line in header) == flagged, header
     assert np.all(np.abs(table["n"] - exact["n"]) < 4 * table["n_stderr"])
     assert np.all(table["k"] == 0) and not np.any(exact["k"])
 

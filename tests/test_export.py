@@ -391,6 +391,16 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, bad_files, tmp
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+def test_the_api_refuses_n_k_of_flagged_fits_as_the_command_does(bad_files):
+    # ff.export(ff.load_nk_csv(...)) had exported a flagged row; allow_flagged did nothing
+    data = ff.load_nk_csv(bad_files["flagged"])
+    assert data.flags == ("line 2: the fit at 450 nm is flagged (poorly determined)",)
+    with pytest.raises(ValueError, match=r"results.csv: line 2: .* flagged \(poorly determined"):
+        ff.export(data, format="mtlx")
+    with pytest.raises(ValueError, match="covers 450-450 nm"):  # past the flags
+        ff.export(data, format="mtlx", allow_flagged=True)
+
+
 def test_allow_flagged_exports_a_flagged_fit(bad_files, capsys):
     assert main(["export", "--dispersion-json", str(bad_files["poor"]), "--format", "openpbr",
                  "--allow-flagged"]) == 0  # fmt: skip

@@ -323,7 +323,13 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
             )
         ]
         unique = {row["wavelength_nm"]: row for row in rows}
-        write_results(args.out, [unique[w] for w in sorted(unique)], inputs=args.files)
+        metadata = {"dispersion": found.model.name}
+        words = flags(summary)
+        if words:  # readers of the table refuse it unless flagged fits are allowed
+            metadata["flags"] = ", ".join(words)
+        write_results(
+            args.out, [unique[w] for w in sorted(unique)], inputs=args.files, metadata=metadata
+        )
     if args.plot is not None:
         from .dispersion._plot import plot_dispersion
 

@@ -124,6 +124,12 @@ def spectrum_of(source: Any, *, name: str | None = None, allow_flagged: bool = F
     if isinstance(source, materials.Material):
         found = Spectrum(source.name, source.wavelength_nm, source.n, source.k)
     elif isinstance(source, NKData):
+        if source.flags and not allow_flagged:
+            more = f" (and {len(source.flags) - 1} more)" if len(source.flags) > 1 else ""
+            raise ValueError(
+                f"{source.path}: {source.flags[0]}{more}: its n, k are not a precise answer; "
+                "refit it, or allow flagged fits (--allow-flagged)"
+            )
         label = source.metadata.get("name") or Path(source.path).stem
         found = Spectrum(label, source.wavelength_nm, source.n, source.k)
     elif isinstance(source, DispersionFit | Mapping):

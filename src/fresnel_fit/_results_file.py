@@ -45,7 +45,8 @@ _OPTION = "# option "
 _INPUT = "# input "
 _BOOLEAN = ("converged", "misfit", "ambiguous", "poorly_determined")
 _INTEGER = ("num_points", "num_steps")
-_FLAGS = ("poorly_determined", "ambiguous", "misfit")
+#: The flag columns of a row: one set says its fit is not a precise answer.
+FLAG_COLUMNS = ("poorly_determined", "ambiguous", "misfit")
 _NUMBER_SUFFIXES = ("_stderr", "_upper_95")
 _NUMBERS = ("wavelength_nm", "n_i", "rms", "chi2_dof", "p_value", "condition")
 
@@ -90,6 +91,7 @@ def write_results(
     inputs: Iterable[str | os.PathLike[str]] = (),
     options: Mapping[str, Any] | None = None,
     curves: Mapping[str, int | Input] | None = None,
+    metadata: Mapping[str, str] | None = None,
 ) -> None:
     """Write fit results as CSV, atomically: a temporary file in the same folder, renamed.
 
@@ -107,6 +109,9 @@ def write_results(
         The fit options and each input's number of curves (by its ``file`` value; or an
         :class:`Input`, which keeps a resolved path), written as ``#`` header lines for
         ``--resume`` to check.
+    metadata
+        ``# key=value`` lines (``ff.load_nk_csv`` reads them back as ``metadata``), such as
+        a dispersion table's ``flags``.
 
     Raises
     ------
@@ -119,7 +124,7 @@ def write_results(
             raise OutputError(f"{target}: refusing to write results over the input file")
     records: Sequence[Mapping[str, Any]]
     records = results.records() if hasattr(results, "records") else list(results)
-    text = format_results(records, options=options, curves=curves)
+    text = format_results(records, options=options, curves=curves, metadata=metadata)
     try:
         data = text.encode("utf-8")
     except UnicodeEncodeError as error:
@@ -135,10 +140,15 @@ def format_results(
     *,
     options: Mapping[str, Any] | None = None,
     curves: Mapping[str, int | Input] | None = None,
+    metadata: Mapping[str, str] | None = None,
 ) -> str:
     """The text of a results file (see the module docstring)."""
     out = io.StringIO()
     out.write(SIGNATURE + "\n")
+    for key, text in (metadata or {}).items():
+        if "\n" in text or "\r" in text:
+            raise ValueError(f"metadata {key!r}: one line, got {text!r}")
+        out.write(f"# {key}={text}\n")
     for name, value in (options or {}).items():
         out.write(f"{_OPTION}{name}={json.dumps(value, default=str)}\n")
     for file, count in (curves or {}).items():
@@ -345,15 +355,25 @@ def _domain(model: Any, name: str) -> tuple[Callable[[float], bool], str] | None
 def check_spectrum_rows(path: str | os.PathLike[str], *, allow_flagged: bool = False) -> None:
     """Refuse (one line) a results file whose rows cannot make an n, k spectrum: a row
     without a wavelength (a single-wavelength measurement), or, unless ``allow_flagged``,
-    a row whose fit was flagged. Other files, and damage, are left to the reader.
+    a row whose fit was flagged or a dispersion table whose fit was. Other files, and
+    damage, are left to the reader.
     """
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError):
         return
+    lines = text.splitlines()
+    for number, line in enumerate(lines, start=1):
+        # a dispersion fit's table (fit --dispersion --out): its flags in a header line
+        if line.startswith("# flags=") and line[len("# flags=") :].strip() and not allow_flagged:
+            raise ResultsFileError(
+                f"{path}, line {number}: the fit these n, k come from is flagged "
+                f"({line[len('# flags=') :].strip()}): they are not a precise answer; refit "
+                "it, or add --allow-flagged"
+            )
     numbered = [
         (number, line)
-        for number, line in enumerate(text.splitlines(), start=1)
+        for number, line in enumerate(lines, start=1)
         if line.strip() and not line.lstrip().startswith("#")
     ]
     try:
@@ -372,7 +392,7 @@ def check_spectrum_rows(path: str | os.PathLike[str], *, allow_flagged: bool = F
                 "wavelength measurement); colour needs n, k at several wavelengths: fit a "
                 "file with a wavelength_nm column"
             )
-        words = [name.replace("_", " ") for name in _FLAGS if row.get(name) == "True"]
+        words = [name.replace("_", " ") for name in FLAG_COLUMNS if row.get(name) == "True"]
         if words and not allow_flagged:
             raise ResultsFileError(
                 f"{where}: the fit at {row['wavelength_nm']} nm is flagged ({', '.join(words)}): "

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,6 +69,7 @@ import numpy as np
 
 from ._read import R_TOLERANCE, Curve, Measurements, read_measurements
 from ._read_ellipsometry import Ellipsometry, EllipsometryCurve, read_ellipsometry
+from ._results_file import FLAG_COLUMNS
 from ._results_file import write_results as write_results  # written atomically, with a header
 from ._table import MeasurementError, Numbers, check_names, decode, lines, split
 
@@ -132,6 +133,9 @@ class NKData:
     n: np.ndarray
     k: np.ndarray
     metadata: dict[str, str]  # '# key=value' comment lines
+    #: Why the fits these values come from are not a precise answer, one line each (a
+    #: results file's flagged rows, a dispersion table's ``# flags=``); empty when clean.
+    flags: tuple[str, ...] = ()
 
 
 def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
@@ -179,6 +183,7 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
     col = {name: i for i, name in enumerate(header)}
     wavelength, n, k, lines = [], [], [], []
     files: dict[str, int] = {}
+    flags = []
     for number, cells in rows:
         at = f"{path}, line {number}"
         if len(cells) != len(header):
@@ -197,6 +202,10 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
         index = _number(cells[col["n"]], at, "n")
         k_cell = cells[col["k"]] if "k" in col else ""
         ext = 0.0 if ("k" not in col or (fit_file and not k_cell)) else _number(k_cell, at, "k")
+        if fit_file:
+            words = [name.replace("_", " ") for name in FLAG_COLUMNS if _cell(cells, col, name)]
+            if words:
+                flags.append(f"line {number}: the fit at {w:g} nm is flagged ({', '.join(words)})")
         if not w > 0:
             raise MeasurementError(f"{at}, column wavelength_nm: must be > 0, got {w:g}")
         if not index > 0:
@@ -222,10 +231,19 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
             f"{path}, line {b}, column wavelength_nm: {w_sorted[repeated[0]]:g} nm is also on "
             f"line {a}"
         )
+    if metadata.get("flags"):  # a dispersion fit's table (fit --dispersion --out)
+        model = metadata.get("dispersion", "dispersion")
+        flags.append(f"the {model} fit is flagged ({metadata['flags']})")
     return NKData(
         path=str(path),
         wavelength_nm=w_sorted,
         n=np.asarray(n)[order],
         k=np.asarray(k)[order],
         metadata=metadata,
+        flags=tuple(flags),
     )
+
+
+def _cell(cells: list[str], col: Mapping[str, int], name: str) -> bool:
+    """A results row's flag column is set."""
+    return name in col and cells[col[name]] == "True"
