@@ -2,6 +2,8 @@
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import colour
@@ -65,6 +67,30 @@ def test_nk_file_round_trip(tmp_path):
     data = ff.load_nk_csv(path)
     assert data.wavelength_nm.tolist() == [450, 650] and data.n.tolist() == [1.5, 0.2]
     assert data.metadata == {"name": "mine"}
+
+
+def test_results_cells_of_numpy_scalars_are_numbers(tmp_path):
+    # numpy 2 prints np.float64(0.25) as its repr: a results cell had read so (colour-science,
+    # imported here, sets legacy printing process-wide, which had hidden it)
+    path = tmp_path / "r.csv"
+    row = {"file": "a.csv", "model": "conductor", "n": np.float64(0.25), "k": np.float32(0.5),
+           "num_points": np.int64(3), "converged": np.bool_(True)}  # fmt: skip
+    with np.printoptions(legacy=False):
+        ff.write_results(path, [row])
+    assert path.read_text().splitlines()[-1] == "a.csv,conductor,0.25,0.5,3,True"
+
+
+def test_colour_leaves_numpys_print_options_alone():
+    code = (
+        "import numpy as np, fresnel_fit as ff\n"
+        "before = np.get_printoptions()\n"
+        "ff.rgb_f0([380.0, 580.0, 780.0], [1.5, 1.5, 1.5], [0.0, 0.0, 0.0])\n"
+        "assert np.get_printoptions() == before, np.get_printoptions()\n"
+        "print(repr(np.float64(0.25)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "np.float64(0.25)"  # numpy 2's own, not legacy 1.13's
 
 
 @pytest.mark.parametrize(

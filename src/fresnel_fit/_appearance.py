@@ -36,7 +36,7 @@ import numpy as np
 import scipy.optimize
 
 from ._approx import MU_BAR, schlick_f82
-from ._colour import COLOURSPACES, GRID_NM, colour_matrix, rgb_reflectance
+from ._colour import COLOURSPACES, GRID_NM, colour_matrix, colour_science, rgb_reflectance
 from ._schlick import schlick
 
 __all__ = [
@@ -121,7 +121,7 @@ def _matched(model: str, exact_at: Any) -> dict[str, np.ndarray]:
 
 # --- the error -----------------------------------------------------------------------------
 def _lab(rgb: np.ndarray, colourspace: str) -> np.ndarray:
-    import colour
+    colour = colour_science()
 
     space = colour.RGB_COLOURSPACES[colourspace]
     xyz = colour.RGB_to_XYZ(rgb, space, illuminant=space.whitepoint)
@@ -129,7 +129,7 @@ def _lab(rgb: np.ndarray, colourspace: str) -> np.ndarray:
 
 
 def _delta_e(approx: np.ndarray, exact_lab: np.ndarray, colourspace: str) -> np.ndarray:
-    import colour
+    colour = colour_science()
 
     return np.asarray(colour.delta_E(_lab(approx, colourspace), exact_lab, method="CIE 2000"))
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from . import materials
 from ._cli_common import UsageError
+from ._colour import colour_science
 from ._conductor import conductor
 from ._pbr import f0_from_ior
 from ._results_file import ResultsFileError, check_spectrum_rows
@@ -75,7 +76,7 @@ def materials_command(args: argparse.Namespace) -> int:
 
 
 def _hex(rgb_linear: np.ndarray) -> str:
-    import colour
+    colour = colour_science()
 
     encoded = np.asarray(colour.cctf_encoding(np.clip(rgb_linear, 0, 1), function="sRGB"))
     return "#" + "".join(f"{round(float(x) * 255):02x}" for x in encoded)

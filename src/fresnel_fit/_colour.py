@@ -45,6 +45,18 @@ DEFAULT_OBSERVER = "CIE 1931 2 Degree Standard Observer"
 
 
 @functools.cache
+@functools.cache
+def colour_science() -> Any:
+    """The ``colour`` package, imported without its side effect on the caller: on import it
+    sets numpy's print options to ``legacy="1.13"`` process-wide, which changes how every
+    numpy scalar prints (``repr(np.float64(0.25))``) in the user's own code."""
+    options = np.get_printoptions()
+    import colour
+
+    np.set_printoptions(**options)
+    return colour
+
+
 def colour_matrix(
     colourspace: str = "sRGB", illuminant: str = "D65", observer: str = DEFAULT_OBSERVER
 ) -> np.ndarray:
@@ -53,7 +65,7 @@ def colour_matrix(
     Built with colour-science: its colour matching functions and illuminant, aligned to
     ``GRID_NM``, and its ``XYZ_to_RGB`` (CAT02 adaptation to the colourspace's white).
     """
-    import colour
+    colour = colour_science()
 
     if colourspace not in COLOURSPACES:
         raise ValueError(
@@ -215,7 +227,7 @@ def renderer_error(
     CIEDE2000 difference, of each model (colours as reflected from the illuminant's white,
     L* = 100 for a perfect reflector), with the angles where they occur.
     """
-    import colour
+    colour = colour_science()
 
     theta = np.linspace(0, 90, 181) if theta_deg is None else np.asarray(theta_deg, float)
     options: dict[str, Any] = {"n_i": n_i, "colourspace": colourspace, "illuminant": illuminant}

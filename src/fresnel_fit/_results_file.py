@@ -29,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._write import OutputError, atomic_write_bytes
 
 __all__ = [
@@ -168,10 +170,14 @@ def format_results(
 
 
 def _cell(value: Any) -> Any:
+    """A value as its cell: floats (numpy's too) as the shortest repr that reads back
+    exactly, never as ``np.float64(0.25)``; numpy integers and booleans as Python's."""
     if value is None:
         return ""
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, float):
-        return repr(value)
+        return repr(float(value))
     return value
 
 
