@@ -37,13 +37,18 @@ FILM = Stack(
 
 
 def _psi_delta_file(
-    path: Path, angles: list[float], d: float, sigma: bool = True, shift: float = 0.0
+    path: Path,
+    angles: list[float],
+    d: float,
+    sigma: bool = True,
+    shift: float = 0.0,
+    wavelength: float = WAVELENGTH,
 ) -> Path:
     """psi and Delta of OXIDE with thickness ``d`` at 632.8 nm (Delta + ``shift`` at the
     first angle)."""
     with jax.enable_x64(True):
         psi, delta = OXIDE.ellipsometry(
-            np.cos(np.radians(angles)), WAVELENGTH, values={"oxide.thickness_nm": d}
+            np.cos(np.radians(angles)), wavelength, values={"oxide.thickness_nm": d}
         )
     header = "theta_deg,wavelength_nm,psi_deg,delta_deg" + (
         ",sigma_psi,sigma_delta" if sigma else ""
@@ -52,7 +57,7 @@ def _psi_delta_file(
     for i, (t, p, dl) in enumerate(zip(angles, np.asarray(psi), np.asarray(delta), strict=True)):
         dl = dl + (shift if i == 0 else 0.0)
         rows.append(
-            f"{t},{WAVELENGTH},{float(p)!r},{float(dl)!r}" + (",0.01,0.02" if sigma else "")
+            f"{t},{wavelength},{float(p)!r},{float(dl)!r}" + (",0.01,0.02" if sigma else "")
         )
     path.write_text("\n".join(rows) + "\n")
     return path
@@ -73,6 +78,21 @@ def test_one_angle_cannot_tell_d_from_d_plus_a_period(tmp_path: Path) -> None:
     assert thicknesses[0] == pytest.approx(150.0, abs=1e-3)
     assert thicknesses[1] - thicknesses[0] == pytest.approx(_period(70.0), abs=1e-3)
     assert "cannot tell apart oxide.thickness_nm" in found.reason
+
+
+def test_every_period_the_bounds_allow_is_an_alternative(tmp_path: Path) -> None:
+    """At 250 nm the period is 112 nm: six thicknesses in 0-600 nm fit one angle exactly.
+    Four had been listed, as if they were all (the truth among those left out)."""
+    path = _psi_delta_file(tmp_path / "uv.csv", [70.0], 150.0, wavelength=250.0)
+    found = ff.fit_stack(OXIDE, ff.read_ellipsometry(path))
+    assert found.ambiguous
+    period = 250.0 / (2 * math.sqrt(N_FILM**2 - math.sin(math.radians(70.0)) ** 2))
+    expected = 150.0 + period * np.arange(-1, 5)
+    assert expected[-1] < 600.0 < expected[-1] + period
+    listed = sorted([found.values["oxide.thickness_nm"]] + [
+        a["oxide.thickness_nm"] for a in found.alternatives
+    ])  # fmt: skip
+    np.testing.assert_allclose(listed, expected, atol=1e-3)
 
 
 def test_a_second_angle_resolves_the_period(tmp_path: Path) -> None:

@@ -11,9 +11,11 @@ period ``lambda / (2 n)`` at normal incidence, so a fit from one start lands in 
 period it starts near. Each free thickness is tried on a grid of :data:`GRID_STEP` of that
 period (at the shortest wavelength) across its bounds, scored in one program; the best
 :data:`MAX_STARTS` local minima of the grid are solved by the engine, each from its grid
-point. A free index ``n`` is crossed with :data:`INDEX_STARTS` values over its bounds, so
-that a layer's index is tried on both sides of its neighbours'. Minima other than the best
-whose chi-squared lies within ``AMBIGUOUS_DELTA`` (in sigma**2, or in the residual variance
+point, and where the best of them cannot be told from another, every minimum of the grid (up
+to :data:`MAX_MINIMA`), so that each period the data allow is among the alternatives. A free
+index ``n`` is crossed with :data:`INDEX_STARTS` values over its bounds, so that a layer's
+index is tried on both sides of its neighbours'. Minima other than the best whose
+chi-squared lies within ``AMBIGUOUS_DELTA`` (in sigma**2, or in the residual variance
 without sigma) are the fit's ``alternatives``: data that cannot tell ``d`` from ``d`` plus
 one period are so flagged ``ambiguous``.
 
@@ -61,8 +63,10 @@ GRID_STEP = 1 / 8
 #: Grid points per free thickness at most, and candidates in all (the grid is coarsened).
 MAX_GRID = 400
 MAX_CANDIDATES = 4096
-#: Local minima of the grid solved by the engine.
+#: Local minima of the grid solved by the engine; where the best of them cannot be told
+#: from another, every minimum up to MAX_MINIMA (each period the data may allow).
 MAX_STARTS = 4
+MAX_MINIMA = 64
 #: Starts of a free index n besides its own, spread over its bounds within a factor
 #: INDEX_SPAN of its start.
 INDEX_STARTS = 4
@@ -392,14 +396,22 @@ def _search_gaps(model: Model, axes: list[_Axis]) -> list[str]:
 
 
 def _local_minima(sse: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """Indices of the grid's local minima (each no worse than its neighbours), best first,
-    at most MAX_STARTS; the best point where none is finite."""
+    """Indices of the grid's local minima (each no worse than its neighbours), best first;
+    the best point where none is finite."""
     grid = np.where(np.isfinite(sse), sse, np.inf).reshape(shape)
     lowest = scipy.ndimage.minimum_filter(grid, size=3, mode="nearest")
     minima = np.flatnonzero((grid <= lowest) & np.isfinite(grid))
     if minima.size == 0:
         return np.array([int(np.argmin(grid))])
-    return minima[np.argsort(grid.reshape(-1)[minima], kind="stable")][:MAX_STARTS]
+    return minima[np.argsort(grid.reshape(-1)[minima], kind="stable")]
+
+
+def _ambiguous(setup: Setup, solutions: Solution, absolute: bool) -> bool:
+    """Whether another of the minima solved fits within AMBIGUOUS_DELTA of the best."""
+    best = int(np.argmin(solutions.sse))
+    unit = _best([_row(solutions, best)], absolute)[1]
+    names = setup.model.names
+    return bool(_alternatives(names, solutions, solutions.sse, best, unit))
 
 
 def _curve(data: _Data, start: Array) -> Curve:
@@ -659,13 +671,22 @@ def fit_stack(
         curve = _curve(found, start)._replace(step_cap=cap)
         rough = curve if thinned is found else _curve(thinned, start)._replace(step_cap=cap)
         sse = np.asarray(_score_program(setup)(rough, jnp.asarray(candidates)))
-        starts = candidates[_local_minima(sse, shape)]
+        minima = _local_minima(sse, shape)
+        starts = candidates[minima[:MAX_STARTS]]
         solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
+        if minima.size > MAX_STARTS and _ambiguous(setup, solutions, found.absolute):
+            starts = candidates[minima[:MAX_MINIMA]]
+            solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
         best = int(np.argmin(solutions.sse))
         residual = np.asarray(_residual_program(setup)(curve, jnp.asarray(solutions.values[best])))
         unit = _best([_row(solutions, best)], found.absolute)[1]
         boxed = _limited_by_bounds(setup, (curve, rough), _row(solutions, best), unit)
     boxed += _search_gaps(model, axes)
+    if minima.size > MAX_MINIMA and len(solutions.sse) + ruled_out == MAX_MINIMA:
+        boxed.append(
+            f"the start grid has {minima.size} minima and the {MAX_MINIMA} lowest were solved: "
+            "others may fit as well; narrow the bounds"
+        )
     tried = (len(candidates), len(solutions.sse), ruled_out)
     return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
 
