@@ -294,6 +294,32 @@ def test_gradients_are_finite_at_the_critical_angle_of_the_substrate():
         assert all(np.all(np.isfinite(np.asarray(g))) for g in grads)
 
 
+def test_gradients_of_a_layer_matching_the_ambient_near_grazing():
+    """A layer of the ambient's index (g = n_0 cos) at cos below sqrt(eps): the derivative
+    in its index had been the rounding of 1 / cos terms (dDelta/dn = 81 by reverse mode,
+    -116 forward, at cos(90 deg) = 6e-17; an 80-digit mpmath reference gives -2.5e-14),
+    and it is of order cos. Above sqrt(eps) both modes agree with central differences."""
+    with jax.enable_x64(True):
+
+        def psi_delta_t(n, cos):
+            index = jnp.array([1.0, n + 0j, 1.5 + 0j, 2.0 + 0.1j])
+            d = jnp.array([80.0, 50.0])
+            psi, delta = ff.ellipsometry(cos, 633.0, index, d)
+            return jnp.stack([psi, delta, ff.stack_intensities(cos, 633.0, index, d).T_s])
+
+        for cos in (float(np.cos(np.radians(90.0))), 1e-14, 1e-10):
+            forward = np.asarray(jax.jacfwd(psi_delta_t)(1.0, cos))
+            reverse = np.asarray(jax.jacrev(psi_delta_t)(1.0, cos))
+            np.testing.assert_allclose(forward, reverse, rtol=1e-6, atol=1e-20)
+            assert np.all(np.abs(forward) < 1e-6), (cos, forward)
+        for cos in (1e-6, 1e-3):
+            h = 1e-7
+            numeric = (psi_delta_t(1.0 + h, cos) - psi_delta_t(1.0 - h, cos)) / (2 * h)
+            forward = np.asarray(jax.jacfwd(psi_delta_t)(1.0, cos))
+            np.testing.assert_allclose(forward, np.asarray(numeric), rtol=2e-2, atol=1e-8)
+            np.testing.assert_allclose(jax.jacrev(psi_delta_t)(1.0, cos), forward, rtol=1e-3)
+
+
 @pytest.mark.parametrize("case", [CASES[0], CASES[1], CASES[3], CASES[4], CASES[5]],
                          ids=lambda c: c.name)  # fmt: skip
 def test_gradients_match_central_differences(case):
@@ -479,6 +505,14 @@ def test_a_toml_stack_builds_the_arrays_by_name(tmp_path):
             stack.ellipsometry(0.9, wl)
 
 
+def test_an_open_bound_may_be_written_inf():
+    stack = ff.Stack.from_toml(
+        "ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\n"
+        "thickness_nm = {start = 100, min = 0, max = inf}"
+    )
+    assert stack.free["layer1.thickness_nm"].max == np.inf
+
+
 def test_a_stack_from_python_objects():
     with jax.enable_x64(True):
         film = ff.stack.Medium(dispersion=ff.dispersion.Cauchy(),
@@ -509,6 +543,20 @@ def test_a_stack_from_python_objects():
         ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = {start = 1, fre = 1}",
          "unknown key 'fre'"),
         ("ambient = [", "<text>: not TOML"),
+        # TOML reads nan, inf and 1e400 (inf) as numbers: they had passed, to a fit's raw
+        # OverflowError or an evaluation's message naming no key
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = nan",
+         "layer\\[0\\].thickness_nm: nan is not a finite number"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nthickness_nm = 1e400",
+         "layer\\[0\\].thickness_nm: inf is not a finite number"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = inf\nthickness_nm = 10",
+         "layer\\[0\\].n: inf is not a finite number"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nk = -inf\nthickness_nm = 10",
+         "layer\\[0\\].k: -inf is not a finite number"),
+        ("ambient = 1\nsubstrate = inf", "substrate: inf is not a finite number"),
+        ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\n"
+         "thickness_nm = {start = nan, min = 0, max = 10}",
+         "thickness_nm.start: nan is not a finite number"),
     ],
 )  # fmt: skip
 def test_bad_toml_is_one_line_naming_the_key_and_the_fix(text, message):

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .._safe import safe_div, safe_sqrt
@@ -84,8 +85,12 @@ def normal_parts(cos_theta_0: Array, n_0: Array, n: Array, k: Array) -> Pair:
     # (n - n_0)(n + n_0) - k**2 + 2ink: the value n_0 cos exactly and the root's derivatives
     # in n, k, n_0 (1 / cos, i / cos, -sin**2 / cos), those of the angle finite at grazing
     # incidence; there the index derivatives are infinite and contribute zero (the guard).
+    # Below cos = sqrt(eps) cos**2 is lost beside sin**2, and the 1 / cos terms, which the
+    # recursion's other derivatives cancel, leave only their rounding (eps / cos), more than
+    # dropping them loses (of order cos): there the angle counts as grazing.
     matched = (n == n0) & (k == 0)
-    over_two_g = safe_div(jnp.ones_like(c), 2 * n0 * c)  # one division for both parts
+    grazing = jnp.abs(c) < float(np.sqrt(np.finfo(jnp.result_type(c, n0)).eps))
+    over_two_g = safe_div(jnp.ones_like(c), jnp.where(grazing, 0.0, 2 * n0 * c))
     u = jnp.where(matched, n0 * c + first * over_two_g, u)
     v = jnp.where(matched, im * over_two_g, v)
     return Pair(u, v)
