@@ -69,8 +69,10 @@ def _text(path: str, found: StackFit) -> None:
         print(f"  {name} = {format_value(value, err if math.isfinite(err) else None)}")
     if math.isfinite(found.chi2_dof):
         print(f"  chi2/dof = {found.chi2_dof:.3g} (p = {found.p_value:.2g})")
-    else:
+    elif math.isnan(found.p_value):
         print("  chi2/dof: not tested (no sigma in the file)")
+    else:  # sigma given, but the stack overflows or gives no number at its fit
+        print("  chi2/dof: not finite (the stack's values are not finite numbers at its fit)")
     print(f"  {found.message}" + (f": {found.reason}" if found.reason else ""))
 
 

@@ -55,7 +55,7 @@ class _Reader:
         if isinstance(raw, bool) or not isinstance(raw, (int, float, dict)):
             raise self.fail(key, f"expected a number, got {raw!r}", _PARAMETER_FIX)
         if not isinstance(raw, dict):
-            return float(raw)
+            return self.finite(key, raw)
         unknown = set(raw) - _PARAMETER
         if unknown:
             raise self.fail(key, f"unknown key {sorted(unknown)[0]!r}", _PARAMETER_FIX)
@@ -68,6 +68,9 @@ class _Reader:
                 raise self.fail(
                     f"{key}.{part}", f"expected a number, got {value!r}", _PARAMETER_FIX
                 )
+            # a bound may be open (inf); nothing may be nan, and a start must be a value
+            if math.isnan(value) or (part == "start" and math.isinf(value)):
+                self.finite(f"{key}.{part}", value)
             bounds[part] = float(value)
         free = raw.get("free", True)
         if not isinstance(free, bool):
@@ -77,11 +80,20 @@ class _Reader:
         except ValueError as error:
             raise self.fail(key, str(error), "give min <= start <= max") from None
 
+    def finite(self, key: str, raw: float) -> float:
+        """A number TOML read that is a value: ``nan``, ``inf`` and ``1e400`` (read as inf)
+        are not."""
+        value = float(raw)
+        if not math.isfinite(value):
+            raise self.fail(key, f"{raw!r} is not a finite number", "give a number")
+        return value
+
     def medium(self, key: str, raw: Any) -> Medium:
         if isinstance(raw, bool):
             raise self.fail(key, f"expected a medium, got {raw!r}", 'write "air", 1.5 or a table')
         if isinstance(raw, (int, float)):
-            return self.guard(key, lambda: Medium.of(float(raw)), "give an index n > 0")
+            index = self.finite(key, raw)
+            return self.guard(key, lambda: Medium.of(index), "give an index n > 0")
         if isinstance(raw, str):
             return self.guard(key, lambda: Medium.of(raw), "use a name of fresnel_fit.materials")
         if not isinstance(raw, dict):
