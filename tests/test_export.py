@@ -104,7 +104,7 @@ def test_materialx_document_validates_and_generates_a_shader(name, bsdf, stdlib)
     assert node.getCategory() == f"{bsdf}_bsdf"
     for key, value in made.data["inputs"].items():
         read = node.getInputValue(key)
-        got = [read[i] for i in range(3)] if np.ndim(value) else read
+        got = [read[i] for i in range(len(value))] if np.ndim(value) else read
         np.testing.assert_allclose(got, value, rtol=2**-23)  # MaterialX holds float32
     generator = gen_glsl.GlslShaderGenerator.create()
     context = gen_shader.GenContext(generator)
@@ -113,6 +113,18 @@ def test_materialx_document_validates_and_generates_a_shader(name, bsdf, stdlib)
     assert f"{name}_bsdf_{'ior' if bsdf == 'conductor' else 'color82'}" in shader.getSourceCode(
         gen_shader.PIXEL_STAGE
     )
+
+
+def test_exports_describe_the_smooth_surface_their_errors_are_for():
+    # roughness had been left at the renderers' defaults (MaterialX 0.05, OpenPBR 0.3), and
+    # an OpenPBR dielectric on an opaque white diffuse base
+    for bsdf in ("conductor", "generalized_schlick"):
+        assert ff.export("gold", format="mtlx", bsdf=bsdf).data["inputs"]["roughness"] == [0, 0]
+    water = ff.export("water", format="openpbr").data
+    gold = ff.export("gold", format="openpbr").data
+    assert water["specular_roughness"] == gold["specular_roughness"] == 0.0
+    assert water["base_metalness"] == 0.0 and water["transmission_weight"] == 1.0
+    assert gold["base_metalness"] == 1.0 and gold["transmission_weight"] == 0.0
 
 
 def test_materialx_values_are_the_reductions():

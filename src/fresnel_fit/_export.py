@@ -355,6 +355,7 @@ def _materialx(spectrum: Spectrum, bsdf: str, options: dict[str, str]) -> Export
         f0, tint = _f82(spectrum, options, np.inf)
         inputs = {"color0": f0, "color82": tint, "color90": np.ones(3), "exponent": 5.0}
         model = _f82_curve(f0, tint)
+    inputs["roughness"] = (0.0, 0.0)  # smooth, as the error is quoted (the default is 0.05)
     node = f"{bsdf}_bsdf"
     text = materialx_text(spectrum.name, options["colourspace"], node, inputs)
     values = {key: np.asarray(v).tolist() for key, v in inputs.items()}
@@ -398,6 +399,10 @@ def _openpbr(spectrum: Spectrum, options: dict[str, str]) -> Export:
         "specular_weight": 1.0,
         "specular_color": tint if metal else np.ones(3),
         "specular_ior": OPENPBR_IOR if metal else n_d,
+        # smooth, as the error is quoted (the default roughness is 0.3); a dielectric of one
+        # index is a medium that transmits what it does not reflect, not a diffuse base
+        "specular_roughness": 0.0,
+        "transmission_weight": 0.0 if metal else 1.0,
     }
     error = metal_error if metal else glass_error
     text = openpbr_text({**parameters, "max_rgb_error": np.asarray(error)})

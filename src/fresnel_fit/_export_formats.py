@@ -44,7 +44,7 @@ def _written(x: Any) -> float:
     return float(number(x))
 
 
-def _triple(values: Sequence[float]) -> str:
+def _vector(values: Sequence[float]) -> str:
     return ", ".join(number(v) for v in values)
 
 
@@ -88,7 +88,7 @@ def check_materialx(text: str) -> None:
 
 
 def materialx_text(name: str, colourspace: str, node: str, inputs: dict[str, Any]) -> str:
-    """A document with one BSDF ``node`` (its color3 and float ``inputs``) behind a
+    """A document with one BSDF ``node`` (its float, vector2 and color3 ``inputs``) behind a
     ``surface`` shader and a ``surfacematerial`` named ``name``; checked before it is
     returned."""
     mx = _materialx()
@@ -97,9 +97,9 @@ def materialx_text(name: str, colourspace: str, node: str, inputs: dict[str, Any
     base = identifier(name)
     bsdf = document.addNode(node, f"{base}_bsdf", "BSDF")
     for key, value in inputs.items():
-        scalar = np.ndim(value) == 0
-        bsdf.addInput(key, "float" if scalar else "color3").setValueString(
-            number(value) if scalar else _triple(value)
+        kind = "float" if np.ndim(value) == 0 else {2: "vector2", 3: "color3"}[len(value)]
+        bsdf.addInput(key, kind).setValueString(
+            number(value) if kind == "float" else _vector(value)
         )
     surface = document.addNode("surface", f"{base}_surface", "surfaceshader")
     surface.addInput("bsdf", "BSDF").setConnectedNode(bsdf)
@@ -149,7 +149,7 @@ def mitsuba_text(name: str, bsdf: dict[str, Any]) -> str:
         if isinstance(value, float):
             ElementTree.SubElement(root, "float", {"name": key, "value": number(value)})
         elif value["type"] == "rgb":
-            ElementTree.SubElement(root, "rgb", {"name": key, "value": _triple(value["value"])})
+            ElementTree.SubElement(root, "rgb", {"name": key, "value": _vector(value["value"])})
         else:
             pairs = ", ".join(f"{number(w)}:{number(v)}" for w, v in value["value"])
             ElementTree.SubElement(root, "spectrum", {"name": key, "value": pairs})
