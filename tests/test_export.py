@@ -355,6 +355,9 @@ BAD = {
                        "missing"),
     "red end missing": (["--nk-csv", "{blue}", "--format", "mitsuba"], ": 700-780 nm missing"),
     "one wavelength": (["--nk-csv", "{one}", "--format", "mtlx"], "covers 550-550 nm"),
+    # Mitsuba's float32 had given NaN weights for it (exit 0)
+    "huge index": (["--nk-csv", "{huge}", "--format", "mitsuba"],
+                   "n = 1e+300 at 405 nm lies outside [0.001, 1000]"),
     "not json": (["--dispersion-json", "{short}", "--format", "mtlx"], "not JSON"),
     "a json list": (["--dispersion-json", "{listed}", "--format", "mtlx"], "one JSON object"),
     "not a dispersion": (["--dispersion-json", "{empty}", "--format", "mtlx"],
@@ -379,6 +382,8 @@ def bad_files(tmp_path):
     files["short"].write_text("wavelength_nm,n,k\n400,1.5,0\n550,1.5,0\n700,1.5,0\n")
     files["blue"].write_text("wavelength_nm,n,k\n300,1.5,0\n700,1.5,0\n")
     files["one"].write_text("wavelength_nm,n,k\n550,0.3,2.5\n")
+    files["huge"] = tmp_path / "huge.csv"
+    files["huge"].write_text("wavelength_nm,n,k\n380,1.5,0\n405,1e300,0\n780,1.5,0\n")
     files["listed"].write_text(json.dumps([_gold_fit()]))
     files["empty"].write_text("{}")
     for key, flags in FLAGGED.items():

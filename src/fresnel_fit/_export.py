@@ -33,6 +33,7 @@ from ._export_formats import (
     mitsuba_text,
     openpbr_text,
 )
+from ._scene_schema import INDEX_RANGE
 from .io import NKData
 
 __all__ = ["BSDFS", "FORMATS", "SPAN_NM", "Export", "Spectrum", "check_options", "export",
@@ -143,7 +144,23 @@ def spectrum_of(source: Any, *, name: str | None = None, allow_flagged: bool = F
             f"summary, or (wavelength_nm, n, k); got {type(source).__name__}"
         )
     _check_span(found.wavelength_nm)
+    _check_range(found)
     return dataclasses.replace(found, name=name) if name else found
+
+
+def _check_range(spectrum: Spectrum) -> None:
+    """Indices a renderer computes without overflow (its float32 squares n and k): those a
+    scene may hold."""
+    low, high = INDEX_RANGE
+    for label, values, least in (("n", spectrum.n, low), ("k", spectrum.k, 0.0)):
+        bad = np.flatnonzero((values < least) | (values > high))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(
+                f"{label} = {values[j]:g} at {spectrum.wavelength_nm[j]:g} nm lies "
+                f"outside [{least:g}, {high:g}], the indices renderers compute in float32 "
+                "without overflow; check the data"
+            )
 
 
 def _arrays(wavelength_nm: Any, n: Any, k: Any) -> Spectrum:
