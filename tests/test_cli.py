@@ -1,6 +1,9 @@
 """The fresnel-fit command."""
 
 import math
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -27,3 +30,18 @@ def test_table_rejects_angles_outside_the_domain(bad, capsys):
     assert main(["table", "--theta-deg", bad]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--theta-deg" in err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_under_stdout_is_one_line_and_exit_2():
+    # the verbs had ended in a traceback of the interpreter's flush, exit 1
+    code = "import sys; from fresnel_fit.cli import main; sys.exit(main(sys.argv[1:]))"
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(
+            [sys.executable, "-c", code, "materials"], stdout=full, stderr=subprocess.PIPE,
+            text=True, check=False,
+        )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (
+        "fresnel-fit materials: error: cannot write the output (No space left on device)\n"
+    )

@@ -92,6 +92,22 @@ def test_rgb_refuses_flagged_rows_unless_allowed(shown, capsys):
     assert "fits of 2 input files" in capsys.readouterr().err
 
 
+def test_a_latin_1_nk_file_is_read_with_the_encoding_its_error_names(tmp_path, capsys):
+    # the error had advised --encoding, which rgb and export did not have
+    path = tmp_path / "latin.csv"
+    path.write_bytes(b"# source=\xb5 lab\nwavelength_nm,n,k\n380,1.5,0\n580,1.5,0\n780,1.5,0\n")
+    assert main(["rgb", "--nk-csv", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "give --encoding latin-1" in err
+    assert main(["rgb", "--nk-csv", str(path), "--encoding", "latin-1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["f0_rgb"] == pytest.approx([0.04] * 3, abs=1e-4)
+    assert main(["export", "--nk-csv", str(path), "--encoding", "latin-1", "--format", "mtlx"]) == 0
+    capsys.readouterr()
+    assert ff.load_nk_csv(path, encoding="latin-1").metadata["source"] == "\u00b5 lab"
+    assert main(["rgb", "--material", "gold", "--encoding", "latin-1"]) == 2
+    assert "--encoding applies to --nk-csv files only" in capsys.readouterr().err
+
+
 def test_rgb_of_a_single_wavelength_says_so(tmp_path, capsys):
     theta = np.arange(0.0, 90.0, 10.0)
     r = np.asarray(ff.dielectric(np.cos(np.radians(theta)), 1.5))

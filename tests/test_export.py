@@ -355,6 +355,8 @@ BAD = {
                        "missing"),
     "red end missing": (["--nk-csv", "{blue}", "--format", "mitsuba"], ": 700-780 nm missing"),
     "one wavelength": (["--nk-csv", "{one}", "--format", "mtlx"], "covers 550-550 nm"),
+    "limit nan": (["--material", "gold", "--format", "mtlx", "--max-rgb-error", "nan"],
+                  "--max-rgb-error: must be a number >= 0, got nan"),
     # Mitsuba's float32 had given NaN weights for it (exit 0)
     "huge index": (["--nk-csv", "{huge}", "--format", "mitsuba"],
                    "n = 1e+300 at 405 nm lies outside [0.001, 1000]"),

@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--dispersion-json", metavar="FILE", help="the JSON of `fit --dispersion ... --json`"
     )
+    parser.add_argument(
+        "--encoding", metavar="NAME", help="--nk-csv: its text encoding, if not UTF-8 or UTF-16"
+    )
     # checked by the command, not by argparse, so that a wrong value is one line
     parser.add_argument("--format", required=True, metavar="|".join(FORMATS))
     parser.add_argument(
@@ -71,15 +74,19 @@ def _source(args: argparse.Namespace) -> tuple[str, Spectrum]:
     """The file the spectrum came from ("" for a library material), and the spectrum; a
     dispersion fit is named after its file."""
     name = None
+    if args.encoding is not None and args.nk_csv is None:
+        raise UsageError("--encoding applies to --nk-csv files only")
     if args.material is not None:
         where, source_file, source = "--material", "", args.material
     elif args.nk_csv is not None:
         try:
-            check_spectrum_rows(args.nk_csv, allow_flagged=args.allow_flagged)
+            check_spectrum_rows(
+                args.nk_csv, allow_flagged=args.allow_flagged, encoding=args.encoding
+            )
         except ResultsFileError as error:
             raise UsageError(f"--nk-csv {error}") from None
         where, source_file = f"--nk-csv {args.nk_csv}", args.nk_csv
-        source = load_nk_csv(args.nk_csv)
+        source = load_nk_csv(args.nk_csv, encoding=args.encoding)
     else:
         where, source_file = f"--dispersion-json {args.dispersion_json}", args.dispersion_json
         source, name = _read_json(source_file), Path(source_file).stem

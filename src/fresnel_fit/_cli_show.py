@@ -86,6 +86,8 @@ def rgb_command(args: argparse.Namespace) -> int:
     from ._colour import renderer_error, rgb_f0, rgb_f82_tint
 
     note = ""
+    if args.encoding is not None and args.nk_csv is None:
+        raise UsageError("--encoding applies to --nk-csv files only")
     if args.material is not None:
         try:
             m = materials.load(args.material)
@@ -94,10 +96,12 @@ def rgb_command(args: argparse.Namespace) -> int:
         label, wavelength, n, k = m.name, m.wavelength_nm, m.n, m.k
     else:
         try:
-            check_spectrum_rows(args.nk_csv, allow_flagged=args.allow_flagged)
+            check_spectrum_rows(
+                args.nk_csv, allow_flagged=args.allow_flagged, encoding=args.encoding
+            )
         except ResultsFileError as error:
             raise UsageError(f"--nk-csv {error}") from None
-        data = load_nk_csv(args.nk_csv)
+        data = load_nk_csv(args.nk_csv, encoding=args.encoding)
         if data.wavelength_nm.size < 2:
             raise UsageError(
                 f"--nk-csv {args.nk_csv}: n, k at one wavelength "

@@ -296,6 +296,8 @@ def export(
     (1.0, [1.0, 0.728, 0.365])
     """
     check_options(format, bsdf, rgb, colourspace, illuminant)
+    if not max_rgb_error >= 0:  # NaN too: a limit no error can be tested against
+        raise ValueError(f"max_rgb_error: must be a number >= 0, got {max_rgb_error:g}")
     spectrum = spectrum_of(source, name=name, allow_flagged=allow_flagged)
     options = {"colourspace": colourspace, "illuminant": illuminant}
     if format == "mtlx":

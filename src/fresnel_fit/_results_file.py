@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ._table import MeasurementError, decode
 from ._write import OutputError, atomic_write_bytes
 
 __all__ = [
@@ -358,15 +359,17 @@ def _domain(model: Any, name: str) -> tuple[Callable[[float], bool], str] | None
     return None
 
 
-def check_spectrum_rows(path: str | os.PathLike[str], *, allow_flagged: bool = False) -> None:
+def check_spectrum_rows(
+    path: str | os.PathLike[str], *, allow_flagged: bool = False, encoding: str | None = None
+) -> None:
     """Refuse (one line) a results file whose rows cannot make an n, k spectrum: a row
     without a wavelength (a single-wavelength measurement), or, unless ``allow_flagged``,
     a row whose fit was flagged or a dispersion table whose fit was. Other files, and
     damage, are left to the reader.
     """
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError):
+        text = decode(Path(path), encoding)
+    except MeasurementError:  # the reader says why, in its words
         return
     lines = text.splitlines()
     for number, line in enumerate(lines, start=1):

@@ -222,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="use rows of a fit --out file whose fit was flagged (refused otherwise)",
     )
+    rgb.add_argument(
+        "--encoding", metavar="NAME", help="--nk-csv: its text encoding, if not UTF-8 or UTF-16"
+    )
     rgb.add_argument("--colourspace", choices=COLOURSPACES, default="sRGB")
     rgb.add_argument("--illuminant", default="D65", help="(default: %(default)s)")
     rgb.add_argument("--json", action="store_true", help="print one JSON object")
@@ -335,17 +338,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _check_environment()
         status: int = args.run(args)
+        sys.stdout.flush()  # a full disk under `> file` fails here, not at exit
     except (UsageError, MeasurementError, OutputError) as error:
         print(f"fresnel-fit {args.command}: error: {error}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (`fresnel-fit materials | head`)
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        _silence_stdout()
         return 1
+    except OSError as error:  # files are checked and written by the verbs: this is stdout
+        _silence_stdout()
+        why = error.strerror or str(error)
+        print(
+            f"fresnel-fit {args.command}: error: cannot write the output ({why})", file=sys.stderr
+        )
+        return 2
     except KeyboardInterrupt:  # Ctrl-C: every output is replaced whole or not at all
         print(f"fresnel-fit {args.command}: interrupted{_kept(args)}", file=sys.stderr)
         return 130
     return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device, so that the flush at exit does not fail again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def _kept(args: argparse.Namespace) -> str:

@@ -138,8 +138,9 @@ class NKData:
     flags: tuple[str, ...] = ()
 
 
-def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
-    """Read and validate a ``wavelength_nm,n,k`` CSV file (``k`` optional, default 0).
+def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) -> NKData:
+    """Read and validate a ``wavelength_nm,n,k`` CSV file (``k`` optional, default 0):
+    UTF-8 or UTF-16 with a byte-order mark, else ``encoding`` (``"latin-1"``).
 
     Comment lines start with ``#``; ``# key=value`` lines are kept as metadata (the library
     files carry their provenance so). The file written by ``fresnel-fit fit --out`` is
@@ -155,7 +156,7 @@ def load_nk_csv(path: str | os.PathLike[str]) -> NKData:
         of a fit that did not converge or has no n, a file with no data rows.
     """
     path = Path(path)
-    text = decode(path)
+    text = decode(path, encoding)
     _number = Numbers(path, ".", ",")
     metadata: dict[str, str] = {}
 
