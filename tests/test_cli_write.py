@@ -490,3 +490,35 @@ def test_an_interrupted_run_says_so_in_one_line(capsys, inputs, tmp_path, monkey
     )
     assert str(inputs[0]) in out.read_text() and str(inputs[1]) not in out.read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
+
+
+def test_a_ctrl_c_swallowed_inside_a_callback_still_stops_the_run(
+    capsys, inputs, tmp_path, monkeypatch
+):
+    """SIGINT during the first group lands in a garbage-collector callback of JAX's, which
+    swallows the KeyboardInterrupt ("Exception ignored in ..."): the run had fitted every file
+    and exited 0. The handler remembers it, and the run stops before the next group."""
+    import signal
+
+    from fresnel_fit import _cli_fit
+
+    real, calls = _cli_fit.fit_measurements, []
+
+    def swallowed(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            try:
+                signal.raise_signal(signal.SIGINT)  # the handler raises ...
+            except KeyboardInterrupt:
+                pass  # ... and a callback swallows it
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(_cli_fit, "fit_measurements", swallowed)
+    out = tmp_path / "r.csv"
+    args = (*inputs[:2], "--model", "dielectric", "--out", out, "--files-per-batch", "1")
+    before = signal.getsignal(signal.SIGINT)
+    status, _, err = _fit(capsys, *args)
+    assert status == 130 and "interrupted" in _one_line(err), err
+    assert len(calls) == 1
+    assert str(inputs[0]) in out.read_text() and str(inputs[1]) not in out.read_text()
+    assert signal.getsignal(signal.SIGINT) is before  # restored

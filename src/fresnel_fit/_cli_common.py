@@ -5,13 +5,49 @@ modules import these, never the CLI."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from ._write import OutputError
 
 __all__ = ["UsageError", "format_value", "plot_after_results", "read_options"]
+
+
+class Interrupts:
+    """Ctrl-C during a run. The handler raises KeyboardInterrupt as Python's does, and also
+    remembers it: one that arrives inside a garbage-collector callback (JAX runs some) is
+    swallowed there, and :meth:`check`, called between units of work, raises it again."""
+
+    def __init__(self) -> None:
+        self.seen = False
+
+    def handler(self, signum: int, frame: Any) -> None:
+        self.seen = True
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        if self.seen:
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def watching(self) -> Iterator[None]:
+        """SIGINT handled here for the block (the main thread only, where signals land)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        self.seen = False
+        previous = signal.signal(signal.SIGINT, self.handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+
+INTERRUPTS = Interrupts()
 
 
 class UsageError(Exception):

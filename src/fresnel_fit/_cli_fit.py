@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._cli_common import UsageError, format_value, plot_after_results, read_options
+from ._cli_common import INTERRUPTS, UsageError, format_value, plot_after_results, read_options
 from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
 from ._report import advice, complete_record, flags
@@ -400,6 +400,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
     records: list[dict[str, Any]] = []
     progress = _Progress(len(todo), "fitting")
     for start in range(0, len(todo), args.files_per_batch):
+        INTERRUPTS.check()  # a Ctrl-C swallowed during the last group stops the run here
         progress.update(start, todo[start].path)
         chunk = todo[start : start + args.files_per_batch]
         group = fit_measurements(
@@ -412,6 +413,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
             curves.update({d.path: _input(d) for d in chunk})
             write_results(args.out, rows, inputs=args.files, options=options, curves=curves)
     progress.done()
+    INTERRUPTS.check()
     _warn_small_chi2(records)
     if args.json:
         print(json.dumps(records, indent=2, allow_nan=False, default=_json_default))

@@ -12,7 +12,7 @@ from pathlib import Path
 import jax
 
 from . import _cli_error, _cli_fit, _cli_show
-from ._cli_common import UsageError
+from ._cli_common import INTERRUPTS, UsageError
 from ._cli_error import ERROR_JSON_KEYS
 from ._cli_fit import FIT_MODELS
 from ._cli_show import TABLE_ANGLES_DEG, TABLE_WAVELENGTH_NM
@@ -337,7 +337,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         _check_environment()
-        status: int = args.run(args)
+        with INTERRUPTS.watching():
+            status: int = args.run(args)
         sys.stdout.flush()  # a full disk under `> file` fails here, not at exit
     except (UsageError, MeasurementError, OutputError) as error:
         print(f"fresnel-fit {args.command}: error: {error}", file=sys.stderr)
