@@ -252,3 +252,14 @@ def test_command_line_on_the_oxide_example(tmp_path, capsys) -> None:
     bare.write_text(OXIDE.read_text().replace("start = 2.0", "start = 0.0"))
     delta_bare = _json(capsys, str(bare), *args[:-1])["delta_deg"][0][0]
     assert 4 < record["delta_deg"][0][0] - delta_bare < 8
+
+
+def test_the_table_shows_delta_in_its_stated_range_and_no_minus_zero() -> None:
+    # Delta = -179.99999999999997 had been shown as -180.0000, outside (-180, 180]
+    from fresnel_fit._cli_stack import _cell_text
+
+    assert _cell_text("delta_deg", -179.99999999999997) == "  180.0000"
+    assert _cell_text("delta_deg", -180.0 + 1e-3) == " -179.9990"
+    assert _cell_text("delta_deg", -1e-9) == "    0.0000"
+    assert _cell_text("psi_deg", -1e-9) == "    0.0000"
+    assert _cell_text("R", 0.1234564) == "  0.123456"

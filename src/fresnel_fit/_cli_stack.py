@@ -232,7 +232,13 @@ def _print_text(
 
 
 def _cell_text(name: str, value: float) -> str:
-    return f"{value:10.4f}" if name.endswith("_deg") else f"{value:10.6f}"
+    """A value as the table shows it: Delta in (-180, 180] as rounded (-179.99999 is shown
+    180.0000, not -180.0000), and no -0 (the sign of a value that rounds to zero)."""
+    digits = 4 if name.endswith("_deg") else 6
+    shown = round(float(value), digits)
+    if name == "delta_deg" and shown <= -180.0:
+        shown += 360.0
+    return f"{shown + 0.0:10.{digits}f}"  # + 0.0 turns -0.0 into 0.0
 
 
 def _csv_text(

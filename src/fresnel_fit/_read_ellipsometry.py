@@ -230,16 +230,15 @@ _DOMAINS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
     "wavelength_nm": (lambda v: v > 0, "must be > 0"),
     "psi_deg": (lambda v: (v >= 0) & (v <= 90), "must lie in [0, 90] degrees"),
     "delta_deg": (lambda v: np.abs(v) <= 360, "must lie within [-360, 360] degrees"),
-    "sigma_psi": (lambda v: v > 0, "must be > 0 (inf drops a point)"),
-    "sigma_delta": (lambda v: v > 0, "must be > 0 (inf drops a point)"),
+    "sigma_psi": (lambda v: v > 0, "must be > 0 (a point not measured is a row left out)"),
+    "sigma_delta": (lambda v: v > 0, "must be > 0 (a point not measured is a row left out)"),
 }
 
 
 def _check_values(path: Path, columns: dict[str, np.ndarray], line_numbers: np.ndarray) -> None:
     for name, values in columns.items():
         test, words = _DOMAINS[name]
-        finite = np.isfinite(values) | (name.startswith("sigma") & np.isposinf(values))
-        bad = ~finite | ~test(np.where(finite, values, 1.0))
+        bad = ~np.isfinite(values) | ~test(np.where(np.isfinite(values), values, 1.0))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise MeasurementError(
