@@ -216,6 +216,12 @@ def test_bad_options_are_one_line_naming_the_option(args, named, capsys) -> None
         ('ambient = "air"\n', "substrate: missing"),
         ('ambient = "air"\nsubstrate = "unobtainium"\n', "substrate"),
         ('ambient = "air"\nsubstrate = 1.5\n[[layer]]\nn = 1.4\n', "no thickness_nm"),
+        # had been "R is not a number on this grid", naming no medium
+        (
+            "ambient = {n = 1.0, k = 0.1}\nsubstrate = 1.5\n",
+            "the stack's ambient has n + ik = 1 + 0.1i at 550 nm; the stack needs k = 0",
+        ),
+        ('ambient = "gold"\nsubstrate = 1.5\n', "the stack's ambient has n + ik"),
     ],
 )
 def test_bad_files_are_one_line_naming_the_file(text, says, tmp_path, capsys) -> None:

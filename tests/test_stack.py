@@ -554,6 +554,8 @@ def test_a_stack_from_python_objects():
         ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\nk = -inf\nthickness_nm = 10",
          "layer\\[0\\].k: -inf is not a finite number"),
         ("ambient = 1\nsubstrate = inf", "substrate: inf is not a finite number"),
+        ('ambient = 1\nsubstrate = 1.5\n[[layer]]\nname = "substrate"\nn = 1.4\n'
+         "thickness_nm = 10", "layer name 'substrate' is reserved"),
         ("ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\n"
          "thickness_nm = {start = nan, min = 0, max = 10}",
          "thickness_nm.start: nan is not a finite number"),

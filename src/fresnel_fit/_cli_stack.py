@@ -177,6 +177,10 @@ def _evaluate(
             n = np.asarray(stack.indices(wl))
         except ValueError as error:  # a library material's range
             raise UsageError(f"--wavelength-nm: {origin}: {error}") from None
+        try:
+            stack.check_indices(wl, n, origin)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
         found = _points(cos, wl[which], n[which], stack.thickness_nm(), stack.incoherent)
     grid = {k: np.asarray(v)[:size].reshape(wavelength.size, theta.size) for k, v in found.items()}
     out: dict[str, np.ndarray | None] = {}

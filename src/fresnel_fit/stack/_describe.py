@@ -189,6 +189,12 @@ class Stack:
         object.__setattr__(self, "substrate", Medium.of(self.substrate))
         object.__setattr__(self, "layers", tuple(self.layers))
         names = self.labels
+        reserved = [name for name in names[1:-1] if name in ("ambient", "substrate")]
+        if reserved:
+            raise ValueError(
+                f"layer name {reserved[0]!r} is reserved (it names the stack's "
+                f"{reserved[0]}); name the layer otherwise"
+            )
         if len(set(names)) != len(names):
             raise ValueError(f"layer names must be distinct, got {names[1:-1]}")
 
@@ -236,6 +242,23 @@ class Stack:
             for label, m in zip(self.labels, self.media, strict=True)
         ]
         return jnp.stack(jnp.broadcast_arrays(*cols), axis=-1)
+
+    def check_indices(self, wavelength_nm: Any, index: Any, origin: str) -> None:
+        """A one-line ValueError naming the medium, its index and the wavelength where the
+        formulas are not defined (``index``: :meth:`indices` at ``wavelength_nm``): n <= 0,
+        k < 0, or an absorbing ambient, whose reflectance would be no number."""
+        index = np.asarray(index)
+        wavelength = np.broadcast_to(np.asarray(wavelength_nm, float), index.shape[:-1])
+        for j, label in enumerate(self.labels):
+            n, k = index[..., j].real.ravel(), index[..., j].imag.ravel()
+            bad = ~((n > 0) & (k >= 0)) | ((j == 0) & (k != 0))
+            if bad.any():
+                w = int(np.argmax(bad))
+                need = "k = 0 (a transparent ambient)" if j == 0 else "n > 0 and k >= 0"
+                raise ValueError(
+                    f"{origin}: the stack's {label} has n + ik = {n[w]:g} + {k[w]:g}i at "
+                    f"{wavelength.ravel()[w]:g} nm; the stack needs {need} there"
+                )
 
     def check_wavelengths(self, wavelength_nm: ArrayLike) -> None:
         """A one-line ValueError naming the medium where a wavelength lies outside a

@@ -260,7 +260,7 @@ def _check(stack: Stack, data: _Data, parameters: int) -> np.ndarray:
     stack.check_wavelengths(data.wavelength_nm)
     wavelengths = np.unique(data.wavelength_nm)
     index = _indices(stack, wavelengths)  # (wavelengths, media)
-    _check_media(stack, data, wavelengths, index)
+    stack.check_indices(wavelengths, index, data.path)
     ambient = complex(index[np.searchsorted(wavelengths, data.wavelength_nm[0]), 0])
     if data.n_i is not None and not math.isclose(data.n_i, ambient.real, rel_tol=1e-9):
         raise ValueError(
@@ -275,22 +275,6 @@ def _check(stack: Stack, data: _Data, parameters: int) -> np.ndarray:
         )
     shortest: np.ndarray = index[0]
     return shortest
-
-
-def _check_media(stack: Stack, data: _Data, wavelength_nm: np.ndarray, index: np.ndarray) -> None:
-    """Refuse media the stack's formulas are not defined for, at the data's wavelengths
-    (``index``: the media's there, free parameters at their starts): n <= 0, k < 0, or an
-    absorbing ambient, whose reflectance would be no number and the fit no fit."""
-    for j, label in enumerate(stack.labels):
-        n, k = index[:, j].real, index[:, j].imag
-        bad = ~((n > 0) & (k >= 0)) | ((j == 0) & (k != 0))
-        if bad.any():
-            w = int(np.argmax(bad))
-            need = "k = 0 (a transparent ambient)" if j == 0 else "n > 0 and k >= 0"
-            raise ValueError(
-                f"{data.path}: the stack's {label} has n + ik = {n[w]:g} + {k[w]:g}i at "
-                f"{wavelength_nm[w]:g} nm; the stack needs {need} there"
-            )
 
 
 # --- starts and programs -------------------------------------------------------------------
