@@ -69,6 +69,27 @@ def test_nk_file_round_trip(tmp_path):
     assert data.metadata == {"name": "mine"}
 
 
+@pytest.mark.parametrize(
+    "text",
+    [
+        "wavelength_nm;n;k\n380;1,5;0\n580;1,5;0\n780;1,5;0\n",  # semicolons, decimal commas
+        "Wavelength_nm,N,K\n380,1.5,0\n580,1.5,0\n780,1.5,0\n",  # capitals
+        "wavelength (µm)\tn\tk\n0.38\t1.5\t0\n0.58\t1.5\t0\n0.78\t1.5\t0\n",  # tabs, µm
+        "wavelength_um,n,k\n0.38,1.5,0\n0.58,1.5,0\n0.78,1.5,0\n",
+        "wavelength_nm,n,k,\n380,1.5,0,\n580,1.5,0,\n780,1.5,0,\n",  # a trailing delimiter
+        "wavelength_nm n k\n380 1.5 0\n580 1.5 0\n780 1.5 0\n",  # whitespace
+    ],
+    ids=["semicolon", "capitals", "tab-um", "suffix-um", "trailing", "whitespace"],
+)
+def test_nk_files_as_spreadsheets_and_instruments_write_them(tmp_path, text):
+    # each had been refused ("unknown column", "expected 3 cells"), unlike measurement files
+    path = tmp_path / "nk.csv"
+    path.write_text(text, encoding="utf-8")
+    data = ff.load_nk_csv(path)
+    assert data.wavelength_nm.tolist() == [380.0, 580.0, 780.0]
+    assert data.n.tolist() == [1.5] * 3 and data.k.tolist() == [0.0] * 3
+
+
 def test_results_cells_of_numpy_scalars_are_numbers(tmp_path):
     # numpy 2 prints np.float64(0.25) as its repr: a results cell had read so (colour-science,
     # imported here, sets legacy printing process-wide, which had hidden it)
@@ -108,6 +129,8 @@ def test_colour_leaves_numpys_print_options_alone():
         ("wavelength_nm,n,k\n500,0,0\n", "line 2, column n: must be > 0"),
         ("wavelength_nm,n,k\n500,1.5,-2\n", "line 2, column k: must be >= 0"),
         ("wavelength_nm,n,k\n500,1.5,0\n500,1.6,0\n", "line 3, column wavelength_nm: 500 nm"),
+        ("wavelength_nm,n,k\n0.4,1.5,0\n0.7,1.5,0\n", "below 10 nm (0.4-0.7): in µm? name"),
+        ("wavelength_nm,n,k\n500,1,5,0\n", "found 4; decimal commas? separate the cells by"),
     ],
 )
 def test_bad_nk_files(tmp_path, text, message, capsys):

@@ -67,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._read import R_TOLERANCE, Curve, Measurements, read_measurements
+from ._read import MICRONS_BELOW, R_TOLERANCE, Curve, Measurements, read_measurements
 from ._read_ellipsometry import Ellipsometry, EllipsometryCurve, read_ellipsometry
 from ._results_file import FLAG_COLUMNS
 from ._results_file import write_results as write_results  # written atomically, with a header
@@ -90,11 +90,13 @@ __all__ = [
 
 def _split(
     path: Path, text: str, on_comment: Callable[[int, str], None]
-) -> tuple[list[str] | None, int, list[tuple[int, list[str]]]]:
-    """Header cells, its line, and the data rows (line, cells) of a comma-separated text;
-    comments go to on_comment."""
+) -> tuple[list[str] | None, int, str, list[tuple[int, list[str]]]]:
+    """Header cells, its line, the delimiter its line shows (tab, semicolon, comma, else
+    whitespace), and the data rows (line, cells); comments go to on_comment. A delimiter
+    ending the header (a spreadsheet's trailing one) ends every row: that empty cell is
+    dropped."""
     header: list[str] | None = None
-    header_line = 0
+    header_line, delimiter = 0, ","
     rows: list[tuple[int, list[str]]] = []
     for number, line in lines(text):
         stripped = line.strip()
@@ -103,12 +105,40 @@ def _split(
         if stripped.startswith("#"):
             on_comment(number, stripped)
             continue
-        cells = split(stripped, ",")
         if header is None:
-            header, header_line = cells, number
-        else:
-            rows.append((number, cells))
-    return header, header_line, rows
+            delimiter = next((d for d in ("\t", ";", ",") if d in stripped), "whitespace")
+            header, header_line = split(stripped, delimiter), number
+            continue
+        cells = split(stripped, delimiter)
+        if header and header[-1] == "" and cells and cells[-1] == "":
+            cells = cells[:-1]
+        rows.append((number, cells))
+    if header and header[-1] == "":
+        header = header[:-1]
+    return header, header_line, delimiter, rows
+
+
+#: A wavelength column's names (case-insensitive) and units, as the factor to nm.
+_WAVELENGTH_NAMES = ("wavelength", "wavelength_nm", "lambda", "wl")
+_LENGTH_UNITS = {"nm": 1.0, "um": 1000.0, "µm": 1000.0, "μm": 1000.0, "micron": 1000.0}
+_UNIT = re.compile(r"(.+?)\s*(?:[(\[]\s*(.*?)\s*[)\]]|/\s*(\S+))")
+
+
+def _nk_name(cell: str) -> tuple[str, float]:
+    """The column a header cell names (case-insensitive, spaces or dashes as ``_``) and,
+    for the wavelength, the factor from its unit (in brackets, after a slash, or a suffix:
+    ``Wavelength (µm)``, ``wavelength_um``) to nm."""
+    text, unit = cell.strip().casefold(), None
+    match = _UNIT.fullmatch(text)
+    if match:
+        text, unit = match.group(1), match.group(2) or match.group(3)
+    text = re.sub(r"[\s\-]+", "_", text)
+    for suffix in ("um", "µm", "μm", "micron"):
+        if unit is None and text.endswith("_" + suffix):
+            text, unit = text[: -len(suffix) - 1], suffix
+    if text in _WAVELENGTH_NAMES and (unit or "nm") in _LENGTH_UNITS:
+        return "wavelength_nm", _LENGTH_UNITS[unit or "nm"]
+    return text if unit is None else cell.strip(), 1.0
 
 
 # --- spectral n, k files ----------------------------------------------------------------------
@@ -157,7 +187,6 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
     """
     path = Path(path)
     text = decode(path, encoding)
-    _number = Numbers(path, ".", ",")
     metadata: dict[str, str] = {}
 
     def comment(number: int, stripped: str) -> None:
@@ -165,9 +194,14 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
         if match:
             metadata[match.group(1)] = match.group(2).strip()
 
-    header, header_line, rows = _split(path, text, comment)
-    if header is None:
+    cells_read, header_line, delimiter, rows = _split(path, text, comment)
+    if cells_read is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
+    # a decimal comma where the cells are not separated by commas (detected from the rows)
+    _number = Numbers(path, None if delimiter in (";", "\t", "whitespace") else ".", delimiter)
+    named = [_nk_name(cell) for cell in cells_read]
+    header = [name for name, _ in named]
+    to_nm = dict(named).get("wavelength_nm", 1.0)
     where = f"{path}, line {header_line}"
     fit_file = "model" in header
     nk_columns = ("wavelength_nm", "n", "k")
@@ -188,8 +222,12 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
     for number, cells in rows:
         at = f"{path}, line {number}"
         if len(cells) != len(header):
+            hint = ""
+            if delimiter == "," and len(cells) > len(header):
+                hint = "; decimal commas? separate the cells by semicolons"
             raise MeasurementError(
-                f"{at}: expected {len(header)} cells ({','.join(header)}), found {len(cells)}"
+                f"{at}: expected {len(header)} cells ({','.join(cells_read)}), "
+                f"found {len(cells)}{hint}"
             )
         if fit_file:
             model = cells[col["model"]]
@@ -199,7 +237,7 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
                 raise MeasurementError(f"{at}, column converged: this fit did not converge")
             if "file" in col:
                 files.setdefault(cells[col["file"]], number)
-        w = _number(cells[col["wavelength_nm"]], at, "wavelength_nm")
+        w = _number(cells[col["wavelength_nm"]], at, "wavelength_nm") * to_nm
         index = _number(cells[col["n"]], at, "n")
         k_cell = cells[col["k"]] if "k" in col else ""
         ext = 0.0 if ("k" not in col or (fit_file and not k_cell)) else _number(k_cell, at, "k")
@@ -222,6 +260,11 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
         raise MeasurementError(
             f"{path}, line {second[1]}, column file: fits of {len(files)} input files "
             f"({first[0]}, {second[0]}, ...); an n, k spectrum needs those of one"
+        )
+    if to_nm == 1.0 and max(wavelength) < MICRONS_BELOW:
+        raise MeasurementError(
+            f"{path}, column wavelength_nm: every wavelength is below {MICRONS_BELOW:g} nm "
+            f"({min(wavelength):g}-{max(wavelength):g}): in µm? name the column wavelength_um"
         )
     order = np.argsort(wavelength, kind="stable")
     w_sorted = np.asarray(wavelength)[order]
