@@ -471,3 +471,15 @@ def test_an_rgb_export_far_from_the_exact_colour_is_refused(tmp_path, capsys, op
     made = ff.export(source, **kwargs, max_rgb_error=2.0)  # asked for: written as it is
     assert max(made.max_rgb_error) > 0.05
     assert ff.export(source, format="mitsuba").max_rgb_error is None  # the spectrum is exact
+
+
+def test_a_transparent_medium_exported_as_a_reflector_says_what_it_renders_as(capsys):
+    # water and glass had been written as conductors with no word: opaque black glass
+    cases = [("water", "mitsuba", True), ("bk7", "mtlx", True), ("water", "openpbr", False),
+             ("gold", "mitsuba", False)]  # fmt: skip
+    for material, fmt, noted in cases:
+        assert main(["export", "--material", material, "--format", fmt]) == 0
+        err = capsys.readouterr().err
+        assert ("is transparent" in err) == noted, (material, fmt, err)
+        if noted:
+            assert "--format openpbr writes a transmitting dielectric" in err

@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._cli_common import UsageError
 from ._colour import COLOURSPACES
 from ._export import BSDFS, FORMATS, MAX_RGB_ERROR, Spectrum, check_options, export, spectrum_of
@@ -107,6 +109,16 @@ def _check_out(args: argparse.Namespace, source_file: str) -> Path | None:
     return target
 
 
+#: Below this k over the visible a medium transmits what it does not reflect.
+TRANSPARENT_K = 1e-3
+
+
+def _transparent(spectrum: Spectrum) -> bool:
+    visible = (spectrum.wavelength_nm >= 380) & (spectrum.wavelength_nm <= 780)
+    k = spectrum.k[visible] if visible.any() else spectrum.k
+    return bool(np.all(k < TRANSPARENT_K))
+
+
 def run(args: argparse.Namespace) -> int:
     """Check everything, then write the file (or print it): a refusal writes nothing."""
     try:
@@ -132,6 +144,14 @@ def run(args: argparse.Namespace) -> int:
         worst = ", ".join(f"{c} {e:.2g}" for c, e in zip("RGB", made.max_rgb_error, strict=True))
         print(
             f"fresnel-fit export: note: largest |R - exact colour| over 0-90 deg: {worst}",
+            file=sys.stderr,
+        )
+    if _transparent(spectrum) and args.format in ("mitsuba", "mtlx"):
+        print(
+            f"fresnel-fit export: note: {spectrum.name} is transparent (k < {TRANSPARENT_K:g} "
+            f"over 380-780 nm): this {args.format} BSDF reflects as it does but transmits "
+            "nothing, so it renders as black glass; --format openpbr writes a transmitting "
+            "dielectric",
             file=sys.stderr,
         )
     if target is None:
