@@ -379,3 +379,18 @@ def test_a_joint_fit_with_k_held_at_zero_by_its_bound_converges() -> None:
         assert fit.converged.all() and not fit.misfit.any(), seed
         assert np.all(np.abs(fit["scale"] - 0.96) < 4 * fit.error("scale"))
         assert np.all(np.abs(fit["n"] - [n for n, _ in truths]) < 4 * fit.error("n"))
+
+
+def test_a_joint_fit_under_total_internal_reflection_converges() -> None:
+    """Glass -> air (n_i = 1.5, n = 1, k = 0), three curves, one scale: past the critical
+    angle R falls as sqrt(k**2), and the joint steps, each lowering chi2 by more than 1e-12
+    of itself, crawled to the step limit (every curve "max steps reached"). A step below
+    the one-curve solver's tolerance now ends the fit, as it ends the one-curve solve."""
+    theta = np.arange(0.0, 89.0, 4.0)
+    clean = reflectance(theta, 1.0 / 1.5, 0.0)  # the relative index: n_i = 1.5 to n = 1
+    data = 1.02 * clean + np.random.default_rng(7).normal(0.0, SIGMA, (3, theta.size))
+    fit = ff.fit_nk(theta, data, sigma=SIGMA, n_i=1.5, free_scale=True, shared=("scale",))
+    assert fit.converged.all() and not fit.misfit.any(), fit.message
+    assert np.all(np.abs(fit["scale"] - 1.02) < 4 * fit.error("scale"))
+    assert np.all(np.abs(fit["n"] - 1.0) < 4 * fit.error("n"))
+    assert np.all(np.isfinite(fit.k_upper_95))  # k consistent with 0, its limit exact

@@ -58,6 +58,10 @@ from ._solver import pushed_out, residual_and_normal
 JOINT_STEPS = 200
 JOINT_DAMPING = 1e-3
 JOINT_RTOL = 1e-12
+#: ... or the step below which it has: ``max|delta| <= atol + rtol max|z|`` over the group's
+#: own and shared parameters, the one-curve solver's test and tolerances (it ends the slow
+#: approach to a minimum where chi2 is not smooth in z, as k -> 0 under total reflection).
+JOINT_STEP_TOL = 1e-10
 #: Damping above which no step lowers chi-squared: the group sits at its minimum to rounding.
 DAMPING_CAP = 1e12
 #: Rounds of steps 2 and 3 at most; and the relative improvement of a curve, alone, over
@@ -216,6 +220,21 @@ def _damping(state: Joint, better: Array, actual: Array, predicted: Array) -> tu
     return damping, jnp.where(better, 2.0, state.growth * 2)
 
 
+def _small_step(state: Joint, own: Array, shared: Array, group: Array, groups: int) -> Array:
+    """Each group's step is small (JOINT_STEP_TOL), in the max-norms over its parameters."""
+    largest = functools.partial(jax.ops.segment_max, segment_ids=group, num_segments=groups)
+    step = jnp.maximum(
+        largest(jnp.max(jnp.abs(own - state.own), axis=-1, initial=0.0)),
+        jnp.max(jnp.abs(shared - state.shared), axis=-1, initial=0.0),
+    )
+    size = jnp.maximum(
+        largest(jnp.max(jnp.abs(state.own), axis=-1, initial=0.0)),
+        jnp.max(jnp.abs(state.shared), axis=-1, initial=0.0),
+    )
+    small: Array = step <= JOINT_STEP_TOL + JOINT_STEP_TOL * size
+    return small
+
+
 @functools.lru_cache(maxsize=16)
 def _joint_program(plan: Plan) -> Any:
     """The jitted joint solve of a padded batch of curves (every curve and group at once)."""
@@ -268,7 +287,9 @@ def _joint_program(plan: Plan) -> Any:
             taken = (own - state.own, (shared - state.shared)[group])
             predicted = total(_predicted(state.blocks, *taken))
             damping, growth = _damping(state, better, state.sse - new, predicted)
-            small = state.sse - new <= JOINT_RTOL * state.sse
+            small = (state.sse - new <= JOINT_RTOL * state.sse) | _small_step(
+                state, own, shared, group, plan.groups
+            )
             return state._replace(
                 own=jnp.where(better[group][:, None], own, state.own),
                 shared=jnp.where(better[:, None], shared, state.shared),
