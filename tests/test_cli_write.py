@@ -507,10 +507,10 @@ def test_a_ctrl_c_swallowed_inside_a_callback_still_stops_the_run(
     def swallowed(*args, **kwargs):
         calls.append(1)
         if len(calls) == 1:
-            try:
-                signal.raise_signal(signal.SIGINT)  # the handler raises ...
+            try:  # the handler of the SIGINT, as it runs inside a callback ...
+                signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
             except KeyboardInterrupt:
-                pass  # ... and a callback swallows it
+                pass  # ... that swallows what it raised
         return real(*args, **kwargs)
 
     monkeypatch.setattr(_cli_fit, "fit_measurements", swallowed)
