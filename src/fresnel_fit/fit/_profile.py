@@ -97,19 +97,22 @@ class _Profile:
         self.values = np.array(best.values[rows], float)
 
     def __call__(self, which: np.ndarray, x: np.ndarray) -> np.ndarray:
-        values = self.values[which].copy()
-        values[:, self.j] = x
-        picked = Curve(*(a[which] for a in self.curves))
+        # every call solves as many curves as the first (repeating some), so that one
+        # compiled shape serves every round of the bracket
+        size = self.values.shape[0]
+        values = np.resize(self.values[which], (size, self.values.shape[1]))
+        values[:, self.j] = np.resize(x, size)
+        picked = Curve(*(a[np.resize(which, size)] for a in self.curves))
         z = np.asarray(z_of_params(self.held, values))
         trial = picked._replace(
             fixed=values,
             start=z,
-            given=np.ones(which.size, bool),
-            damping=np.zeros(which.size),
-            step_cap=np.full(which.size, float(self.steps)),
+            given=np.ones(size, bool),
+            damping=np.zeros(size),
+            step_cap=np.full(size, float(self.steps)),
         )
         solved = _batch.solve(self.held, trial)
         # a solve that stopped early still bounds the profile from above
         ok = (solved.problem == 0) & np.isfinite(solved.sse)
-        chi2: np.ndarray = np.where(ok, solved.sse, np.inf)
+        chi2: np.ndarray = np.where(ok, solved.sse, np.inf)[: which.size]
         return chi2
