@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import jax.numpy as jnp
 import numpy as np
 
 from . import _batch
@@ -103,7 +104,7 @@ class _Profile:
         values = np.resize(self.values[which], (size, self.values.shape[1]))
         values[:, self.j] = np.resize(x, size)
         picked = Curve(*(a[np.resize(which, size)] for a in self.curves))
-        z = np.asarray(z_of_params(self.held, values))
+        z = np.asarray(z_of_params(self.held, jnp.asarray(values)))
         trial = picked._replace(
             fixed=values,
             start=z,
