@@ -108,6 +108,19 @@ def test_a_latin_1_nk_file_is_read_with_the_encoding_its_error_names(tmp_path, c
     assert "--encoding applies to --nk-csv files only" in capsys.readouterr().err
 
 
+def test_a_sparse_spectrum_says_where_it_is_interpolated(tmp_path, capsys):
+    # two points, 380 and 780 nm, had given a colour without a word
+    path = tmp_path / "two.csv"
+    path.write_text("wavelength_nm,n,k\n380,0.5,2.5\n780,0.2,4.5\n")
+    words = "has no point between 380 and 780 nm; n and k are interpolated linearly across it"
+    assert main(["rgb", "--nk-csv", str(path)]) == 0
+    assert words in capsys.readouterr().err
+    assert main(["export", "--nk-csv", str(path), "--format", "mtlx"]) == 0
+    assert words in capsys.readouterr().err
+    assert main(["rgb", "--material", "gold"]) == 0  # tabulated every few nm: no note
+    assert "note" not in capsys.readouterr().err
+
+
 def test_rgb_of_a_single_wavelength_says_so(tmp_path, capsys):
     theta = np.arange(0.0, 90.0, 10.0)
     r = np.asarray(ff.dielectric(np.cos(np.radians(theta)), 1.5))

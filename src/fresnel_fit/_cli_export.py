@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ._cli_common import UsageError
-from ._colour import COLOURSPACES
+from ._colour import COLOURSPACES, widest_gap
 from ._export import BSDFS, FORMATS, MAX_RGB_ERROR, Spectrum, check_options, export, spectrum_of
 from ._results_file import ResultsFileError, check_spectrum_rows
 from ._write import atomic_write_bytes, check_output_path, output_lock
@@ -144,6 +144,13 @@ def run(args: argparse.Namespace) -> int:
         worst = ", ".join(f"{c} {e:.2g}" for c, e in zip("RGB", made.max_rgb_error, strict=True))
         print(
             f"fresnel-fit export: note: largest |R - exact colour| over 0-90 deg: {worst}",
+            file=sys.stderr,
+        )
+    gap = widest_gap(spectrum.wavelength_nm) if args.nk_csv is not None else None
+    if gap is not None:
+        print(
+            f"fresnel-fit export: note: {args.nk_csv} has no point between {gap[0]:g} and "
+            f"{gap[1]:g} nm; n and k are interpolated linearly across it",
             file=sys.stderr,
         )
     if _transparent(spectrum) and args.format in ("mitsuba", "mtlx"):

@@ -57,6 +57,24 @@ def colour_science() -> Any:
     return colour
 
 
+#: A gap between tabulated wavelengths within 380-780 nm wider than this is worth a note:
+#: the colour matching functions change much over it, and the interpolation fills it.
+GAP_NM = 50.0
+
+
+def widest_gap(wavelength_nm: Any) -> tuple[float, float] | None:
+    """The widest interval between tabulated wavelengths that lies within 380-780 nm (or
+    overlaps it) and exceeds GAP_NM, as its ends; None where the table is denser."""
+    w = np.asarray(wavelength_nm, float)
+    low, high = float(GRID_NM[0]), float(GRID_NM[-1])
+    starts, ends = w[:-1], w[1:]
+    overlap = np.minimum(ends, high) - np.maximum(starts, low)
+    if not np.any(overlap > GAP_NM):
+        return None
+    j = int(np.argmax(overlap))
+    return float(starts[j]), float(ends[j])
+
+
 def colour_matrix(
     colourspace: str = "sRGB", illuminant: str = "D65", observer: str = DEFAULT_OBSERVER
 ) -> np.ndarray:
