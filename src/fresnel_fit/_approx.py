@@ -81,7 +81,9 @@ def schlick_f82(cos_theta: ArrayLike, f0: ArrayLike, f82_tint: ArrayLike) -> Arr
         ``Schlick(f0) - a mu (1 - mu)**6`` (module docstring), in the inputs' dtype; NaN
         where ``f0`` is outside ``[0, 1]`` or ``f82_tint < 0``. For tints between the
         physical ones of real metals the result lies in ``[0, 1]``; extreme pairs (a tint
-        near 0 with a small ``f0``) can dip below 0, as the published form does.
+        near 0 with a small ``f0``) can dip below 0, and a tint above 1 (an edge brighter
+        than Schlick's) can rise above 1 near grazing, as the published form does (OpenPBR
+        limits the tint to ``[0, 1]``).
 
     Notes
     -----
