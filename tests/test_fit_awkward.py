@@ -528,15 +528,18 @@ def test_k_consistent_with_zero_is_an_upper_limit_from_the_profile_likelihood():
             assert record["k_upper_95"] == pytest.approx(float(limit))
 
 
-def _profile_limit(theta, r, n_i):
-    """The 95 % upper limit of k from chi2 profiled over n by scipy (bounded scalar
-    minimisation of ff.conductor's chi2 at each k, a root of the rise by brentq)."""
+def _profile_limit(theta, r, n_i, free_scale=False):
+    """The 95 % upper limit of k from chi2 profiled over n (and a scale, in closed form, as
+    R is linear in it) by scipy (bounded scalar minimisation of ff.conductor's chi2 at each
+    k, a root of the rise by brentq)."""
     import scipy.optimize
 
     cos = np.cos(np.radians(theta))
 
     def chi2(n, k):
-        return float(np.sum(((np.asarray(ff.conductor(cos, n, k, n_i=n_i)) - r) / SIGMA) ** 2))
+        model = np.asarray(ff.conductor(cos, n, k, n_i=n_i))
+        scale = np.dot(model, r) / np.dot(model, model) if free_scale else 1.0
+        return float(np.sum(((scale * model - r) / SIGMA) ** 2))
 
     def profile(k):
         return scipy.optimize.minimize_scalar(
@@ -561,6 +564,14 @@ def test_k_upper_limit_past_a_critical_angle_is_the_exact_profiles():
         exact = _profile_limit(TIR, r[i], GLASS)
         assert fit.k_upper_95[i] == pytest.approx(exact, rel=2e-3), (i, fit.k_upper_95, exact)
         assert not flagged(fit)[i]
+    # with a free scale the parabola's line had moved n and the scale so much that chi2 rose
+    # as predicted while k did nothing: "k < 2.2e-06" where the profile's limit is 2.4e-4
+    scaled = 0.97 * r
+    fit = ff.fit_nk(np.broadcast_to(TIR, r.shape), scaled, n_i=GLASS, sigma=SIGMA,
+                    free_scale=True)  # fmt: skip
+    for i in range(2):
+        exact = _profile_limit(TIR, scaled[i], GLASS, free_scale=True)
+        assert fit.k_upper_95[i] == pytest.approx(exact, rel=2e-3), (i, fit.k_upper_95, exact)
     # coverage: with a true k of 2e-5 the limits lie above it in about 95 % of the draws
     # (the parabola's lay below it in nearly all)
     truth = 2e-5

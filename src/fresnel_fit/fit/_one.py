@@ -631,14 +631,29 @@ def _upper_limits(
         width = jnp.where(usable, var, 1.0)
         at_zero = (hat * hat - (best - hat) ** 2) / width
         kappa_u = hat + jnp.sqrt(UPPER_DELTA * width + (best - hat) ** 2)
-        # the parabola's rise from the solution to kappa = 0 and to kappa_u, and chi2's
+        # chi2's rise from the solution to kappa = 0 and to kappa_u on the parabola's line of
+        # the other parameters, and with them held (which the normal matrix predicts too):
+        # where the Jacobian in kappa is that of a kink, the line's moves of the others can
+        # rise by as much as predicted while kappa itself does nothing
         line = inverse[:, j] / jnp.where(usable, inverse[j, j], 1.0)
         parabola = ((q[j] - hat) ** 2 - (best - hat) ** 2) / width
-        points = jnp.stack([q - line * q[j], q + line * (kappa_u - q[j])])
-        rise_zero, rise_u = (jax.vmap(sse_at)(points) - sse) / unit  # one evaluation compiled
+        step = jnp.zeros_like(q).at[j].set(1.0)
+        points = jnp.stack(
+            [
+                q - line * q[j],
+                q + line * (kappa_u - q[j]),
+                q - step * q[j],
+                q + step * (kappa_u - q[j]),
+            ]
+        )
+        rises = (jax.vmap(sse_at)(points) - sse) / unit  # one evaluation compiled
+        held = jnp.stack([-q[j], kappa_u - q[j]])
+        held_rise = (2 * held * gradient[j] + held * held * normal[j, j]) / unit
         consistent = at_zero < CONSISTENT_DELTA
-        agrees = (consistent == (rise_zero < CONSISTENT_DELTA)) & (
-            ~consistent | _close(rise_u, UPPER_DELTA - parabola)
+        agrees = (
+            (consistent == (rises[0] < CONSISTENT_DELTA))
+            & (~consistent | _close(rises[1], UPPER_DELTA - parabola))
+            & (~consistent | (_close(rises[2], held_rise[0]) & _close(rises[3], held_rise[1])))
         )
         agrees = agrees | ~usable  # no parabola to check
         limit = jnp.sqrt(jnp.maximum(kappa_u, 0.0))
