@@ -130,6 +130,20 @@ def test_resume_refits_a_file_changed_since_it_was_fitted(capsys, inputs, tmp_pa
     assert status == 0 and "2 of 2 files already fitted" in err, err
 
 
+def test_resume_refits_a_file_a_results_file_has_no_digest_of(capsys, inputs, results, tmp_path):
+    # a results file of an older version cannot tell a changed input from an unchanged one:
+    # its rows had been kept ("5 of 5 files already fitted") whatever the inputs held
+    import re
+
+    out = _copy(results, tmp_path, lambda text: re.sub(r', "sha256": "[0-9a-f]+"', "", text))
+    assert "sha256" not in out.read_text()
+    status, _, err = _fit(capsys, *inputs, "--model", "dielectric", "--out", out, "--resume")
+    assert status == 0, err
+    assert "records no digest of it (an older version wrote it); fitting it again" in err
+    assert "0 of 5 files already fitted" in err
+    assert out.read_text().count('"sha256": "') == len(inputs)  # recorded now
+
+
 def test_resume_names_a_file_relatively_then_absolutely_as_one(
     capsys, inputs, tmp_path, monkeypatch
 ):

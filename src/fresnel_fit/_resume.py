@@ -2,7 +2,8 @@
 
 A file is done when the results hold one row per curve it has now (the same wavelengths,
 and the curve count its ``# input`` line recorded) and its bytes are those fitted (the
-SHA-256 recorded there); otherwise its rows are dropped and it is fitted again. Rows of
+SHA-256 recorded there; a line without one, from an older version, cannot say so);
+otherwise its rows are dropped and it is fitted again. Rows of
 files not in this run are kept as they are. A results file made with other options is
 refused: mixing its rows with this run's would give a table of two kinds.
 """
@@ -83,17 +84,20 @@ def plan_resume(
             continue
         have = sorted(wavelength_key(r["wavelength_nm"]) for r in rows_of.get(entry.file, []))
         want = sorted("" if w is None else repr(float(w)) for w in wavelengths)
-        changed = bool(entry.sha256 and digest) and entry.sha256 != digest
+        # no digest recorded (a file written before digests were): it cannot be told
+        # unchanged, so it is fitted again, once
+        changed = not entry.sha256 or (bool(digest) and entry.sha256 != digest)
         if have == want and entry.curves == len(wavelengths) and not changed:
             plan.done.add(name)
             continue
         dropped.add(entry.file)
-        plan.notes.append(
-            f"{name}: changed since {results.path} was written; fitting it again"
-            if changed
-            else f"{name}: {len(have)} of its {len(wavelengths)} curves are in "
-            f"{results.path}; fitting it again"
-        )
+        if have != want or entry.curves != len(wavelengths):
+            why = f"{len(have)} of its {len(wavelengths)} curves are in {results.path}"
+        elif not entry.sha256:
+            why = f"{results.path} records no digest of it (an older version wrote it)"
+        else:
+            why = f"changed since {results.path} was written"
+        plan.notes.append(f"{name}: {why}; fitting it again")
     for row in results.rows:
         if row["file"] not in dropped:
             plan.rows.append(row)
