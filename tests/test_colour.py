@@ -78,8 +78,9 @@ def test_nk_file_round_trip(tmp_path):
         "wavelength_um,n,k\n0.38,1.5,0\n0.58,1.5,0\n0.78,1.5,0\n",
         "wavelength_nm,n,k,\n380,1.5,0,\n580,1.5,0,\n780,1.5,0,\n",  # a trailing delimiter
         "wavelength_nm n k\n380 1.5 0\n580 1.5 0\n780 1.5 0\n",  # whitespace
+        "wavelength_nm n k\n380 1,5 0,0\n580 1,5 0\n780 1,5 0\n",  # whitespace, decimal commas
     ],
-    ids=["semicolon", "capitals", "tab-um", "suffix-um", "trailing", "whitespace"],
+    ids=["semicolon", "capitals", "tab-um", "suffix-um", "trailing", "whitespace", "ws-comma"],
 )
 def test_nk_files_as_spreadsheets_and_instruments_write_them(tmp_path, text):
     # each had been refused ("unknown column", "expected 3 cells"), unlike measurement files
@@ -131,6 +132,10 @@ def test_colour_leaves_numpys_print_options_alone():
         ("wavelength_nm,n,k\n500,1.5,0\n500,1.6,0\n", "line 3, column wavelength_nm: 500 nm"),
         ("wavelength_nm,n,k\n0.4,1.5,0\n0.7,1.5,0\n", "below 10 nm (0.4-0.7): in µm? name"),
         ("wavelength_nm,n,k\n500,1,5,0\n", "found 4; decimal commas? separate the cells by"),
+        ('wavelength_nm,n,k\n500,"1,5",0\n', "not a number (a decimal comma? separate the"),
+        ("wavelength_um,n,k\n400,1.5,0\n500,1.5,0\n", "100 µm or more (400-500 µm): in nm?"),
+        ("wavelength_nm\tn\tk\n400\t1.5\t\n", "line 2, column k: an empty cell is not"),
+        ('wavelength_nm,n,k,"note; a"\n500,1.5,0,x\n', "column 4 ('note; a'): unknown column"),
     ],
 )
 def test_bad_nk_files(tmp_path, text, message, capsys):

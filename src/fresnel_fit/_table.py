@@ -128,7 +128,13 @@ class Numbers:
     mark, a semicolon- or tab-separated file uses the mark of its first cell that has one.
     """
 
-    def __init__(self, path: Path, decimal: str | None, delimiter: str) -> None:
+    def __init__(
+        self,
+        path: Path,
+        decimal: str | None,
+        delimiter: str,
+        comma_hint: str = "a decimal comma? give --decimal ,",
+    ) -> None:
         if decimal not in (None, ".", ","):
             raise MeasurementError(f"{path}: decimal mark {decimal!r}: expected '.' or ','")
         if decimal == "," and delimiter == ",":
@@ -140,6 +146,7 @@ class Numbers:
         self.decimal = None if detect else (decimal or ".")
         self.given = decimal is not None
         self.first: str | None = None  # where the detected mark was first seen
+        self.comma_hint = comma_hint  # what a cell with a comma that is no number needs
 
     def __call__(self, text: str, where: str, column: str) -> float:
         if self.decimal is None and ("," in text or "." in text):
@@ -162,7 +169,7 @@ class Numbers:
             value = float(plain)
         except ValueError:
             shown = repr(text) if text.strip() else "an empty cell"
-            hint = " (a decimal comma? give --decimal ,)" if "," in text else ""
+            hint = f" ({self.comma_hint})" if "," in text else ""
             raise MeasurementError(
                 f"{where}, column {column}: {shown} is not a number{hint}"
             ) from None

@@ -106,10 +106,12 @@ def _split(
             on_comment(number, stripped)
             continue
         if header is None:
-            delimiter = next((d for d in ("\t", ";", ",") if d in stripped), "whitespace")
+            bare = re.sub(r'"[^"]*"', "", stripped)  # a quoted name may hold any delimiter
+            delimiter = next((d for d in ("\t", ";", ",") if d in bare), "whitespace")
             header, header_line = split(stripped, delimiter), number
             continue
-        cells = split(stripped, delimiter)
+        # a tab at a row's end delimits an empty cell (the line's strip took it)
+        cells = split(line.strip(" \r\n") if delimiter == "\t" else stripped, delimiter)
         if header and header[-1] == "" and cells and cells[-1] == "":
             cells = cells[:-1]
         rows.append((number, cells))
@@ -118,6 +120,9 @@ def _split(
     return header, header_line, delimiter, rows
 
 
+#: Wavelengths "in µm" of this many µm or more are nm: no n, k table starts in the far
+#: infrared at 100 µm.
+NANOMETRES_FROM = 100.0
 #: A wavelength column's names (case-insensitive) and units, as the factor to nm.
 _WAVELENGTH_NAMES = ("wavelength", "wavelength_nm", "lambda", "wl")
 _LENGTH_UNITS = {"nm": 1.0, "um": 1000.0, "µm": 1000.0, "μm": 1000.0, "micron": 1000.0}
@@ -138,7 +143,8 @@ def _nk_name(cell: str) -> tuple[str, float]:
             text, unit = text[: -len(suffix) - 1], suffix
     if text in _WAVELENGTH_NAMES and (unit or "nm") in _LENGTH_UNITS:
         return "wavelength_nm", _LENGTH_UNITS[unit or "nm"]
-    return text if unit is None else cell.strip(), 1.0
+    known = unit is None and text in ("n", "k", "n_stderr", "k_stderr", *FIT_RESULT_COLUMNS)
+    return text if known else cell.strip(), 1.0  # an unknown name is refused as written
 
 
 # --- spectral n, k files ----------------------------------------------------------------------
@@ -198,7 +204,10 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
     if cells_read is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
     # a decimal comma where the cells are not separated by commas (detected from the rows)
-    _number = Numbers(path, None if delimiter in (";", "\t", "whitespace") else ".", delimiter)
+    commas = delimiter == "whitespace" and any("," in c for _, cells in rows for c in cells)
+    decimal = "," if commas else None if delimiter in (";", "\t") else "."
+    hint = "a decimal comma? separate the cells by semicolons or tabs"
+    _number = Numbers(path, decimal, delimiter, comma_hint=hint)
     named = [_nk_name(cell) for cell in cells_read]
     header = [name for name, _ in named]
     to_nm = dict(named).get("wavelength_nm", 1.0)
@@ -265,6 +274,12 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
         raise MeasurementError(
             f"{path}, column wavelength_nm: every wavelength is below {MICRONS_BELOW:g} nm "
             f"({min(wavelength):g}-{max(wavelength):g}): in µm? name the column wavelength_um"
+        )
+    if to_nm > 1.0 and min(wavelength) >= NANOMETRES_FROM * to_nm:
+        raise MeasurementError(
+            f"{path}, column wavelength: every wavelength is {NANOMETRES_FROM:g} µm or more "
+            f"({min(wavelength) / to_nm:g}-{max(wavelength) / to_nm:g} µm): in nm? name the "
+            "column wavelength_nm"
         )
     order = np.argsort(wavelength, kind="stable")
     w_sorted = np.asarray(wavelength)[order]
