@@ -183,6 +183,34 @@ def test_a_film_under_a_held_layer_is_fitted(tmp_path: Path) -> None:
     np.testing.assert_array_equal(np.asarray(d), [[10.0, 1.0], [10.0, 2.0], [10.0, 3.0]])
 
 
+def test_a_film_of_nearly_its_substrates_index_under_a_cap_is_found(tmp_path: Path) -> None:
+    """A free index near its substrate's (1.50 on N-BK7) has a valley narrower than the four
+    index starts: from their minima the fit had ended at d = 287 nm, chi2/dof 17, "the stack
+    does not describe the data". A misfit sends the thickness grid round again at the best
+    fit's index, where the valley is."""
+    capped = Stack(
+        "air",
+        [
+            Layer(2.0, 10.0, name="cap"),
+            Layer(Medium(n=StackParameter(1.6, 1.3, 2.5)), StackParameter(100.0, 0.0, 400.0),
+                  name="film"),
+        ],
+        "bk7",
+    )  # fmt: skip
+    glass = ff.materials.load("bk7")
+    rows = ["wavelength_nm,theta_deg,R,sigma"]
+    for w in np.arange(400.0, 776.0, 25.0):
+        for t in (0.0, 20.0, 40.0, 60.0):
+            media, layers = [1.0, 2.0, 1.50, glass.at(w)[0]], [np.inf, 10.0, 120.0, np.inf]
+            r = np.mean([tmm.coh_tmm(p, media, layers, math.radians(t), w)["R"] for p in "sp"])
+            rows.append(f"{w},{t},{float(r)!r},0.0005")
+    (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
+    found = ff.fit_stack(capped, ff.read_measurements(tmp_path / "r.csv"))
+    assert not found.flagged, found.reason
+    assert found.values["film.n"] == pytest.approx(1.50, rel=1e-7)
+    assert found.values["film.thickness_nm"] == pytest.approx(120.0, rel=1e-7)
+
+
 def test_noisy_tmm_reflectance_lands_within_its_error_bars(tmp_path: Path) -> None:
     found = ff.fit_stack(
         FILM, ff.read_measurements(_tmm_reflectance(tmp_path / "r.csv", 2.05, 247.0, 1.52, 1e-3))

@@ -340,14 +340,17 @@ def _index_axes(model: Model) -> list[tuple[int, np.ndarray]]:
     return axes
 
 
-def _grid(model: Model, axes: list[_Axis]) -> tuple[np.ndarray, tuple[int, ...]]:
+def _grid(
+    model: Model, axes: list[_Axis], base: np.ndarray | None = None, indices: bool = True
+) -> tuple[np.ndarray, tuple[int, ...]]:
     """Candidates ``(C, parameters)``: the thickness grids crossed (:func:`_coarsened`) and
-    crossed with the free indices' starts (:func:`_index_axes`), every other parameter at
-    its start; and the grid's shape."""
-    base = np.array([p.starts[0] for p in model.parameters], float)
-    indices = _index_axes(model)
-    columns = [a.column for a in axes] + [col for col, _ in indices]
-    values = _coarsened(axes) + [v for _, v in indices]
+    crossed with the free indices' starts (:func:`_index_axes`, unless not ``indices``),
+    every other parameter at ``base`` (default its start); and the grid's shape."""
+    if base is None:
+        base = np.array([p.starts[0] for p in model.parameters], float)
+    index_axes = _index_axes(model) if indices else []
+    columns = [a.column for a in axes] + [col for col, _ in index_axes]
+    values = _coarsened(axes) + [v for _, v in index_axes]
     if not columns:
         return base[None, :], (1,)
     mesh = np.meshgrid(*values, indexing="ij")
@@ -390,12 +393,23 @@ def _local_minima(sse: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return minima[np.argsort(grid.reshape(-1)[minima], kind="stable")]
 
 
-def _ambiguous(setup: Setup, solutions: Solution, absolute: bool) -> bool:
-    """Whether another of the minima solved fits within AMBIGUOUS_DELTA of the best."""
+def _unsettled(setup: Setup, solutions: Solution, absolute: bool) -> bool:
+    """Whether the best of the minima solved leaves the search open: another fits within
+    AMBIGUOUS_DELTA of it (each period the data allow should be listed), or it misfits (a
+    minimum the first starts missed may fit)."""
     best = int(np.argmin(solutions.sse))
     unit = _best([_row(solutions, best)], absolute)[1]
     names = setup.model.names
-    return bool(_alternatives(names, solutions, solutions.sse, best, unit))
+    ambiguous = bool(_alternatives(names, solutions, solutions.sse, best, unit))
+    return ambiguous or _misfits(setup, solutions, absolute)
+
+
+def _misfits(setup: Setup, solutions: Solution, absolute: bool) -> bool:
+    """Whether the best of the minima solved misfits (with sigma given)."""
+    best = int(np.argmin(solutions.sse))
+    dof = max(int(solutions.num_points[best]) - len(setup.model.names), 1)
+    sse = float(solutions.sse[best])
+    return absolute and float(scipy.special.gammaincc(dof / 2, sse / 2)) < MISFIT_P
 
 
 def _curve(data: _Data, start: Array) -> Curve:
@@ -647,32 +661,63 @@ def fit_stack(
     shortest = _check(stack, found, len(model.names))
     setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
     axes = _thickness_axes(stack, model, found, shortest)
-    candidates, shape = _grid(model, axes)
     thinned = _thinned(found, _fringes(axes, found))
     with jax.enable_x64(True):
         cap = jnp.asarray(float(max_steps))
         start = jnp.zeros(len(model.names))
         curve = _curve(found, start)._replace(step_cap=cap)
         rough = curve if thinned is found else _curve(thinned, start)._replace(step_cap=cap)
-        sse = np.asarray(_score_program(setup)(rough, jnp.asarray(candidates)))
-        minima = _local_minima(sse, shape)
-        starts = candidates[minima[:MAX_STARTS]]
-        solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
-        if minima.size > MAX_STARTS and _ambiguous(setup, solutions, found.absolute):
-            starts = candidates[minima[:MAX_MINIMA]]
-            solutions, ruled_out = _solve_minima(setup, curve, rough, starts, found.absolute)
+        solutions, tried, boxed = _search(setup, axes, (curve, rough), found.absolute)
         best = int(np.argmin(solutions.sse))
         residual = np.asarray(_residual_program(setup)(curve, jnp.asarray(solutions.values[best])))
         unit = _best([_row(solutions, best)], found.absolute)[1]
-        boxed = _limited_by_bounds(setup, (curve, rough), _row(solutions, best), unit)
+        boxed += _limited_by_bounds(setup, (curve, rough), _row(solutions, best), unit)
     boxed += _search_gaps(model, axes)
+    return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
+
+
+def _search(
+    setup: Setup, axes: list[_Axis], curves: tuple[Curve, Curve], absolute: bool
+) -> tuple[Solution, tuple[int, int, int], list[str]]:
+    """The minima solved, the count of starts scored, minima solved and ruled out, and a
+    flag where the search stopped short. First the start grid's best MAX_STARTS minima;
+    where the best of them leaves the search open (:func:`_unsettled`), every minimum of the
+    grid up to MAX_MINIMA; where the best still misfits, the thickness grid again at its
+    other values (an index valley narrower than the grid's few index starts)."""
+    curve, rough = curves
+    candidates, shape = _grid(setup.model, axes)
+    minima = _scored_minima(setup, rough, candidates, shape)
+    scored = len(candidates)
+    solutions, ruled_out = _solve_minima(
+        setup, curve, rough, candidates[minima[:MAX_STARTS]], absolute
+    )
+    if minima.size > MAX_STARTS and _unsettled(setup, solutions, absolute):
+        starts = candidates[minima[:MAX_MINIMA]]
+        solutions, ruled_out = _solve_minima(setup, curve, rough, starts, absolute)
+    flags = []
     if minima.size > MAX_MINIMA and len(solutions.sse) + ruled_out == MAX_MINIMA:
-        boxed.append(
+        flags.append(
             f"the start grid has {minima.size} minima and the {MAX_MINIMA} lowest were solved: "
             "others may fit as well; narrow the bounds"
         )
-    tried = (len(candidates), len(solutions.sse), ruled_out)
-    return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
+    if axes and _misfits(setup, solutions, absolute):
+        base = solutions.values[int(np.argmin(solutions.sse))]
+        again, again_shape = _grid(setup.model, axes, base=base, indices=False)
+        more = _scored_minima(setup, rough, again, again_shape)[:MAX_STARTS]
+        extra, extra_out = _solve_minima(setup, curve, rough, again[more], absolute)
+        solutions = Solution(
+            *(np.concatenate([a, b]) for a, b in zip(solutions, extra, strict=True))
+        )
+        scored, ruled_out = scored + len(again), ruled_out + extra_out
+    return solutions, (scored, len(solutions.sse), ruled_out), flags
+
+
+def _scored_minima(
+    setup: Setup, rough: Curve, candidates: np.ndarray, shape: tuple[int, ...]
+) -> np.ndarray:
+    """The local minima of the candidates' chi-squared on the thinned copy, best first."""
+    sse = np.asarray(_score_program(setup)(rough, jnp.asarray(candidates)))
+    return _local_minima(sse, shape)
 
 
 def _row(solutions: Solution, i: int) -> Solution:
