@@ -530,14 +530,19 @@ def test_k_consistent_with_zero_is_an_upper_limit_from_the_profile_likelihood():
 
 def _profile_limit(theta, r, n_i, free_scale=False):
     """The 95 % upper limit of k from chi2 profiled over n (and a scale, in closed form, as
-    R is linear in it) by scipy (bounded scalar minimisation of ff.conductor's chi2 at each
-    k, a root of the rise by brentq)."""
+    R is linear in it) by scipy (bounded scalar minimisation of numpy's Fresnel chi2 at each
+    k, a root of the rise by brentq): independent of the library."""
     import scipy.optimize
 
-    cos = np.cos(np.radians(theta))
+    cos = np.cos(np.radians(theta)).astype(complex)
 
     def chi2(n, k):
-        model = np.asarray(ff.conductor(cos, n, k, n_i=n_i))
+        # unpolarised Fresnel in plain complex numpy, the root of Im >= 0 (decaying)
+        eta = (n + 1j * k) / n_i
+        g = np.sqrt(eta * eta - (1 - cos * cos))
+        g = np.where(g.imag < 0, -g, g)
+        rs, rp = (cos - g) / (cos + g), (eta * eta * cos - g) / (eta * eta * cos + g)
+        model = 0.5 * (np.abs(rs) ** 2 + np.abs(rp) ** 2)
         scale = np.dot(model, r) / np.dot(model, model) if free_scale else 1.0
         return float(np.sum(((scale * model - r) / SIGMA) ** 2))
 

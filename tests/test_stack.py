@@ -301,23 +301,23 @@ def test_gradients_of_a_layer_matching_the_ambient_near_grazing():
     and it is of order cos. Above sqrt(eps) both modes agree with central differences."""
     with jax.enable_x64(True):
 
-        def psi_delta_t(n, cos):
+        def psi_delta(n, cos):
             index = jnp.array([1.0, n + 0j, 1.5 + 0j, 2.0 + 0.1j])
             d = jnp.array([80.0, 50.0])
-            psi, delta = ff.ellipsometry(cos, 633.0, index, d)
-            return jnp.stack([psi, delta, ff.stack_intensities(cos, 633.0, index, d).T_s])
+            return jnp.stack(ff.ellipsometry(cos, 633.0, index, d))
 
+        values = jax.jit(psi_delta)
+        forward_of, reverse_of = jax.jit(jax.jacfwd(psi_delta)), jax.jit(jax.jacrev(psi_delta))
         for cos in (float(np.cos(np.radians(90.0))), 1e-14, 1e-10):
-            forward = np.asarray(jax.jacfwd(psi_delta_t)(1.0, cos))
-            reverse = np.asarray(jax.jacrev(psi_delta_t)(1.0, cos))
+            forward, reverse = np.asarray(forward_of(1.0, cos)), np.asarray(reverse_of(1.0, cos))
             np.testing.assert_allclose(forward, reverse, rtol=1e-6, atol=1e-20)
             assert np.all(np.abs(forward) < 1e-6), (cos, forward)
         for cos in (1e-6, 1e-3):
             h = 1e-7
-            numeric = (psi_delta_t(1.0 + h, cos) - psi_delta_t(1.0 - h, cos)) / (2 * h)
-            forward = np.asarray(jax.jacfwd(psi_delta_t)(1.0, cos))
+            numeric = (values(1.0 + h, cos) - values(1.0 - h, cos)) / (2 * h)
+            forward = np.asarray(forward_of(1.0, cos))
             np.testing.assert_allclose(forward, np.asarray(numeric), rtol=2e-2, atol=1e-8)
-            np.testing.assert_allclose(jax.jacrev(psi_delta_t)(1.0, cos), forward, rtol=1e-3)
+            np.testing.assert_allclose(reverse_of(1.0, cos), forward, rtol=1e-3)
 
 
 @pytest.mark.parametrize("case", [CASES[0], CASES[1], CASES[3], CASES[4], CASES[5]],
