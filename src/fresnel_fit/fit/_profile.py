@@ -3,21 +3,38 @@
 The summary's upper limit of a ``"square"`` parameter (``k``) is a parabola in ``k**2``;
 past a critical angle R falls linearly in k and that parabola can be many times too narrow,
 which the summary detects and marks pending (``_one._upper_limits``). For those curves
-alone, chi2 with the parameter held is minimised over the others (a batch solve from the
-fit's own values) at 0, then on a bracket grown by BRACKET_GROWTH and bisected in log k, to
-where it rises UPPER_DELTA above its least value. The limit reported is the bracket's
-upper end, so it never understates. Curves that are not pending pay nothing.
+alone (but the poorly determined, which keep no limit), chi2 with the parameter held is
+minimised over the others (a batch solve from the fit's own values) at 0, then on a bracket
+grown by BRACKET_GROWTH and bisected in log k, to where it rises UPPER_DELTA above its
+least value. The limit reported is the bracket's upper end, so it never understates.
+Curves that are not pending pay nothing.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
+from jax import Array
 
-from . import _batch
-from ._one import CONSISTENT_DELTA, UPPER_DELTA, Curve, Setup, Solution, z_of_params
+from .._compile import FIT_OPTIONS, Jitted
+from ._one import (
+    CONSISTENT_DELTA,
+    UPPER_DELTA,
+    Curve,
+    Setup,
+    Solution,
+    _checked,
+    _predict_q,
+    box,
+    q_of_z,
+    z_of_params,
+)
 
 #: Factor by which an open bracket grows, and the relative width at which bisection stops.
 BRACKET_GROWTH = 4.0
@@ -26,6 +43,8 @@ BRACKET_RTOL = 1e-3
 MAX_STEPS = 80
 #: Where an open bracket starts when the fit's value is 0 and its error bar is no guide.
 SMALLEST = 1e-12
+#: Rows of the held solves at least (fewer are padded): few compiled shapes.
+MIN_ROWS = 8
 
 
 def resolve(
@@ -38,9 +57,12 @@ def resolve(
 
     ``holding(name)``: the setup of the same fit with ``name`` (and any shared parameter,
     which stays at its fitted value) held."""
-    pending = np.asarray(best.upper_pending, bool) & (best.problem == 0)[:, None]
+    # A poorly determined fit keeps no limit (NaN): it is flagged, and in its flat valley
+    # (near-normal data, which cannot tell n from k) each held solve would crawl.
+    determined = (best.problem == 0) & (best.vague == 0)
+    pending = np.asarray(best.upper_pending, bool) & determined[:, None]
     if not pending.any():
-        return best
+        return best._replace(upper_pending=np.zeros_like(best.upper_pending))
     upper = np.array(best.upper_95, float)
     for j in map(int, np.flatnonzero(pending.any(axis=0))):
         name = setup.model.names[j]
@@ -98,9 +120,9 @@ class _Profile:
         self.values = np.array(best.values[rows], float)
 
     def __call__(self, which: np.ndarray, x: np.ndarray) -> np.ndarray:
-        # every call solves as many curves as the first (repeating some), so that one
-        # compiled shape serves every round of the bracket
-        size = self.values.shape[0]
+        # every call solves as many curves as the first, a power of two (repeating some),
+        # so that one compiled shape serves every round of the bracket and many batches
+        size = max(MIN_ROWS, 1 << (self.values.shape[0] - 1).bit_length())
         values = np.resize(self.values[which], (size, self.values.shape[1]))
         values[:, self.j] = np.resize(x, size)
         picked = Curve(*(a[np.resize(which, size)] for a in self.curves))
@@ -112,8 +134,40 @@ class _Profile:
             damping=np.zeros(size),
             step_cap=np.full(size, float(self.steps)),
         )
-        solved = _batch.solve(self.held, trial)
+        with jax.enable_x64(True):
+            sse = np.asarray(_held_program(self.held)(trial))
         # a solve that stopped early still bounds the profile from above
-        ok = (solved.problem == 0) & np.isfinite(solved.sse)
-        chi2: np.ndarray = np.where(ok, solved.sse, np.inf)[: which.size]
+        chi2: np.ndarray = np.where(np.isfinite(sse), sse, np.inf)[: which.size]
         return chi2
+
+
+@functools.lru_cache(maxsize=32)
+def _held_program(setup: Setup) -> Jitted:
+    """The least chi2 of each curve over ``setup``'s free parameters, from its given start:
+    the engine's bounded solve without its scoring of starts and its summary, which a
+    profile does not need (a smaller program, compiled sooner)."""
+
+    def one(curve: Curve) -> Array:
+        clean, cos, problem, _ = _checked(setup, curve)
+
+        def residuals(z: Array, _: Any) -> Array:
+            model_r = _predict_q(setup, q_of_z(setup, z), clean, cos)
+            weighted: Array = (setup.model.residual(model_r, clean.R) * clean.weight).reshape(-1)
+            return weighted
+
+        lower, upper = box(setup, clean)
+        options = {
+            "damping": clean.damping,
+            "step_cap": clean.step_cap,
+            "lower_bound": lower.astype(cos.dtype),
+            "upper_bound": upper.astype(cos.dtype),
+        }
+        deferred = getattr(setup.solver, "deferred_start", False)
+        steps = setup.max_steps + 1 if deferred else setup.max_steps
+        sol: Any = optx.least_squares(
+            residuals, setup.solver, clean.start, options=options, max_steps=steps, throw=False
+        )
+        r = residuals(sol.value, None)
+        return jnp.where(problem == 0, jnp.sum(r * r), jnp.inf)
+
+    return Jitted(jax.vmap(one), FIT_OPTIONS)
