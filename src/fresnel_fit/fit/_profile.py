@@ -6,8 +6,9 @@ which the summary detects and marks pending (``_one._upper_limits``). For those 
 alone (but the poorly determined, which keep no limit), chi2 with the parameter held is
 minimised over the others (a batch solve from the fit's own values) at 0, then on a bracket
 grown by BRACKET_GROWTH and bisected in log k, to where it rises UPPER_DELTA above its
-least value. The limit reported is the bracket's upper end, so it never understates.
-Curves that are not pending pay nothing.
+least value. The limit reported is the bracket's upper end, which does not understate the
+profile the held solves reach (a held solve stopped short of its minimum overstates chi2,
+and with it could). Curves that are not pending pay nothing.
 """
 
 from __future__ import annotations
