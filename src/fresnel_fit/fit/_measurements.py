@@ -160,8 +160,8 @@ def _choose(dielectric: dict[str, Any], conductor: dict[str, Any]) -> dict[str, 
         why = f"auto: {k}; fixing k = 0 raises chi-squared by {delta:.3g} (> 4): conductor"
         chosen = {**conductor, "reason": _join(conductor["reason"], why)}
         if chosen.get("k_upper_95") is not None:
-            # the dielectric's fit is the exact profile at k = 0, where the upper limit's
-            # parabola in k**2 is not (near a critical angle R is not regular in k**2)
+            # the dielectric's fit is the exact profile at k = 0: where it excludes k = 0 no
+            # limit is reported, whatever the conductor's check of its parabola concluded
             chosen["k_upper_95"] = None
         return chosen
     upper = conductor.get("k_upper_95")
