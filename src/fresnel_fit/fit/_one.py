@@ -375,17 +375,20 @@ def box(setup: Setup, curve: Curve) -> tuple[Array, Array]:
     return lower, upper
 
 
-def solve_curve(setup: Setup, curve: Curve) -> Solution:
-    """Fit one curve from its best scored start (or ``curve.start`` where ``given``)."""
-    clean, cos, problem, m = _checked(setup, curve)
-    basin_starts, basin_scores, best = _basin_starts(setup, clean, cos)
-    z0 = jnp.where(clean.given, clean.start, basin_starts[best])
+def residual_fn(setup: Setup, clean: Curve, cos: Array) -> Callable[[Array, Any], Array]:
+    """The weighted residuals of a checked curve at internal coordinates z."""
 
     def residuals(z: Array, _: Any) -> Array:
         model_r = _predict_q(setup, q_of_z(setup, z), clean, cos)
         weighted: Array = (setup.model.residual(model_r, clean.R) * clean.weight).reshape(-1)
         return weighted
 
+    return residuals
+
+
+def bounded_solve(setup: Setup, clean: Curve, cos: Array, z0: Array) -> Any:
+    """optimistix's least-squares solve of a checked curve from ``z0`` within its box, with
+    the curve's damping and step cap (a round resumes where the last one stopped)."""
     lower, upper = box(setup, clean)
     options = {
         "damping": clean.damping,
@@ -394,14 +397,23 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
         "upper_bound": upper.astype(cos.dtype),
     }
     deferred = getattr(setup.solver, "deferred_start", False)
-    sol: Any = optx.least_squares(
-        residuals,
+    return optx.least_squares(
+        residual_fn(setup, clean, cos),
         setup.solver,
         z0,
         options=options,
         max_steps=setup.max_steps + 1 if deferred else setup.max_steps,
         throw=False,
     )
+
+
+def solve_curve(setup: Setup, curve: Curve) -> Solution:
+    """Fit one curve from its best scored start (or ``curve.start`` where ``given``)."""
+    clean, cos, problem, m = _checked(setup, curve)
+    basin_starts, basin_scores, best = _basin_starts(setup, clean, cos)
+    z0 = jnp.where(clean.given, clean.start, basin_starts[best])
+    residuals = residual_fn(setup, clean, cos)
+    sol = bounded_solve(setup, clean, cos, z0)
     code = jnp.asarray(len(RESULT_NAMES) - 1)
     for i, name in enumerate(RESULT_NAMES[:-1]):
         code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)

@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from jax import Array
 
 from .._compile import FIT_OPTIONS, Jitted
@@ -31,9 +29,8 @@ from ._one import (
     Setup,
     Solution,
     _checked,
-    _predict_q,
-    box,
-    q_of_z,
+    bounded_solve,
+    residual_fn,
     z_of_params,
 )
 
@@ -150,25 +147,8 @@ def _held_program(setup: Setup) -> Jitted:
 
     def one(curve: Curve) -> Array:
         clean, cos, problem, _ = _checked(setup, curve)
-
-        def residuals(z: Array, _: Any) -> Array:
-            model_r = _predict_q(setup, q_of_z(setup, z), clean, cos)
-            weighted: Array = (setup.model.residual(model_r, clean.R) * clean.weight).reshape(-1)
-            return weighted
-
-        lower, upper = box(setup, clean)
-        options = {
-            "damping": clean.damping,
-            "step_cap": clean.step_cap,
-            "lower_bound": lower.astype(cos.dtype),
-            "upper_bound": upper.astype(cos.dtype),
-        }
-        deferred = getattr(setup.solver, "deferred_start", False)
-        steps = setup.max_steps + 1 if deferred else setup.max_steps
-        sol: Any = optx.least_squares(
-            residuals, setup.solver, clean.start, options=options, max_steps=steps, throw=False
-        )
-        r = residuals(sol.value, None)
+        sol = bounded_solve(setup, clean, cos, clean.start)
+        r = residual_fn(setup, clean, cos)(sol.value, None)
         return jnp.where(problem == 0, jnp.sum(r * r), jnp.inf)
 
     return Jitted(jax.vmap(one), FIT_OPTIONS)
