@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ._cli_common import UsageError
-from ._colour import COLOURSPACES, widest_gap
+from ._colour import COLOURSPACES, GRID_NM, gap_note
 from ._export import BSDFS, FORMATS, MAX_RGB_ERROR, Spectrum, check_options, export, spectrum_of
 from ._results_file import ResultsFileError, check_spectrum_rows
 from ._write import atomic_write_bytes, check_output_path, output_lock
@@ -114,7 +114,7 @@ TRANSPARENT_K = 1e-3
 
 
 def _transparent(spectrum: Spectrum) -> bool:
-    visible = (spectrum.wavelength_nm >= 380) & (spectrum.wavelength_nm <= 780)
+    visible = (spectrum.wavelength_nm >= GRID_NM[0]) & (spectrum.wavelength_nm <= GRID_NM[-1])
     k = spectrum.k[visible] if visible.any() else spectrum.k
     return bool(np.all(k < TRANSPARENT_K))
 
@@ -146,13 +146,9 @@ def run(args: argparse.Namespace) -> int:
             f"fresnel-fit export: note: largest |R - exact colour| over 0-90 deg: {worst}",
             file=sys.stderr,
         )
-    gap = widest_gap(spectrum.wavelength_nm) if args.nk_csv is not None else None
+    gap = gap_note(args.nk_csv, spectrum.wavelength_nm) if args.nk_csv is not None else None
     if gap is not None:
-        print(
-            f"fresnel-fit export: note: {args.nk_csv} has no point between {gap[0]:g} and "
-            f"{gap[1]:g} nm; n and k are interpolated linearly across it",
-            file=sys.stderr,
-        )
+        print(f"fresnel-fit export: note: {gap}", file=sys.stderr)
     if _transparent(spectrum) and args.format in ("mitsuba", "mtlx"):
         print(
             f"fresnel-fit export: note: {spectrum.name} is transparent (k < {TRANSPARENT_K:g} "

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import materials
 from ._cli_common import UsageError
-from ._colour import colour_science, widest_gap
+from ._colour import colour_science, gap_note
 from ._conductor import conductor
 from ._pbr import f0_from_ior
 from ._results_file import ResultsFileError, check_spectrum_rows
@@ -114,17 +114,14 @@ def rgb_command(args: argparse.Namespace) -> int:
             data.k,
         )
         low, high = wavelength[0], wavelength[-1]
-        gap = widest_gap(wavelength)
+        gap = gap_note(args.nk_csv, wavelength)
         if low > 380 or high < 780:  # said once the colour is computed: a refusal is one line
             note = (
                 f"fresnel-fit rgb: note: {args.nk_csv} covers {low:g}-{high:g} nm; n and k are "
                 "interpolated linearly and held constant beyond, over 380-780 nm"
             )
         elif gap is not None:
-            note = (
-                f"fresnel-fit rgb: note: {args.nk_csv} has no point between {gap[0]:g} and "
-                f"{gap[1]:g} nm; n and k are interpolated linearly across it"
-            )
+            note = f"fresnel-fit rgb: note: {gap}"
     options = {"colourspace": args.colourspace, "illuminant": args.illuminant}
     try:
         with jax.enable_x64(True):

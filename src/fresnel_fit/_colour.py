@@ -75,6 +75,17 @@ def widest_gap(wavelength_nm: Any) -> tuple[float, float] | None:
     return float(starts[j]), float(ends[j])
 
 
+def gap_note(path: str, wavelength_nm: Any) -> str | None:
+    """The words of a note on :func:`widest_gap` of a file's spectrum, or None."""
+    gap = widest_gap(wavelength_nm)
+    if gap is None:
+        return None
+    return (
+        f"{path} has no point between {gap[0]:g} and {gap[1]:g} nm; n and k are interpolated "
+        "linearly across it"
+    )
+
+
 def colour_matrix(
     colourspace: str = "sRGB", illuminant: str = "D65", observer: str = DEFAULT_OBSERVER
 ) -> np.ndarray:

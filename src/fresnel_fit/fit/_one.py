@@ -476,22 +476,27 @@ def _normal_at(setup: Setup, sol: Any, curve: Curve, cos: Array) -> tuple[Array,
         )
         return state.residual, state.normal * scale[:, None] * scale[None, :]
 
-    def weighted(q: Array, _: Any) -> tuple[Array, None]:
-        r = setup.model.residual(_predict_q(setup, q, curve, cos), curve.R)
-        return (r * curve.weight).reshape(-1), None
-
-    r, packed, _ = residual_and_normal(weighted, q, None)
+    weighted = weighted_q(setup, curve, cos)
+    r, packed, _ = residual_and_normal(lambda q, _: (weighted(q), None), q, None)
     return r, packed
+
+
+def weighted_q(setup: Setup, curve: Curve, cos: Array) -> Callable[[Array], Array]:
+    """The weighted residuals of a checked curve at covariance coordinates q (those of
+    :func:`residual_fn` at ``z(q)``)."""
+
+    def weighted(q: Array) -> Array:
+        r = setup.model.residual(_predict_q(setup, q, curve, cos), curve.R)
+        out: Array = (r * curve.weight).reshape(-1)
+        return out
+
+    return weighted
 
 
 def _sse_fn(setup: Setup, curve: Curve, cos: Array) -> Callable[[Array], Array]:
     """The weighted sum of squared residuals of the curve at covariance coordinates q."""
-
-    def sse(q: Array) -> Array:
-        r = setup.model.residual(_predict_q(setup, q, curve, cos), curve.R) * curve.weight
-        return jnp.sum(r * r)
-
-    return sse
+    weighted = weighted_q(setup, curve, cos)
+    return lambda q: jnp.sum(weighted(q) ** 2)
 
 
 def _summary(
@@ -622,10 +627,10 @@ def _upper_limits(
     k is consistent with 0 where fixing it there raises chi2 by less than CONSISTENT_DELTA.
 
     Past a critical angle R is not regular in ``k**2`` (total internal reflection falls
-    linearly in k), and the parabola can be far too narrow. So chi2 itself is evaluated on
-    the parabola's line of the other parameters at ``kappa = 0`` and at ``kappa_u``; where
-    it disagrees with the parabola the limit is NaN and pending: the batch driver computes
-    the exact profile there (:mod:`._profile`).
+    linearly in k), and the parabola can be far too narrow. So chi2 itself is evaluated at
+    ``kappa = 0`` and at ``kappa_u``, on the parabola's line of the other parameters and
+    with them held; where it disagrees with the parabola's prediction the limit is NaN and
+    pending: the batch driver computes the exact profile there (:mod:`._profile`).
     """
     limits, pending = [], []
     inverse = small_inverse(normal)

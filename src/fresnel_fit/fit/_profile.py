@@ -67,8 +67,8 @@ def resolve(
         rows = np.flatnonzero(pending[:, j])
         held = holding(name)
         # with nothing else to fit, the fit's own setup evaluates chi2, taking no step
-        solver, steps = (setup, 0) if not held.free else (held, held.max_steps)
-        upper[rows, j] = _limits(_Profile(solver, steps, curves, best, rows, j), best, rows, j)
+        solving, steps = (setup, 0) if not held.free else (held, held.max_steps)
+        upper[rows, j] = _limits(_Profile(solving, steps, curves, best, rows, j), best, rows, j)
     return best._replace(upper_95=upper, upper_pending=np.zeros_like(pending))
 
 
@@ -84,18 +84,18 @@ def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndar
     value = np.where(np.isfinite(best.values[rows, j]), best.values[rows, j], 0.0)
     lo = np.where(at_zero <= target, 0.0, value)  # chi2 at lo is within the target
     hi = np.full(rows.size, np.inf)
-    first = np.maximum(np.nan_to_num(best.stderr[rows, j], posinf=0.0), SMALLEST)
-    first = np.maximum(first, BRACKET_GROWTH * lo)
+    first = np.maximum(np.nan_to_num(best.stderr[rows, j], posinf=0.0), SMALLEST)  # lo = 0
     going = consistent.copy()
     for _ in range(MAX_STEPS):
         open_ = np.isinf(hi)
         going &= open_ | (hi > lo * (1 + BRACKET_RTOL))
         if not going.any():
             break
+        closed_hi = np.where(open_, 1.0, hi)  # no inf in the branch np.where discards
         x = np.where(
             open_,
             np.where(lo > 0, BRACKET_GROWTH * lo, first),
-            np.where(lo > 0, np.sqrt(lo * np.where(open_, 1.0, hi)), hi / BRACKET_GROWTH),
+            np.where(lo > 0, np.sqrt(lo * closed_hi), closed_hi / BRACKET_GROWTH),
         )
         which = np.flatnonzero(going)
         above = chi2(which, x[which]) > target[which]
@@ -124,15 +124,15 @@ class _Profile:
         values = np.resize(self.values[which], (size, self.values.shape[1]))
         values[:, self.j] = np.resize(x, size)
         picked = Curve(*(a[np.resize(which, size)] for a in self.curves))
-        z = np.asarray(z_of_params(self.held, jnp.asarray(values)))
-        trial = picked._replace(
-            fixed=values,
-            start=z,
-            given=np.ones(size, bool),
-            damping=np.zeros(size),
-            step_cap=np.full(size, float(self.steps)),
-        )
-        with jax.enable_x64(True):
+        with jax.enable_x64(True):  # the values' float64, as the fit's
+            z = np.asarray(z_of_params(self.held, jnp.asarray(values)))
+            trial = picked._replace(
+                fixed=values,
+                start=z,
+                given=np.ones(size, bool),
+                damping=np.zeros(size),
+                step_cap=np.full(size, float(self.steps)),
+            )
             sse = np.asarray(_held_program(self.held)(trial))
         # a solve that stopped early still bounds the profile from above
         chi2: np.ndarray = np.where(np.isfinite(sse), sse, np.inf)[: which.size]

@@ -44,12 +44,13 @@ from ._one import (
     Setup,
     Solution,
     _checked,
-    _predict_q,
     _sse_fn,
     _summary,
     box,
     on_bound,
     q_of_z,
+    residual_fn,
+    weighted_q,
 )
 from ._solver import pushed_out, residual_and_normal
 
@@ -105,13 +106,10 @@ def _assemble(plan: Plan, own: Array, shared: Array) -> Array:
 
 
 def _residual_fn(plan: Plan, clean: Curve, cos: Array) -> Callable[[Array, Any], Any]:
-    def residuals(z: Array, _: Any) -> tuple[Array, None]:
-        r = plan.full.model.residual(
-            _predict_q(plan.full, q_of_z(plan.full, z), clean, cos), clean.R
-        )
-        return (r * clean.weight).reshape(-1), None
-
-    return residuals
+    """:func:`_one.residual_fn` of the joint problem, with the empty aux that
+    ``residual_and_normal`` passes along."""
+    residuals = residual_fn(plan.full, clean, cos)
+    return lambda z, _: (residuals(z, None), None)
 
 
 def _boxes(plan: Plan, clean: Curve, group: Array) -> tuple[tuple[Array, Array], ...]:
@@ -338,11 +336,8 @@ def _summary_program(plan: Plan) -> Any:
         clean, cos, problem, m = _checked(plan.full, curve, own)
         q = q_of_z(plan.full, z)
 
-        def weighted(q: Array, _: Any) -> tuple[Array, None]:
-            r = plan.full.model.residual(_predict_q(plan.full, q, clean, cos), clean.R)
-            return (r * clean.weight).reshape(-1), None
-
-        r, packed, _ = residual_and_normal(weighted, q, None)
+        weighted = weighted_q(plan.full, clean, cos)
+        r, packed, _ = residual_and_normal(lambda q, _: (weighted(q), None), q, None)
         return clean, cos, r, packed, m, problem
 
     def run(curves: Curve, group: Array, z: Array) -> tuple[dict[str, Array], Array, Array]:

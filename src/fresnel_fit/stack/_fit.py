@@ -407,9 +407,13 @@ def _unsettled(setup: Setup, solutions: Solution, absolute: bool) -> bool:
 def _misfits(setup: Setup, solutions: Solution, absolute: bool) -> bool:
     """Whether the best of the minima solved misfits (with sigma given)."""
     best = int(np.argmin(solutions.sse))
-    dof = max(int(solutions.num_points[best]) - len(setup.model.names), 1)
-    sse = float(solutions.sse[best])
-    return absolute and float(scipy.special.gammaincc(dof / 2, sse / 2)) < MISFIT_P
+    dof = int(solutions.num_points[best]) - len(setup.model.names)
+    return _p_value(float(solutions.sse[best]), dof, absolute) < MISFIT_P
+
+
+def _p_value(chi2: float, dof: int, absolute: bool) -> float:
+    """The probability of a chi2 above ``chi2`` (NaN without absolute sigma)."""
+    return float(scipy.special.gammaincc(max(dof, 1) / 2, chi2 / 2)) if absolute else math.nan
 
 
 def _curve(data: _Data, start: Array) -> Curve:
@@ -845,7 +849,7 @@ def _summarise(
     vague = int(solutions.vague[best])
     reasons = [words for bit, words in enumerate(VAGUE) if vague >> bit & 1] + boxed
     chi2 = float(sse[best])
-    p = float(scipy.special.gammaincc(max(dof, 1) / 2, chi2 / 2)) if data.absolute else math.nan
+    p = _p_value(chi2, dof, data.absolute)
     misfit = bool(data.absolute and p < MISFIT_P)
     message, reason = _words(
         names, solutions.values[best], alternatives, converged, misfit, p, reasons
