@@ -127,6 +127,50 @@ def test_without_sigma_chi2_is_not_tested(tmp_path: Path) -> None:
     assert found.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
 
 
+def _nebraska(path: Path, to: Path, woollam: bool = False) -> Path:
+    """``path``'s points with Delta negated (an ellipsometer's Nebraska convention), as a
+    text file of columns or as a WVASE export."""
+    rows = [line.split(",") for line in path.read_text().splitlines()]
+    flipped = [[*r[:3], repr(-float(r[3])), *r[4:]] for r in rows[1:]]
+    if woollam:
+        head = "sample\nVASEmethod[EllipsometerType=5, Isotropic]\nOriginal[x.dat]\nnm\n"
+        to.write_text(head + "".join("\t".join([r[1], r[0], *r[2:]]) + "\n" for r in flipped))
+    else:
+        to.write_text("\n".join(",".join(r) for r in [rows[0], *flipped]) + "\n")
+    return to
+
+
+@pytest.mark.parametrize("sigma", [True, False])
+def test_delta_of_the_other_convention_is_flagged_and_read_when_told(
+    tmp_path: Path, sigma: bool
+) -> None:
+    """An ellipsometer's Delta (exp(+i omega t)) read as this package's fits no thickness,
+    or fits one of another sample without sigma; the fit says which convention fits."""
+    ours = _psi_delta_file(tmp_path / "ours.csv", [65.0, 70.0], 420.0, sigma=sigma)
+    theirs = _nebraska(ours, tmp_path / "theirs.csv")
+    misread = ff.fit_stack(OXIDE, ff.read_ellipsometry(theirs))
+    assert misread.misfit and misread.flagged
+    assert "looks to be in the nebraska convention" in misread.reason
+    assert "--delta-convention nebraska" in misread.reason
+    told = ff.fit_stack(OXIDE, ff.read_ellipsometry(theirs, delta_convention="nebraska"))
+    assert not told.flagged, told.reason
+    assert told.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
+
+
+def test_a_woollam_export_is_fitted_in_its_convention(tmp_path: Path) -> None:
+    ours = _psi_delta_file(tmp_path / "ours.csv", [65.0, 70.0], 420.0)
+    export = ff.read_ellipsometry(_nebraska(ours, tmp_path / "w.dat", woollam=True))
+    assert export.delta_convention == "nebraska"
+    found = ff.fit_stack(OXIDE, export)
+    assert not found.flagged, found.reason
+    assert found.values["oxide.thickness_nm"] == pytest.approx(420.0, abs=1e-4)
+    as_written = ff.read_ellipsometry(tmp_path / "w.dat", delta_convention="physics")
+    misread = ff.fit_stack(OXIDE, as_written)
+    assert misread.misfit and "looks to be in the nebraska convention, not the physics" in (
+        misread.reason
+    )
+
+
 def _tmm_reflectance(
     path: Path, n: float, d: float, substrate: float, noise: float = 0.0, scale: float = 1.0
 ) -> Path:

@@ -355,6 +355,8 @@ def run(args: argparse.Namespace) -> int:
         from . import _cli_stack_fit
 
         return _cli_stack_fit.run(args)
+    if args.delta_convention:
+        raise UsageError("--delta-convention applies to psi/Delta files, fitted with --stack")
     try:
         data = _load(args)
     except MeasurementError as error:

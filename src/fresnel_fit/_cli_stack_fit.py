@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ._cli_common import UsageError, format_value, plot_after_results, read_options
-from ._read import Measurements, read_measurements
+from ._read import read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
 from ._results_file import write_results
 from ._table import MeasurementError
@@ -47,14 +47,18 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
     if is_ellipsometry(path):
         # a psi/Delta file has one format: a reading option given would be silently dropped
         for name, value in options.items():
-            if value:  # every reading option's default is empty or false
+            if value and name != "encoding":  # every reading option's default is empty or false
                 option = "--" + name.replace("_", "-")
                 raise UsageError(
                     f"{path}: {option} does not apply to a psi/Delta file, which is read in "
                     "its one format (columns theta_deg, wavelength_nm, psi_deg, delta_deg, in "
-                    "degrees: docs/stacks.md)"
+                    "degrees, or a Woollam export: docs/stacks.md)"
                 )
-        return read_ellipsometry(path)
+        return read_ellipsometry(
+            path, delta_convention=args.delta_convention, encoding=args.encoding
+        )
+    if args.delta_convention:
+        raise UsageError(f"{path}: --delta-convention applies to psi/Delta files only")
     return read_measurements(path, **options)
 
 
@@ -110,12 +114,11 @@ def run(args: argparse.Namespace) -> int:
                 f"{path}: --free-scale: psi and Delta are ratios of r_p to r_s, in which a "
                 "detector's scale cancels; --free-theta-offset fits an angle offset"
             )
-    for _, measured in data:  # what the reflectance reader skipped or doubts, as `fit` says it
-        if isinstance(measured, Measurements):
-            for note in measured.notes:
-                print(f"fresnel-fit fit: note: {note}", file=sys.stderr)
-            for warning in measured.warnings:
-                print(f"fresnel-fit fit: warning: {warning}", file=sys.stderr)
+    for _, measured in data:  # what the readers skipped, converted or doubt, as `fit` says it
+        for note in measured.notes:
+            print(f"fresnel-fit fit: note: {note}", file=sys.stderr)
+        for warning in getattr(measured, "warnings", ()):
+            print(f"fresnel-fit fit: warning: {warning}", file=sys.stderr)
     fits = []
     for path, measured in data:
         try:

@@ -15,6 +15,14 @@ brackets, after a slash or as a suffix: radians and µm are converted. Delimiter
 semicolon, tab or whitespace, from the header. Rows are grouped by wavelength, one curve per
 wavelength, each with its angles in the file's order. Every problem raises
 :class:`MeasurementError` naming the file, the line and the column.
+
+J. A. Woollam's exports (WVASE and CompleteEASE ``.dat``, :mod:`fresnel_fit._read_woollam`)
+are read too, found by their ``VASEmethod[`` line.
+
+Delta conventions: this package's (``"physics"``: ``exp(-i omega t)``, ``n + ik``, as tmm) and
+the ellipsometers' (``"nebraska"``: ``exp(+i omega t)``, as pyElli, WVASE and CompleteEASE),
+which differ in Delta's sign. Text files are read as ``"physics"`` unless told, Woollam's as
+``"nebraska"``; Delta is converted to this package's as it is read.
 """
 
 from __future__ import annotations
@@ -28,13 +36,22 @@ from pathlib import Path
 import numpy as np
 
 from ._read import MICRONS_BELOW, RADIANS_BELOW
+from ._read_woollam import is_woollam, woollam_columns
 from ._table import MeasurementError, Numbers, check_names, decode, lines, split
 
-__all__ = ["ELLIPSOMETRY_COLUMNS", "Ellipsometry", "EllipsometryCurve", "read_ellipsometry"]
+__all__ = [
+    "DELTA_CONVENTIONS",
+    "ELLIPSOMETRY_COLUMNS",
+    "Ellipsometry",
+    "EllipsometryCurve",
+    "read_ellipsometry",
+]
 
 REQUIRED = ("theta_deg", "wavelength_nm", "psi_deg", "delta_deg")
 OPTIONAL = ("sigma_psi", "sigma_delta")
 ELLIPSOMETRY_COLUMNS = REQUIRED + OPTIONAL
+#: Delta's conventions, by the sign that takes each to this package's.
+DELTA_CONVENTIONS = {"physics": 1.0, "nebraska": -1.0}
 #: Names instruments write for each column (case-insensitive, spaces or dashes as ``_``),
 #: with a unit in brackets, after a slash or as a suffix (``Psi (deg)``, ``AOI/deg``).
 _ALIASES = {
@@ -69,12 +86,16 @@ class EllipsometryCurve:
 
 @dataclasses.dataclass(frozen=True)
 class Ellipsometry:
-    """The curves of one ellipsometry file, by increasing wavelength."""
+    """The curves of one ellipsometry file, by increasing wavelength, Delta in this
+    package's convention; ``delta_convention`` is the file's, ``notes`` what was skipped
+    or converted."""
 
     path: str
     n_i: float
     n_i_line: int | None
     curves: tuple[EllipsometryCurve, ...]
+    delta_convention: str = "physics"
+    notes: tuple[str, ...] = ()
 
     @property
     def wavelength_nm(self) -> np.ndarray:
@@ -88,6 +109,8 @@ def is_ellipsometry(path: str | os.PathLike[str]) -> bool:
         text = decode(Path(path))
     except MeasurementError:
         return False
+    if is_woollam(text):
+        return True
     for _, line in lines(text):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
@@ -103,8 +126,24 @@ def _delimiter(header: str) -> str:
     return "whitespace"
 
 
-def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
+def read_ellipsometry(
+    path: str | os.PathLike[str],
+    *,
+    delta_convention: str | None = None,
+    encoding: str | None = None,
+) -> Ellipsometry:
     """Read and check an ellipsometry file (module docstring).
+
+    Parameters
+    ----------
+    path
+        A text file of columns, or a Woollam export.
+    delta_convention
+        The file's: ``"physics"`` (this package's, ``exp(-i omega t)``) or ``"nebraska"``
+        (ellipsometers', ``exp(+i omega t)``: Delta of the other sign); default: Woollam
+        exports ``"nebraska"``, other files ``"physics"``.
+    encoding
+        The text's, where it is not UTF-8 or UTF-16 with a byte-order mark.
 
     Raises
     ------
@@ -116,8 +155,54 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
         1.6 degrees; every psi below 1.6 and |Delta| below pi) or wavelengths in µm (below
         10 nm).
     """
+    if delta_convention is not None and delta_convention not in DELTA_CONVENTIONS:
+        raise MeasurementError(
+            f"delta_convention: expected one of {', '.join(DELTA_CONVENTIONS)}, "
+            f"got {delta_convention!r}"
+        )
     path = Path(path)
-    text = decode(path)
+    text = decode(path, encoding)
+    if is_woollam(text):
+        columns, line_numbers, notes = woollam_columns(path, text)
+        return _checked(path, columns, line_numbers, delta_convention or "nebraska", notes)
+    columns, line_numbers, n_i, n_i_line = _columns(path, text)
+    return _checked(
+        path, columns, line_numbers, delta_convention or "physics", (), n_i=n_i, n_i_line=n_i_line
+    )
+
+
+def _checked(
+    path: Path,
+    columns: dict[str, np.ndarray],
+    line_numbers: np.ndarray,
+    convention: str,
+    notes: tuple[str, ...],
+    *,
+    n_i: float = 1.0,
+    n_i_line: int | None = None,
+) -> Ellipsometry:
+    """The file's columns checked, Delta in this package's convention, as curves."""
+    _check_values(path, columns, line_numbers)
+    _check_units(path, columns, line_numbers)
+    if convention != "physics":
+        columns = {**columns, "delta_deg": DELTA_CONVENTIONS[convention] * columns["delta_deg"]}
+        notes += (
+            f"{path}: Delta in the {convention} convention (exp(+i omega t), ellipsometers'), "
+            "negated to this package's",
+        )
+    return Ellipsometry(
+        path=str(path),
+        n_i=n_i,
+        n_i_line=n_i_line,
+        curves=_curves(columns, line_numbers),
+        delta_convention=convention,
+        notes=notes,
+    )
+
+
+def _columns(path: Path, text: str) -> tuple[dict[str, np.ndarray], np.ndarray, float, int | None]:
+    """The columns of a text file of named columns (in degrees and nm), the line of each
+    point, and the file's n_i and its line."""
     n_i, n_i_line, header, header_line, rows = _split(path, text)
     delimiter = _delimiter(header)
     where = f"{path}, line {header_line}"
@@ -138,11 +223,7 @@ def read_ellipsometry(path: str | os.PathLike[str]) -> Ellipsometry:
         for col, (name, cell) in enumerate(zip(names, cells, strict=True)):
             table[row, col] = number(cell, at, name)
     columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
-    _check_values(path, columns, line_numbers)
-    _check_units(path, columns, line_numbers)
-    return Ellipsometry(
-        path=str(path), n_i=n_i, n_i_line=n_i_line, curves=_curves(columns, line_numbers)
-    )
+    return columns, line_numbers, n_i, n_i_line
 
 
 def _split(path: Path, text: str) -> tuple[float, int | None, str, int, list[tuple[int, str]]]:

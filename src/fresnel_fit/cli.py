@@ -16,6 +16,7 @@ from ._cli_common import INTERRUPTS, UsageError
 from ._cli_error import ERROR_JSON_KEYS
 from ._cli_fit import FIT_MODELS
 from ._cli_show import TABLE_ANGLES_DEG, TABLE_WAVELENGTH_NM
+from ._read_ellipsometry import DELTA_CONVENTIONS
 from ._write import OutputError
 from .io import MeasurementError
 
@@ -126,6 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reading.add_argument(
         "--strict", action="store_true", help="refuse columns of unknown names (default: ignore)"
+    )
+    reading.add_argument(
+        "--delta-convention",
+        choices=tuple(DELTA_CONVENTIONS),
+        help="psi/Delta files: Delta's sign convention, physics (exp(-iwt), this package's) or "
+        "nebraska (exp(+iwt), ellipsometers'); default: nebraska for Woollam exports, else "
+        "physics",
     )
     fit.add_argument(
         "--max-steps",

@@ -28,6 +28,10 @@ every solve from a start, that the solve finds the lowest point of the basin it 
 Minima are then solved on every point, from their thinned solutions, lowest bound first,
 until a bound shows that neither it nor any after it can fit better than the best found or
 within ``AMBIGUOUS_DELTA`` of it.
+
+Delta's sign differs between conventions (:data:`fresnel_fit._read_ellipsometry.DELTA_CONVENTIONS`);
+a psi/Delta fit that misfits, or has no sigma, is repeated with Delta negated and flagged
+where that fits (:func:`_checked_convention`).
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ from jax import Array
 
 from .._compile import SINGLE_OPTIONS, Jitted, jit
 from .._read import Measurements
-from .._read_ellipsometry import Ellipsometry
+from .._read_ellipsometry import DELTA_CONVENTIONS, Ellipsometry
 from ..fit._api import DEFAULT_SOLVER, _model_for, _setup
 from ..fit._batch import Layout, pack_solution, unpack_solutions
 from ..fit._model import Model, Parameter
@@ -80,6 +84,9 @@ SAMPLES_PER_FRINGE = 6
 FAR_FROM_BOUND = 3.0
 #: Lowest index a free ``n`` may take: the stack's formulas need ``n > 0``.
 N_FLOOR = 1e-3
+#: Without sigma, how many times smaller chi2 must be with Delta of the other sign for the
+#: file's convention to be doubted (noise against a systematic misfit: far apart).
+OTHER_SIGN_RATIO = 100.0
 
 
 # --- the model --------------------------------------------------------------------------------
@@ -662,8 +669,16 @@ def fit_stack(
             "(free_theta_offset)"
         )
     model = _model_for(stack_model(stack, found.kind), None, free_scale, free_theta_offset)
+    fitted = _fitted(stack, found, model, int(max_steps))
+    if isinstance(data, Ellipsometry):
+        fitted = _checked_convention(stack, found, model, int(max_steps), fitted, data)
+    return fitted
+
+
+def _fitted(stack: Stack, found: _Data, model: Model, max_steps: int) -> StackFit:
+    """The search, the best minimum's bounds checked, and the fit summarised."""
     shortest = _check(stack, found, len(model.names))
-    setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, int(max_steps))
+    setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, max_steps)
     axes = _thickness_axes(stack, model, found, shortest)
     thinned = _thinned(found, _fringes(axes, found))
     with jax.enable_x64(True):
@@ -678,6 +693,34 @@ def fit_stack(
         boxed += _limited_by_bounds(setup, (curve, rough), _row(solutions, best), unit)
     boxed += _search_gaps(model, axes)
     return _summarise(stack, setup, found, solutions, best, residual, tried, boxed)
+
+
+def _checked_convention(
+    stack: Stack, found: _Data, model: Model, max_steps: int, fitted: StackFit, data: Ellipsometry
+) -> StackFit:
+    """``fitted``, flagged as a misfit where Delta of the other sign fits: a file in the other
+    convention, whose own fit would be a plausible number for another sample. Tried where
+    the fit misfits, or without sigma (no misfit to tell) where it fits OTHER_SIGN_RATIO
+    times better; a Delta the sign does not change (transparent media) fits alike."""
+    if found.absolute and not fitted.misfit:
+        return fitted
+    flipped = found._replace(values=found.values * np.array([[1.0], [-1.0]]))
+    other = _fitted(stack, flipped, model, max_steps)
+    if found.absolute:
+        better = other.converged and not other.misfit
+    else:
+        better = other.converged and other.chi2 * OTHER_SIGN_RATIO < fitted.chi2
+    if not better:
+        return fitted
+    name = next(c for c in DELTA_CONVENTIONS if c != data.delta_convention)
+    words = (
+        f"Delta of the other sign fits (chi2 {other.chi2:.4g} against {fitted.chi2:.4g}): the "
+        f"file's Delta looks to be in the {name} convention, not the {data.delta_convention} "
+        f"it was read in; read it with delta_convention={name!r} (--delta-convention {name})"
+    )
+    message = "misfit" if fitted.message in ("converged", "poorly determined") else fitted.message
+    reason = "; ".join(r for r in (words, fitted.reason) if r)  # the likelier cause first
+    return dataclasses.replace(fitted, misfit=True, message=message, reason=reason)
 
 
 def _search(
