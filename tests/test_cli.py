@@ -33,6 +33,20 @@ def test_table_rejects_angles_outside_the_domain(bad, capsys):
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+@pytest.mark.parametrize("option", ["--help", "--version"])
+def test_help_and_version_lost_to_a_full_disk_exit_2(option):
+    # argparse's own exit had reported success (0, silent) for the text it could not write
+    code = "import sys; from fresnel_fit.cli import main; sys.exit(main(sys.argv[1:]))"
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(
+            [sys.executable, "-c", code, option], stdout=full, stderr=subprocess.PIPE,
+            text=True, check=False,
+        )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == "fresnel-fit: error: cannot write the output (No space left on device)\n"
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_a_full_disk_under_stdout_is_one_line_and_exit_2():
     # the verbs had ended in a traceback of the interpreter's flush, exit 1
     code = "import sys; from fresnel_fit.cli import main; sys.exit(main(sys.argv[1:]))"

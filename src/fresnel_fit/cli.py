@@ -4,10 +4,12 @@ a module of its own)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 
@@ -20,11 +22,32 @@ from ._read_ellipsometry import DELTA_CONVENTIONS
 from ._write import OutputError
 from .io import MeasurementError
 
+if TYPE_CHECKING:
+    from _typeshed import SupportsWrite
+
 __all__ = ["ERROR_JSON_KEYS", "build_parser", "main"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, but text it cannot write (``--help`` or ``--version`` to a full
+    disk) is one line and exit 2, where argparse drops the error and exits 0."""
+
+    def _print_message(self, message: str, file: SupportsWrite[str] | None = None) -> None:
+        target = file or sys.stderr
+        try:
+            target.write(message)
+            getattr(target, "flush", lambda: None)()
+        except OSError as error:
+            if target is sys.stdout:
+                _silence_stdout()
+            why = error.strerror or str(error)
+            with contextlib.suppress(OSError):  # stderr itself may be what failed
+                print(f"fresnel-fit: error: cannot write the output ({why})", file=sys.stderr)
+            raise SystemExit(2) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="fresnel-fit",
         description="Exact, differentiable Fresnel reflectance and material fitting.",
     )
