@@ -595,6 +595,41 @@ def test_k_upper_limit_past_a_critical_angle_is_the_exact_profiles():
     assert float(held.k_upper_95) == pytest.approx(crossing, abs=1e-7)
 
 
+def test_held_solves_that_stop_short_never_tighten_the_profiles_limit(monkeypatch):
+    """A held solve stopped short of its minimum overstates chi2, which would close the
+    bracket early (a limit too tight). Made to stop short every other call (chi2 overstated,
+    not converged), the limit stays at or above the exact profile's; at every call, none."""
+    from fresnel_fit.fit import _profile
+
+    r = noisy(TIR, 1.0, 0.0, n_i=GLASS, seed=31, replicates=2)
+    exact = np.array([_profile_limit(TIR, r[i], GLASS) for i in range(2)])
+    honest = _profile._held_program
+
+    def stopping(every):
+        calls = iter(range(10**6))
+
+        def program(setup):
+            run = honest(setup)
+
+            def held(trial):
+                sse, converged = run(trial)
+                if next(calls) % every == every - 1:  # this call's solves stopped short
+                    return sse + 1e6, np.zeros_like(converged)
+                return sse, converged
+
+            return held
+
+        return program
+
+    theta = np.broadcast_to(TIR, r.shape)
+    monkeypatch.setattr(_profile, "_held_program", stopping(every=2))
+    fit = ff.fit_nk(theta, r, n_i=GLASS, sigma=SIGMA)
+    assert np.all(fit.k_upper_95 >= exact * (1 - 2e-3)), (fit.k_upper_95, exact)
+    monkeypatch.setattr(_profile, "_held_program", stopping(every=1))
+    fit = ff.fit_nk(theta, r, n_i=GLASS, sigma=SIGMA)
+    assert np.all(np.isnan(fit.k_upper_95)), fit.k_upper_95
+
+
 # --- ambiguity statistics ------------------------------------------------------------------
 STATISTICS_CASES = {  # name: (fit, truth); seeds 100 + position
     "water": (ff.fit_ior, {"n": WATER}),

@@ -6,9 +6,10 @@ which the summary detects and marks pending (``_one._upper_limits``). For those 
 alone (but the poorly determined, which keep no limit), chi2 with the parameter held is
 minimised over the others (a batch solve from the fit's own values) at 0, then on a bracket
 grown by BRACKET_GROWTH and bisected in log k, to where it rises UPPER_DELTA above its
-least value. The limit reported is the bracket's upper end, which does not understate the
-profile the held solves reach (a held solve stopped short of its minimum overstates chi2,
-and with it could). Curves that are not pending pay nothing.
+least value. The limit reported is the bracket's upper end. A held solve that stopped short
+of its minimum overstates chi2, so only converged solves may close the bracket (one that
+did not counts as within the target) and the limit never understates the profile; a curve
+whose solve at 0 did not converge keeps no limit. Curves that are not pending pay nothing.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 from jax import Array
 
 from .._compile import FIT_OPTIONS, Jitted
@@ -77,9 +79,9 @@ def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndar
     consistent with 0)."""
     unit = np.where(np.isnan(best.chi2_dof[rows]), best.residual_variance[rows], 1.0)
     unit = np.where(np.isfinite(unit) & (unit > 0), unit, 1.0)
-    at_zero = chi2(np.arange(rows.size), np.zeros(rows.size))
+    at_zero, settled = chi2(np.arange(rows.size), np.zeros(rows.size))
     lowest = np.fmin(best.sse[rows], at_zero)
-    consistent = (at_zero - lowest) / unit < CONSISTENT_DELTA
+    consistent = settled & ((at_zero - lowest) / unit < CONSISTENT_DELTA)
     target = lowest + UPPER_DELTA * unit
     value = np.where(np.isfinite(best.values[rows, j]), best.values[rows, j], 0.0)
     lo = np.where(at_zero <= target, 0.0, value)  # chi2 at lo is within the target
@@ -98,7 +100,8 @@ def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndar
             np.where(lo > 0, np.sqrt(lo * closed_hi), closed_hi / BRACKET_GROWTH),
         )
         which = np.flatnonzero(going)
-        above = chi2(which, x[which]) > target[which]
+        value, settled = chi2(which, x[which])
+        above = settled & (value > target[which])  # an unsettled chi2 may overstate
         hi[which] = np.where(above, x[which], hi[which])
         lo[which] = np.where(above, lo[which], x[which])
     # a bracket that never closed (chi2 flat out to 4**60 times the start) has no limit
@@ -107,7 +110,8 @@ def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndar
 
 class _Profile:
     """chi2 of curves ``rows`` with parameter ``j`` held at given values, minimised over
-    the others from the fit's values (inf where that solve fails)."""
+    the others from the fit's values (inf where that solve fails), and whether each solve
+    converged."""
 
     def __init__(
         self, held: Setup, steps: int, curves: Curve, best: Solution, rows: np.ndarray, j: int
@@ -117,7 +121,7 @@ class _Profile:
         # every parameter the held setup does not fit is held at its fitted value
         self.values = np.array(best.values[rows], float)
 
-    def __call__(self, which: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def __call__(self, which: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # every call solves as many curves as the first, a power of two (repeating some),
         # so that one compiled shape serves every round of the bracket and many batches
         size = max(MIN_ROWS, 1 << (self.values.shape[0] - 1).bit_length())
@@ -133,10 +137,10 @@ class _Profile:
                 damping=np.zeros(size),
                 step_cap=np.full(size, float(self.steps)),
             )
-            sse = np.asarray(_held_program(self.held)(trial))
-        # a solve that stopped early still bounds the profile from above
-        chi2: np.ndarray = np.where(np.isfinite(sse), sse, np.inf)[: which.size]
-        return chi2
+            sse, converged = map(np.asarray, _held_program(self.held)(trial))
+        chi2 = np.where(np.isfinite(sse), sse, np.inf)[: which.size]
+        # with nothing to fit (no steps) chi2 is exact
+        return chi2, (converged | (self.steps == 0))[: which.size]
 
 
 @functools.lru_cache(maxsize=32)
@@ -145,10 +149,11 @@ def _held_program(setup: Setup) -> Jitted:
     the engine's bounded solve without its scoring of starts and its summary, which a
     profile does not need (a smaller program, compiled sooner)."""
 
-    def one(curve: Curve) -> Array:
+    def one(curve: Curve) -> tuple[Array, Array]:
         clean, cos, problem, _ = _checked(setup, curve)
         sol = bounded_solve(setup, clean, cos, clean.start)
         r = residual_fn(setup, clean, cos)(sol.value, None)
-        return jnp.where(problem == 0, jnp.sum(r * r), jnp.inf)
+        converged = sol.result == optx.RESULTS.successful
+        return jnp.where(problem == 0, jnp.sum(r * r), jnp.inf), converged
 
     return Jitted(jax.vmap(one), FIT_OPTIONS)
