@@ -356,6 +356,37 @@ def test_notes_name_what_was_skipped_or_ignored(tmp_path):
     assert "'R_p' not read" in ff.read_measurements(path, polarization="s").notes[0]
 
 
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):
+    """A Cary's CSV export ends with its metadata after a blank line: read as the table
+    alone, with a note; a data row after that text is refused, not dropped."""
+    table = "theta_deg,R\n" + _rows(THETA, R)
+    plain = ff.read_measurements(_write(tmp_path / "plain.csv", table))
+    trailer = "\nCollection Time: 12/24/2026 10:00:00 AM\nStart (nm),800.0000\nStop (nm),300\n"
+    path = _write(tmp_path / "cary.csv", table + trailer)
+    data = ff.read_measurements(path)
+    np.testing.assert_array_equal(data.curves[0].R, plain.curves[0].R)
+    first = len(THETA) + 3  # the header, the rows, the blank line
+    assert any(f"lines {first}-{first + 2} after the data skipped" in n for n in data.notes)
+    _write(path, table + trailer + "85,0.5\n")
+    with pytest.raises(ff.MeasurementError, match=f"line {first + 3}: a data row after the text"):
+        ff.read_measurements(path)
+    # text without a blank line before it is a bad row, as before
+    _write(path, table + "Collection Time: 12/24/2026\n")
+    with pytest.raises(ff.MeasurementError, match="expected 2 cells"):
+        ff.read_measurements(path)
+    # psi/Delta files alike
+    psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n65,500,21,110\n"
+    data = ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer))
+    assert len(data.curves[0].theta_deg) == 2 and "lines 5-7 after the data" in data.notes[0]
+    with pytest.raises(ff.MeasurementError, match="line 8: a data row after the text on line 5"):
+        ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer + "60,500,22,120\n"))
+
+
 def test_sigma_larger_than_the_spread_of_r_is_a_warning(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text("wavelength_nm,theta_deg,R,sigma\n" + _rows([550] * 5, THETA, R, [0.5] * 5))

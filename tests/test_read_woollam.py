@@ -123,6 +123,18 @@ def test_spectral_units_are_converted_to_nm(tmp_path: Path, unit: str, to_nm: ob
     assert curve.wavelength_nm == pytest.approx(to_nm(given), rel=1e-12)  # type: ignore[operator]
 
 
+def test_header_variants_are_read(tmp_path: Path) -> None:
+    """More lines of text before the marker, headers of two words, the unit spelt out."""
+    path = tmp_path / "v.dat"
+    path.write_text(
+        "Sample\nline two\nline three\nline four\nline five\nline six\n"
+        + HEADER.split("\n", 1)[1].replace("Original[", "Original Data[")
+        + "Angstrom\n5500.0\t70.0\t20.5\t110.2\t0.02\t0.05\n"
+    )
+    (curve,) = ff.read_ellipsometry(path).curves
+    assert curve.wavelength_nm == 550.0 and curve.delta_deg[0] == -110.2
+
+
 def test_rows_without_sigmas_are_read_without(tmp_path: Path) -> None:
     path = tmp_path / "n.dat"
     path.write_text(HEADER + "nm\n" + "".join(f"{w}\t{t}\t{p}\t{d}\n" for w, t, p, d, *_ in POINTS))
@@ -143,6 +155,10 @@ def test_rows_without_sigmas_are_read_without(tmp_path: Path) -> None:
         ("nm\n300\t70\t20\tl00\t0.1\t0.2\n", "line 5, column delta_deg: 'l00' is not a number"),
         ("nm\n300\t70\t20\t100\t0.1\t0.2\n300\t70\t21\t101\t0.1\t0.2\n", "also on line 5"),
         ("", "no spectral unit line"),
+        ("nm\nnan\t70\t20\t100\t0.1\t0.2\n", "line 5, column wavelength_nm: non-finite"),
+        ("eV\n0\t70\t20\t100\t0.1\t0.2\n", "line 5, column wavelength: 0 eV must be > 0"),
+        ("nm\n0.55\t70\t20\t100\t0.1\t0.2\n", "looks like µm: the unit line should then say"),
+        ("nm\n300\t70\t20,5\t100\t0.1\t0.2\n", "(Woollam exports use a decimal point)"),
     ],
 )
 def test_malformed_exports_are_refused_with_one_line(tmp_path: Path, text: str, words: str) -> None:
@@ -161,6 +177,14 @@ def test_a_latin_1_sample_name_is_read_with_its_encoding(tmp_path: Path) -> None
     with pytest.raises(ff.MeasurementError, match="give --encoding latin-1"):
         ff.read_ellipsometry(path)
     assert len(_points(ff.read_ellipsometry(path, encoding="latin-1"))) == len(POINTS)
+
+
+def test_a_file_decoded_wrongly_is_refused_in_a_short_line(tmp_path: Path) -> None:
+    path = tmp_path / "w.csv"
+    path.write_text("theta_deg,wavelength_nm,psi_deg,delta_deg\n" + "70,500,20,100\n" * 200)
+    with pytest.raises(ff.MeasurementError) as caught:
+        ff.read_ellipsometry(path, encoding="utf-16-le")  # the whole file as one header cell
+    assert len(str(caught.value)) < 300 and "characters)" in str(caught.value)
 
 
 def test_the_cli_sends_an_export_to_a_stack_fit_and_checks_its_flags(
@@ -182,3 +206,8 @@ def test_the_cli_sends_an_export_to_a_stack_fit_and_checks_its_flags(
     assert "--delta-convention applies to psi/Delta files only" in capsys.readouterr().err
     assert cli.main(["fit", str(export), "--stack", str(stack), "--percent"]) == 2
     assert "--percent does not apply to a psi/Delta file" in capsys.readouterr().err
+    # an export in another encoding is still told apart from a reflectance file
+    western = tmp_path / "cp1252.dat"
+    western.write_bytes(("Probe \u00e4\n" + _wvase().split("\n", 1)[1]).encode("cp1252"))
+    assert cli.main(["fit", str(western), "--encoding", "cp1252"]) == 2
+    assert "fit a layer stack to it with --stack" in capsys.readouterr().err

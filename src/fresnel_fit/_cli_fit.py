@@ -47,7 +47,7 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     progress = _Progress(len(inputs), "reading")
     for i, path in enumerate(inputs):
         progress.update(i, path.name)
-        if is_ellipsometry(path):
+        if is_ellipsometry(path, args.encoding):
             raise UsageError(
                 f"{path}: psi and Delta columns (an ellipsometry file): fit a layer stack to "
                 "it with --stack STACK.toml (docs/stacks.md)"

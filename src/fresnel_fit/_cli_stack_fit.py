@@ -44,7 +44,7 @@ def _check(args: argparse.Namespace) -> None:
 
 def _read(args: argparse.Namespace, path: Path) -> Any:
     options = read_options(args)
-    if is_ellipsometry(path):
+    if is_ellipsometry(path, args.encoding):
         # a psi/Delta file has one format: a reading option given would be silently dropped
         for name, value in options.items():
             if value and name != "encoding":  # every reading option's default is empty or false

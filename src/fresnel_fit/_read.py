@@ -219,7 +219,8 @@ def read_measurements(
     values, row_lines = rows.values()
     options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
     curves = _curves(path, layout, values, rows.units, row_lines, options)
-    notes = _notes(path, header, ignored, layout) + _empty_cells(path, layout, values)
+    notes = _notes(path, header, ignored, layout) + _trailer(path, rows.trailer)
+    notes += _empty_cells(path, layout, values)
     warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
     return Measurements(
         path=str(path),
@@ -521,6 +522,13 @@ def _notes(path: Path, header: _Header, ignored: list[str], layout: Layout) -> t
             f"(--polarization {layout.polarization})"
         )
     return tuple(notes)
+
+
+def _trailer(path: Path, skipped: list[int]) -> tuple[str, ...]:
+    if not skipped:
+        return ()
+    span = f"line {skipped[0]}" if len(skipped) == 1 else f"lines {skipped[0]}-{skipped[-1]}"
+    return (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
 
 
 def _empty_cells(path: Path, layout: Layout, values: dict[int, np.ndarray]) -> tuple[str, ...]:

@@ -30,14 +30,16 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 
 from ._read import MICRONS_BELOW, RADIANS_BELOW
 from ._read_woollam import is_woollam, woollam_columns
-from ._table import MeasurementError, Numbers, check_names, decode, lines, split
+from ._table import MeasurementError, Numbers, check_names, decode, lines, looks_numeric, split
 
 __all__ = [
     "DELTA_CONVENTIONS",
@@ -102,11 +104,12 @@ class Ellipsometry:
         return np.array([c.wavelength_nm for c in self.curves])
 
 
-def is_ellipsometry(path: str | os.PathLike[str]) -> bool:
-    """Whether a file's header names a psi or a Delta column (so that ``fit`` reads it here,
-    and a refusal names what this format needs, not a reflectance)."""
+def is_ellipsometry(path: str | os.PathLike[str], encoding: str | None = None) -> bool:
+    """Whether a file is a Woollam export or its header names a psi or a Delta column (so
+    that ``fit`` reads it here, and a refusal names what this format needs, not a
+    reflectance's)."""
     try:
-        text = decode(Path(path))
+        text = decode(Path(path), encoding)
     except MeasurementError:
         return False
     if is_woollam(text):
@@ -163,27 +166,42 @@ def read_ellipsometry(
     path = Path(path)
     text = decode(path, encoding)
     if is_woollam(text):
-        columns, line_numbers, notes = woollam_columns(path, text)
-        return _checked(path, columns, line_numbers, delta_convention or "nebraska", notes)
-    columns, line_numbers, n_i, n_i_line = _columns(path, text)
-    return _checked(
-        path, columns, line_numbers, delta_convention or "physics", (), n_i=n_i, n_i_line=n_i_line
-    )
+        table = _Table(*woollam_columns(path, text), fixes=_WOOLLAM_FIXES)
+        return _checked(path, table, delta_convention or "nebraska")
+    return _checked(path, _columns(path, text), delta_convention or "physics")
 
 
-def _checked(
-    path: Path,
-    columns: dict[str, np.ndarray],
-    line_numbers: np.ndarray,
-    convention: str,
-    notes: tuple[str, ...],
-    *,
-    n_i: float = 1.0,
-    n_i_line: int | None = None,
-) -> Ellipsometry:
+class _Table(NamedTuple):
+    """A file's columns (in degrees and nm, Delta as written), the line of each point, notes
+    on what was skipped, n_i and its line, and how to fix columns in other units."""
+
+    columns: dict[str, np.ndarray]
+    lines: np.ndarray
+    notes: tuple[str, ...] = ()
+    n_i: float = 1.0
+    n_i_line: int | None = None
+    fixes: Mapping[str, str] = MappingProxyType({})
+
+
+#: How to read columns written in other units: name them so.
+_COLUMN_FIXES = {
+    "theta_rad": "name the column theta_rad",
+    "wavelength_um": "name the column wavelength_um",
+    "psi_rad": "name the columns psi_rad and delta_rad",
+}
+#: A Woollam export has no column names to change: what to do instead.
+_WOOLLAM_FIXES = {
+    "theta_rad": "export the angles in degrees",
+    "wavelength_um": "the unit line should then say um",
+    "psi_rad": "export psi and Delta in degrees",
+}
+
+
+def _checked(path: Path, table: _Table, convention: str) -> Ellipsometry:
     """The file's columns checked, Delta in this package's convention, as curves."""
+    columns, line_numbers, notes = table.columns, table.lines, table.notes
     _check_values(path, columns, line_numbers)
-    _check_units(path, columns, line_numbers)
+    _check_units(path, columns, line_numbers, table.fixes)
     if convention != "physics":
         columns = {**columns, "delta_deg": DELTA_CONVENTIONS[convention] * columns["delta_deg"]}
         notes += (
@@ -192,25 +210,24 @@ def _checked(
         )
     return Ellipsometry(
         path=str(path),
-        n_i=n_i,
-        n_i_line=n_i_line,
+        n_i=table.n_i,
+        n_i_line=table.n_i_line,
         curves=_curves(columns, line_numbers),
         delta_convention=convention,
         notes=notes,
     )
 
 
-def _columns(path: Path, text: str) -> tuple[dict[str, np.ndarray], np.ndarray, float, int | None]:
-    """The columns of a text file of named columns (in degrees and nm), the line of each
-    point, and the file's n_i and its line."""
-    n_i, n_i_line, header, header_line, rows = _split(path, text)
+def _columns(path: Path, text: str) -> _Table:
+    """The columns of a text file of named columns."""
+    n_i, n_i_line, header, header_line, rows, trailer = _split(path, text)
     delimiter = _delimiter(header)
     where = f"{path}, line {header_line}"
     names, factors = _header_names(split(header, delimiter))
     _check_header(where, names)
     if not rows:
         raise MeasurementError(f"{path}: no data rows after the header on line {header_line}")
-    number = Numbers(path, None, delimiter)
+    number = Numbers(path, None, delimiter, _COMMA_HINT)
     table = np.empty((len(rows), len(names)))
     line_numbers = np.array([line for line, _ in rows])
     for row, (line, raw) in enumerate(rows):
@@ -223,18 +240,32 @@ def _columns(path: Path, text: str) -> tuple[dict[str, np.ndarray], np.ndarray, 
         for col, (name, cell) in enumerate(zip(names, cells, strict=True)):
             table[row, col] = number(cell, at, name)
     columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
-    return columns, line_numbers, n_i, n_i_line
+    notes: tuple[str, ...] = ()
+    if trailer:
+        span = f"line {trailer[0]}" if len(trailer) == 1 else f"lines {trailer[0]}-{trailer[-1]}"
+        notes = (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
+    return _Table(columns, line_numbers, notes, n_i, n_i_line)
 
 
-def _split(path: Path, text: str) -> tuple[float, int | None, str, int, list[tuple[int, str]]]:
-    """n_i and its line, the header and its line, and the data rows."""
+#: What a cell with a decimal comma needs here (the reading flags are the reflectance files').
+_COMMA_HINT = "a decimal comma? separate the columns with semicolons or tabs"
+
+
+def _split(
+    path: Path, text: str
+) -> tuple[float, int | None, str, int, list[tuple[int, str]], list[int]]:
+    """n_i and its line, the header and its line, the data rows, and the lines of text
+    after the data (past a blank line, as the reflectance reader skips them)."""
     n_i, n_i_line = 1.0, None
     header: str | None = None
     header_line = 0
     rows: list[tuple[int, str]] = []
+    trailer: list[int] = []
+    after_blank = False
     for line, raw in lines(text):
         stripped = raw.strip()
         if not stripped:
+            after_blank = True
             continue
         if stripped.startswith("#"):
             match = _N_I.search(stripped)
@@ -243,11 +274,21 @@ def _split(path: Path, text: str) -> tuple[float, int | None, str, int, list[tup
             continue
         if header is None:
             header, header_line = stripped, line
-        else:
-            rows.append((line, stripped))
+            continue
+        text_line = not looks_numeric(split(stripped, _delimiter(header))[0])
+        if trailer and not text_line:
+            raise MeasurementError(
+                f"{path}, line {line}: a data row after the text on line {trailer[0]}, which "
+                "ended the data; remove that text or make it a '#' comment"
+            )
+        if trailer or (text_line and after_blank and rows):
+            trailer.append(line)
+            continue
+        rows.append((line, stripped))
+        after_blank = False
     if header is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
-    return n_i, n_i_line, header, header_line, rows
+    return n_i, n_i_line, header, header_line, rows, trailer
 
 
 def _n_i(path: Path, line: int, text: str) -> float:
@@ -336,14 +377,18 @@ def _check_values(path: Path, columns: dict[str, np.ndarray], line_numbers: np.n
         )
 
 
-def _check_units(path: Path, columns: dict[str, np.ndarray], line_numbers: np.ndarray) -> None:
+def _check_units(
+    path: Path, columns: dict[str, np.ndarray], line_numbers: np.ndarray, fixes: Mapping[str, str]
+) -> None:
     """Refuse what looks written in other units than the columns name, as the reflectance
-    reader does: a fit of such a file would give a plausible number for another sample."""
+    reader does: a fit of such a file would give a plausible number for another sample.
+    ``fixes``: the fix for each, where it is not to name the column so."""
+    fix = {**_COLUMN_FIXES, **fixes}
     theta = columns["theta_deg"]
     if 0 < theta.max() < RADIANS_BELOW:
         raise MeasurementError(
             f"{path}, column theta_deg: every angle lies within [0, {theta.max():g}] degrees; "
-            "looks like radians: name the column theta_rad"
+            f"looks like radians: {fix['theta_rad']}"
         )
     small = np.flatnonzero(columns["wavelength_nm"] < MICRONS_BELOW)
     if small.size:
@@ -351,14 +396,14 @@ def _check_units(path: Path, columns: dict[str, np.ndarray], line_numbers: np.nd
         raise MeasurementError(
             f"{path}, line {line_numbers[i]}, column wavelength_nm: wavelength "
             f"{columns['wavelength_nm'][i]:g} nm is below {MICRONS_BELOW:g} nm; looks like µm: "
-            "name the column wavelength_um"
+            f"{fix['wavelength_um']}"
         )
     psi, delta = columns["psi_deg"], np.abs(columns["delta_deg"])
     if psi.max() < RADIANS_BELOW and delta.max() <= np.pi + 5e-5:
         raise MeasurementError(
             f"{path}, columns psi_deg and delta_deg: every psi lies within [0, {psi.max():g}] "
-            f"and every |Delta| within {delta.max():g} degrees; looks like radians: name the "
-            "columns psi_rad and delta_rad"
+            f"and every |Delta| within {delta.max():g} degrees; looks like radians: "
+            f"{fix['psi_rad']}"
         )
 
 
@@ -366,9 +411,11 @@ def _curves(
     columns: dict[str, np.ndarray], line_numbers: np.ndarray
 ) -> tuple[EllipsometryCurve, ...]:
     wavelengths = columns["wavelength_nm"]
+    order = np.argsort(wavelengths, kind="stable")  # file order within each wavelength
+    starts = np.flatnonzero(np.diff(wavelengths[order], prepend=np.nan) != 0)
     curves = []
-    for w in np.unique(wavelengths):
-        rows = np.flatnonzero(wavelengths == w)
+    for rows in np.split(order, starts[1:]):
+        w = wavelengths[rows[0]]
         sigma = "sigma_psi" in columns
         curves.append(
             EllipsometryCurve(

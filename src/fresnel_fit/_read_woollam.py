@@ -23,13 +23,17 @@ __all__ = ["MARKER", "is_woollam", "woollam_columns"]
 
 #: The line that marks a Woollam export, within its first MARKER_LINES lines.
 MARKER = "VASEmethod["
-MARKER_LINES = 5
+MARKER_LINES = 20
 #: nm per unit of each spectral unit a file may name: a factor, or how to invert an energy.
-_LENGTHS = {"nm": 1.0, "um": 1e3, "µm": 1e3, "μm": 1e3, "microns": 1e3, "a": 0.1, "å": 0.1,
-            "angstroms": 0.1}  # fmt: skip
+_LENGTHS = {"nm": 1.0, "um": 1e3, "µm": 1e3, "μm": 1e3, "micron": 1e3, "microns": 1e3,
+            "a": 0.1, "å": 0.1, "angstrom": 0.1, "angstroms": 0.1}  # fmt: skip
 _INVERSE = {"ev": 1239.8419843320026, "1/cm": 1e7, "cm-1": 1e7}  # nm * unit
 _COLUMNS = ("wavelength_nm", "theta_deg", "psi_deg", "delta_deg", "sigma_psi", "sigma_delta")
-_TAG = re.compile(r"[A-Za-z]\w*")
+#: A row's tag: a word, not a number (``nan`` and ``inf`` are cells to refuse, not tags).
+_TAG = re.compile(r"[A-Za-z]\S*")
+_NUMBER_WORDS = frozenset({"nan", "inf", "infinity"})
+#: What a cell with a decimal comma needs here.
+_COMMA_HINT = "Woollam exports use a decimal point"
 
 
 def is_woollam(text: str) -> bool:
@@ -59,7 +63,13 @@ def woollam_columns(
         )
     table = np.array([values for _, values in rows])
     columns = {name: table[:, i] for i, name in enumerate(_COLUMNS[: table.shape[1]])}
-    columns["wavelength_nm"] = _in_nm(unit, columns["wavelength_nm"])
+    spectral = columns["wavelength_nm"]
+    if np.any(spectral <= 0):  # refused in the file's unit, before it is converted
+        i = int(np.flatnonzero(spectral <= 0)[0])
+        raise MeasurementError(
+            f"{path}, line {rows[i][0]}, column wavelength: {spectral[i]:g} {unit} must be > 0"
+        )
+    columns["wavelength_nm"] = _in_nm(unit, spectral)
     notes = (f"{path}: skipped {_counted(skipped)} (not psi and Delta)",) if skipped else ()
     return columns, np.array([line for line, _ in rows]), notes
 
@@ -69,7 +79,7 @@ def _unit(path: Path, numbered: list[tuple[int, str]], marker: int) -> tuple[int
     or another bracketed header) and its unit, one of :func:`_in_nm`'s."""
     for i in range(marker + 1, len(numbered)):
         line_number, line = numbered[i]
-        if re.fullmatch(r"\w+\[.*\]", line):  # Original[...], and other headers of its kind
+        if re.fullmatch(r"[^\[\]]+\[.*\]", line):  # Original[...], and other headers of its kind
             continue
         words = line.split()
         unit = words[0].casefold()
@@ -79,7 +89,7 @@ def _unit(path: Path, numbered: list[tuple[int, str]], marker: int) -> tuple[int
                 "read; export Psi and Delta instead"
             )
         if len(words) == 1 and (unit in _LENGTHS or unit in _INVERSE):
-            return i, unit
+            return i, words[0]  # as written, for messages
         raise MeasurementError(
             f"{path}, line {line_number}: expected the spectral unit (nm, eV, um, A or 1/cm) "
             f"after the {MARKER}...] header, got {line!r}"
@@ -88,6 +98,7 @@ def _unit(path: Path, numbered: list[tuple[int, str]], marker: int) -> tuple[int
 
 
 def _in_nm(unit: str, values: np.ndarray) -> np.ndarray:
+    unit = unit.casefold()
     if unit in _LENGTHS:
         return np.asarray(values * _LENGTHS[unit])
     return np.asarray(_INVERSE[unit] / values)  # an energy or a wavenumber
@@ -98,12 +109,12 @@ def _rows(
 ) -> tuple[list[tuple[int, list[float]]], dict[str, int]]:
     """The psi/Delta rows (line, numbers) and the count of other rows by tag. Every psi/Delta
     row has as many numbers as the first (4, or 6 with the sigmas)."""
-    number = Numbers(path, ".", "whitespace")
+    number = Numbers(path, ".", "whitespace", _COMMA_HINT)
     rows: list[tuple[int, list[float]]] = []
     skipped: dict[str, int] = {}
     for line_number, line in numbered:
         cells = line.split()
-        if _TAG.fullmatch(cells[0]):
+        if _TAG.fullmatch(cells[0]) and cells[0].casefold().lstrip("+-") not in _NUMBER_WORDS:
             if cells[0] != "E":
                 skipped[cells[0]] = skipped.get(cells[0], 0) + 1
                 continue

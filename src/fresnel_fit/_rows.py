@@ -6,6 +6,11 @@ Both fill the same columns, allocated once for the file's number of lines (an up
 on its rows), so that nothing is copied to join blocks and memory grows with the rows read.
 A reflectance or sigma cell that is empty, ``nan`` or ``NA`` was not measured, read as NaN;
 the reader (:mod:`fresnel_fit._read`) drops or masks such points.
+
+Instruments (a Cary's CSV export) write their metadata after the data, past a blank line:
+a line of text (its first cell no number) after a blank line ends the data, and it and the
+lines after it are skipped (``trailer``), unless one of them is a data row again, which is
+refused: a table is never cut short.
 """
 
 from __future__ import annotations
@@ -49,11 +54,15 @@ class Rows:
         self.lines = np.empty(capacity, dtype=np.int32 if capacity < 2**31 else np.int64)
         self.count = 0
         self.first = True  # no row read yet: the next may be a units row
+        self.after_blank = False  # the last line read was blank
+        self.trailer: list[int] = []  # the lines of text after the data, skipped
 
     def add(self, number: int, block: bytes) -> None:
         """The rows of a block whose first line is ``number``."""
-        if not self._plain(number, block):
+        if self.trailer or not self._plain(number, block):
             self._line_by_line(number, block)
+        else:
+            self.after_blank = _ends_blank(block)
 
     def values(self) -> tuple[dict[int, np.ndarray], np.ndarray]:
         """Each used column's values (by header position), and each row's line."""
@@ -84,14 +93,34 @@ class Rows:
         for line_number, line in lines(block.decode("utf-8"), number):
             stripped = line.strip()
             if not stripped:
+                self.after_blank = True
                 continue
             if stripped.startswith("#") and not _not_measured(split(stripped, self.delimiter)[0]):
                 self.on_comment(line_number, stripped)  # (a row may start with #N/A)
                 continue
             # a tab at either end of a row delimits an empty cell: strip only spaces there
             cells = split(line.strip(" ") if self.delimiter == "\t" else stripped, self.delimiter)
-            if any(cells):  # a row of delimiters only (a spreadsheet's blank row) is blank
-                self._row(line_number, cells)
+            if not any(cells):  # a row of delimiters only (a spreadsheet's blank row) is blank
+                self.after_blank = True
+                continue
+            if self._trailing(line_number, cells):
+                continue
+            self.after_blank = False
+            self._row(line_number, cells)
+
+    def _trailing(self, number: int, cells: list[str]) -> bool:
+        """Whether a line belongs to the text after the data (module docstring)."""
+        text = not looks_numeric(cells[0]) and not _not_measured(cells[0])
+        if not self.trailer and not (text and self.after_blank and self.count):
+            return False
+        if not text and len(cells) == self.width:
+            raise MeasurementError(
+                f"{self.path}, line {number}: a data row after the text on line "
+                f"{self.trailer[0]}, which ended the data; remove that text or make it a "
+                "'#' comment"
+            )
+        self.trailer.append(number)
+        return True
 
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width
@@ -115,6 +144,12 @@ class Rows:
                 self.store[j, self.count] = self.numbers(cell, where, column.name)
         self.lines[self.count] = number
         self.count += 1
+
+
+def _ends_blank(block: bytes) -> bool:
+    """Whether a block's last line is blank (its tail holds two line ends or more)."""
+    body = block.rstrip(b" \t\r\n")
+    return not body or line_ends(block[len(body) :]) > 1
 
 
 #: The spellings of a value not measured, besides an empty cell (casefolded).

@@ -21,6 +21,7 @@ __all__ = [
     "lines",
     "looks_numeric",
     "normal_delimiter",
+    "quoted",
     "split",
 ]
 
@@ -31,6 +32,13 @@ _ALIASES = {
     " ": "whitespace", "space": "whitespace", "whitespace": "whitespace",
 }  # fmt: skip
 _NEWLINE = re.compile(r"\r\n|\r|\n")
+
+
+def quoted(cell: str, limit: int = 40) -> str:
+    """A cell quoted for a message, cut short: a file decoded wrongly is one long cell."""
+    if len(cell) <= limit:
+        return repr(cell)
+    return repr(cell[:limit]) + f"... ({len(cell)} characters)"
 
 
 class MeasurementError(ValueError):
@@ -156,25 +164,25 @@ class Numbers:
             if "." in text:
                 first = "" if self.first is None else f" (as on {self.first.split(', ')[-1]})"
                 raise MeasurementError(
-                    f"{where}, column {column}: {text!r} has a decimal point, but the file's "
+                    f"{where}, column {column}: {quoted(text)} has a decimal point, but the file's "
                     f"numbers use a decimal comma{first}; use one mark throughout"
                 )
             plain = text.replace(",", ".")
         if not plain.isascii() or "_" in plain:
             raise MeasurementError(
-                f"{where}, column {column}: {text!r} is not a plain decimal number "
+                f"{where}, column {column}: {quoted(text)} is not a plain decimal number "
                 "(ASCII digits 0-9, one decimal mark, an exponent)"
             )
         try:
             value = float(plain)
         except ValueError:
-            shown = repr(text) if text.strip() else "an empty cell"
+            shown = quoted(text) if text.strip() else "an empty cell"
             hint = f" ({self.comma_hint})" if "," in text else ""
             raise MeasurementError(
                 f"{where}, column {column}: {shown} is not a number{hint}"
             ) from None
         if not math.isfinite(value):
-            raise MeasurementError(f"{where}, column {column}: non-finite value {text!r}")
+            raise MeasurementError(f"{where}, column {column}: non-finite value {quoted(text)}")
         return value
 
 
@@ -186,13 +194,13 @@ def check_names(
     for position, name in enumerate(header, start=1):
         if looks_numeric(name):
             raise MeasurementError(
-                f"{where}: missing header row (column {position} is the number {name!r}; "
+                f"{where}: missing header row (column {position} is the number {quoted(name)}; "
                 f"expected names such as {','.join(expected[:3])})"
             )
         if name not in allowed:
             raise MeasurementError(
-                f"{where}, column {position} ({name!r}): unknown column; expected "
+                f"{where}, column {position} ({quoted(name)}): unknown column; expected "
                 f"{', '.join(expected)}"
             )
         if header.count(name) > 1:
-            raise MeasurementError(f"{where}: column {name!r} appears more than once")
+            raise MeasurementError(f"{where}: column {quoted(name)} appears more than once")
