@@ -150,6 +150,7 @@ def test_rows_without_sigmas_are_read_without(tmp_path: Path) -> None:
         ("nm\n300\t70\t20\t100\t0.1\n", "line 5: expected 4 or 6 numbers"),
         ("nm\n300\t70\t20\t100\t0.1\t0.2\n305\t70\t20\t100\n", "line 6: expected 6 numbers"),
         ("nm\ndPolE\t300\t70\t0.3\t0.1\n", "no psi/Delta rows after the unit on line 4 (only 1"),
+        ("nm\nuR\t300\t70\t0.3\t0.1\nuR\t310\t70\t0.3\t0.1\n", "(only 2 uR rows); its uR"),
         ("nm\n300\t70\t20\t100\t0\t0.2\n", "line 5, column sigma_psi: must be > 0"),
         ("nm\n300\t70\t95\t100\t0.1\t0.2\n", "line 5, column psi_deg: must lie in [0, 90]"),
         ("nm\n300\t70\t20\tl00\t0.1\t0.2\n", "line 5, column delta_deg: 'l00' is not a number"),

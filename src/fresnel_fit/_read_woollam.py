@@ -58,8 +58,15 @@ def woollam_columns(
     rows, skipped = _rows(path, numbered[at_unit + 1 :])
     if not rows:
         found = f" (only {_counted(skipped)})" if skipped else ""
+        intensities = [tag for tag in skipped if tag[-1:] in "RT" and len(tag) <= 2]
+        fix = (
+            f"; its {', '.join(intensities)} rows (intensities) are not read: write them as "
+            "columns theta_deg,wavelength_nm,R (docs/files.md)"
+            if intensities
+            else ""
+        )
         raise MeasurementError(
-            f"{path}: no psi/Delta rows after the unit on line {numbered[at_unit][0]}{found}"
+            f"{path}: no psi/Delta rows after the unit on line {numbered[at_unit][0]}{found}{fix}"
         )
     table = np.array([values for _, values in rows])
     columns = {name: table[:, i] for i, name in enumerate(_COLUMNS[: table.shape[1]])}
