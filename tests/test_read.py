@@ -24,6 +24,11 @@ def _rows(*columns, delimiter=",", decimal=".", fmt="{:g}"):
     return "\n".join(lines) + "\n"
 
 
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
 PLAIN = "theta_deg,R,sigma\n" + _rows(THETA, R, SIGMA)
 PERCENT = [100 * r for r in R]
 RADIANS = [math.radians(t) for t in THETA]
@@ -345,6 +350,77 @@ def test_each_shape_is_read_as_meant(tmp_path, name, content, options, polarizat
     assert data.warnings == ()
 
 
+ANGLES = [20.0, 40.0, 60.0]
+#: R at (450, 550 nm) x ANGLES, and its sigma
+BY_ANGLE = [[0.05, 0.055, 0.09], [0.048, 0.053, 0.088]]
+BY_ANGLE_SIGMA = [[0.001, 0.002, 0.003], [0.004, 0.005, 0.006]]
+
+
+@pytest.mark.parametrize(
+    "header",
+    [
+        "wavelength_nm,R_20deg,R_40deg,R_60deg",
+        "Wavelength (nm),20,40,60",
+        "wavelength_nm;20°;40 deg;R_60_deg",
+        "lambda_nm\tR 20deg\tR 40deg\tR 60deg",
+    ],
+)
+def test_one_column_per_angle_is_a_curve_per_wavelength(tmp_path, header):
+    """Spectra measured at a few angles, a column each: the long file's curves."""
+    delimiter = next((d for d in ";\t" if d in header), ",")
+    rows = [
+        delimiter.join([w, *(f"{r:g}" for r in row)])
+        for w, row in zip(["450", "550"], BY_ANGLE, strict=True)
+    ]
+    data = ff.read_measurements(_write(tmp_path / "a.csv", header + "\n" + "\n".join(rows)))
+    long = "wavelength_nm,theta_deg,R\n" + "".join(
+        f"{w},{t:g},{r:g}\n" for w, row in zip([450, 550], BY_ANGLE, strict=True)
+        for t, r in zip(ANGLES, row, strict=True)
+    )  # fmt: skip
+    expected = ff.read_measurements(_write(tmp_path / "long.csv", long))
+    assert len(data.curves) == 2
+    for got, want in zip(data.curves, expected.curves, strict=True):
+        assert got.wavelength_nm == want.wavelength_nm
+        np.testing.assert_array_equal(got.theta_deg, want.theta_deg)
+        np.testing.assert_array_equal(got.R, want.R)
+        assert got.sigma is None
+        assert list(got.lines) == [2 + [450.0, 550.0].index(got.wavelength_nm)] * 3
+
+
+def test_one_column_per_angle_with_sigmas_percent_and_empty_cells(tmp_path):
+    header = "wavelength_nm,R_20deg (%),R_40deg (%),R_60deg (%),sigma_20deg,sigma_40deg,sigma_60deg"
+    rows = [
+        ",".join([w, *(f"{100 * r:g}" for r in row), *(f"{100 * e:g}" for e in err)])
+        for w, row, err in zip(["450", "550"], BY_ANGLE, BY_ANGLE_SIGMA, strict=True)
+    ]
+    rows[1] = rows[1].replace(",5.3,", ",,").replace(",0.5,", ",,")  # 40 degrees not measured
+    data = ff.read_measurements(_write(tmp_path / "a.csv", header + "\n" + "\n".join(rows)))
+    first, second = data.curves
+    np.testing.assert_allclose(first.R, BY_ANGLE[0], rtol=1e-14)
+    np.testing.assert_allclose(first.sigma, BY_ANGLE_SIGMA[0], rtol=1e-14)
+    np.testing.assert_array_equal(second.theta_deg, [20.0, 60.0])
+    np.testing.assert_allclose(second.sigma, [0.004, 0.006], rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("header", "words"),
+    [
+        ("wavelength_nm,R_20deg,R_95deg", "column R_95deg: angle 95 is outside [0, 90]"),
+        ("theta_deg,R_20deg,R_40deg", "column 'theta_deg' beside columns of one angle each"),
+        ("R_20deg,R_40deg,R_60deg", "columns of one angle each need a wavelength column"),
+        ("wavelength_nm,R_20deg,R_40deg,sigma_20deg", "a sigma column for every angle, or none"),
+        ("wavelength_nm,R_20deg,20", "both give R at 20 degrees"),
+        ("wavelength_nm,20,40,R_450nm", "column 'R_450nm' beside columns of one angle each"),
+    ],
+)
+def test_one_column_per_angle_refusals(tmp_path, header, words):
+    cells = len(header.split(","))
+    path = _write(tmp_path / "a.csv", header + "\n" + ",".join(["450"] + ["0.05"] * (cells - 1)))
+    with pytest.raises(ff.MeasurementError) as info:
+        ff.read_measurements(path)
+    assert "\n" not in str(info.value) and words in str(info.value), str(info.value)
+
+
 def test_notes_name_what_was_skipped_or_ignored(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text("Instrument: X\nOperator: Y\ntheta_deg,R,Temp\n" + _rows(THETA, R, THETA))
@@ -354,11 +430,6 @@ def test_notes_name_what_was_skipped_or_ignored(tmp_path):
     assert "'Temp' ignored" in data.notes[1] and "--strict" in data.notes[1]
     path.write_text("theta_deg,R_s,R_p\n" + _rows(THETA, R, R))
     assert "'R_p' not read" in ff.read_measurements(path, polarization="s").notes[0]
-
-
-def _write(path, text):
-    path.write_text(text)
-    return path
 
 
 def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):

@@ -55,8 +55,9 @@ HEADERS = {
         "wavelength_nm,theta_deg,R,sigma",
         "theta_deg,R,Temp",
         "theta_deg,R_s,R_p",
+        "wavelength_nm,R_20deg,R_40deg",
     ],
-    ";": ["theta_deg;R", "wavelength_nm;theta_deg;R;sigma"],
+    ";": ["theta_deg;R", "wavelength_nm;theta_deg;R;sigma", "wavelength_nm;20;40"],
     "\t": ["theta_deg\tR\tsigma", "theta_deg\tR\tTemp"],
     " ": ["theta_deg R", "wavelength_nm theta_deg R"],
 }

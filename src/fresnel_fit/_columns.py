@@ -6,10 +6,12 @@ The names are documented in :mod:`fresnel_fit.io`.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from ._table import MeasurementError
 
@@ -40,31 +42,48 @@ _KIND = {"deg": "angle", "rad": "angle", "percent": "ratio", "fraction": "ratio"
 _KIND |= {"nm": "length", "um": "length"}
 _QUANTITY_KIND = {"theta": "angle", "wavelength": "length"}
 _WITH_UNIT = re.compile(r"(.+?)\s*[(\[]\s*(.*?)\s*[)\]]")
-_WIDE = re.compile(r"(?:(r|reflectance|sigma|uncertainty|error)_?)?(\d+(?:\.\d*)?)_?(nm|um|µm|μm)?")
+_WIDE = re.compile(
+    r"(?:(r|reflectance|sigma|uncertainty|error)_?)?(\d+(?:\.\d*)?)_?(nm|um|µm|μm|deg|°)?"
+)
 KNOWN_NAMES = (
     "theta_deg, theta, angle, aoi, theta (deg), theta_rad; R, reflectance, R (%), R_percent; "
     "R_s, R_p; sigma, uncertainty, error, sigma_s, sigma_p; wavelength_nm, wavelength (nm), "
-    "wavelength_um, lambda_nm; R_<nm> or <nm> for one column per wavelength"
+    "wavelength_um, lambda_nm; R_<nm> or <nm> for one column per wavelength; beside a "
+    "wavelength column, R_<deg>deg, <deg>° or <deg> for one column per angle"
 )
 
 
 @dataclass(frozen=True)
 class Column:
-    """A header cell read as a quantity: its place, name, unit and (wide files) wavelength."""
+    """A header cell read as a quantity: its place, name, unit and (wide files) the
+    wavelength or angle of its values. A bare number (``550``) is a wavelength, or an angle
+    beside a wavelength column (:func:`layout_of`)."""
 
     index: int
     name: str
     quantity: str  # theta, R, R_s, R_p, sigma, sigma_s, sigma_p, wavelength
     unit: str | None  # deg, rad, percent, fraction, nm, um; None where the name gives none
     wavelength_nm: float | None = None  # a column of one wavelength (wide files)
+    theta_deg: float | None = None  # a column of one angle (wide files by angle)
+    bare: bool = False  # named by a number alone: a wavelength or an angle
+
+
+class Name(NamedTuple):
+    """What a column name says: its quantity, unit token, and a wide column's wavelength or
+    angle (``at``, in nm or degrees, ``kind`` "length" or "angle", None for a bare number)."""
+
+    quantity: str
+    unit: str | None
+    at: float | None = None
+    kind: str | None = None
 
 
 def unit_of(token: str) -> str | None:
     return _UNITS.get(token.strip().strip("()[]").strip().casefold())
 
 
-def parse_name(name: str) -> tuple[str, str | None, float | None] | None:
-    """(quantity, unit token, wavelength in nm) of a column name, or None if not known."""
+def parse_name(name: str) -> Name | None:
+    """What a column name says (:class:`Name`), or None if it is not known."""
     text, unit = name.strip().casefold(), None
     match = _WITH_UNIT.fullmatch(text)
     if match:
@@ -78,16 +97,21 @@ def parse_name(name: str) -> tuple[str, str | None, float | None] | None:
                 text, unit = text[: -len(suffix) - 1], suffix
                 break
     if text in _BASES:
-        return _BASES[text], unit, None
+        return Name(_BASES[text], unit)
     wide = _WIDE.fullmatch(text)
     if wide is None:
         return None
     quantity = "sigma" if wide.group(1) in ("sigma", "uncertainty", "error") else "R"
-    length = wide.group(3)
-    if unit is not None and _KIND.get(unit_of(unit) or "") == "length":
-        length, unit = unit, None  # "550 (nm)", "R_550_nm": the unit is the wavelength's
-    scale = 1000.0 if length is not None and unit_of(length) == "um" else 1.0
-    return quantity, unit, float(wide.group(2)) * scale
+    at = wide.group(3)
+    if unit is not None and _KIND.get(unit_of(unit) or "") in ("length", "angle"):
+        at, unit = unit, None  # "550 (nm)", "R_550_nm", "20 (deg)": the unit is the column's
+    value = float(wide.group(2))
+    if at is None:
+        return Name(quantity, unit, value)
+    at_unit = unit_of(at)
+    if _KIND.get(at_unit or "") == "angle":
+        return None if at_unit != "deg" else Name(quantity, unit, value, "angle")
+    return Name(quantity, unit, value * (1000.0 if at_unit == "um" else 1.0), "length")
 
 
 def _kind(quantity: str) -> str:
@@ -111,9 +135,7 @@ def checked_unit(where: str, column: str, quantity: str, token: str | None) -> s
     return unit
 
 
-def names(
-    cells: list[str], mapped: Mapping[str, str]
-) -> list[tuple[str, str | None, float | None] | None]:
+def names(cells: list[str], mapped: Mapping[str, str]) -> list[Name | None]:
     """What each header cell names: ``mapped`` (a casefolded header name to a column
     name, from ``columns=``) first, then the known names."""
     return [parse_name(mapped.get(c.casefold(), c)) for c in cells]
@@ -136,35 +158,55 @@ def header_columns(
                 )
             ignored.append(cell or f"column {position} (no name)")
             continue
-        quantity, token, wavelength = name
-        unit = checked_unit(where, cell, quantity, token)
-        found.append(Column(position - 1, cell, quantity, unit, wavelength))
+        unit = checked_unit(where, cell, name.quantity, name.unit)
+        place = {"wavelength_nm": name.at} if name.kind != "angle" else {"theta_deg": name.at}
+        bare = name.at is not None and name.kind is None
+        found.append(Column(position - 1, cell, name.quantity, unit, **place, bare=bare))
+    _check_distinct(where, found)
+    return found, ignored
+
+
+def _check_distinct(where: str, found: list[Column]) -> None:
+    """No two columns of one quantity at one wavelength or angle."""
     for i, a in enumerate(found):
         for b in found[i + 1 :]:
-            if (a.quantity, a.wavelength_nm) == (b.quantity, b.wavelength_nm):
+            if (a.quantity, a.wavelength_nm, a.theta_deg) == (
+                b.quantity,
+                b.wavelength_nm,
+                b.theta_deg,
+            ):
                 if a.name == b.name:
                     raise MeasurementError(f"{where}: column {a.name!r} appears more than once")
+                at = "" if a.wavelength_nm is None else f" at {a.wavelength_nm:g} nm"
+                at += "" if a.theta_deg is None else f" at {a.theta_deg:g} degrees"
                 raise MeasurementError(
-                    f"{where}: columns {a.name!r} and {b.name!r} both give {a.quantity}"
-                    + ("" if a.wavelength_nm is None else f" at {a.wavelength_nm:g} nm")
-                    + "; name one, or map it with --columns"
+                    f"{where}: columns {a.name!r} and {b.name!r} both give {a.quantity}{at}; "
+                    "name one, or map it with --columns"
                 )
-    return found, ignored
 
 
 @dataclass(frozen=True)
 class Layout:
-    """Which columns make the curves: angles, then per curve its R (and R_p) and sigmas."""
+    """Which columns make the curves: angles, then per curve its R (and R_p) and sigmas.
+    A file of one column per angle (``theta`` None) has a curve per wavelength, each with a
+    point per angle column: ``curves`` then holds each angle's columns and angle."""
 
     polarization: str
-    theta: Column
+    theta: Column | None
     wavelength: Column | None
-    # per curve: (reflectance columns, sigma columns or None, wavelength of a wide column)
+    # per curve: (reflectance columns, sigma columns or None, wavelength of a wide column),
+    # or per angle column: (its reflectance, its sigma or None, its angle)
     curves: tuple[tuple[tuple[Column, ...], tuple[Column, ...] | None, float | None], ...]
     unused: tuple[str, ...]  # columns left out by the polarization asked for
 
 
 def layout_of(where: str, found: list[Column], polarization: str | None) -> Layout:
+    plain = [c for c in found if c.wavelength_nm is None and c.theta_deg is None]
+    kinds = {c.quantity for c in plain}
+    if any(c.theta_deg is not None for c in found) or (
+        "wavelength" in kinds and "theta" not in kinds and any(map(_bare_angle, found))
+    ):
+        return _by_angle(where, found, polarization)
     by = {c.quantity: c for c in found if c.wavelength_nm is None}
     wide = [c for c in found if c.wavelength_nm is not None and c.quantity == "R"]
     wide_sigma = {
@@ -277,3 +319,43 @@ def _wide(
     if wide_sigma and len(wide_sigma) != len(wide):
         raise MeasurementError(f"{where}: give a sigma column for every wavelength, or none")
     return Layout(polarization or "unpolarized", by["theta"], None, curves, ())
+
+
+def _by_angle(where: str, found: list[Column], polarization: str | None) -> Layout:
+    """One curve per wavelength of a file of one column per angle (``R_20deg``, ``20°``,
+    or a bare ``20`` beside a wavelength column), each row a wavelength."""
+    angled = [
+        dataclasses.replace(c, wavelength_nm=None, theta_deg=c.wavelength_nm)
+        if _bare_angle(c)
+        else c
+        for c in found
+    ]
+    _check_distinct(where, angled)
+    by = {c.quantity: c for c in angled if c.theta_deg is None}
+    for c in angled:
+        if c.wavelength_nm is not None or (c.theta_deg is None and c.quantity != "wavelength"):
+            raise MeasurementError(
+                f"{where}: column {c.name!r} beside columns of one angle each; give one layout "
+                "(wavelength and R_<angle>deg columns, or theta_deg and R columns)"
+            )
+    if "wavelength" not in by:
+        raise MeasurementError(f"{where}: columns of one angle each need a wavelength column")
+    if polarization == "sp":
+        raise MeasurementError(f"{where}: --polarization sp needs columns R_s and R_p")
+    r = [c for c in angled if c.quantity == "R"]
+    sigma = {c.theta_deg: c for c in angled if c.quantity == "sigma"}
+    for angle, column in sigma.items():
+        if angle not in {c.theta_deg for c in r}:
+            raise MeasurementError(f"{where}: column {column.name!r} has no reflectance column")
+    if sigma and len(sigma) != len(r):
+        raise MeasurementError(f"{where}: give a sigma column for every angle, or none")
+    curves = tuple(
+        ((c,), (sigma[c.theta_deg],) if c.theta_deg in sigma else None, c.theta_deg) for c in r
+    )
+    return Layout(polarization or "unpolarized", None, by["wavelength"], curves, ())
+
+
+def _bare_angle(column: Column) -> bool:
+    """A column named by a number alone that can be an angle (beside a wavelength column,
+    which makes it one); above 90 it stays the wavelength a bare number otherwise is."""
+    return column.bare and column.wavelength_nm is not None and column.wavelength_nm <= 90

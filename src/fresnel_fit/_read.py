@@ -68,9 +68,14 @@ class Measurements:
 
 # --- the header ------------------------------------------------------------------------
 def _is_header(cells: list[str], mapped: Mapping[str, str]) -> bool:
-    """Two or more cells, one of them angles and one reflectances."""
-    quantities = {n[0] for n in names(cells, mapped) if n is not None}
-    return len(cells) >= 2 and "theta" in quantities and bool(quantities & {"R", "R_s", "R_p"})
+    """Two or more cells, one of them angles (or wavelengths beside columns of one angle
+    or wavelength each) and one reflectances."""
+    named = [n for n in names(cells, mapped) if n is not None]
+    quantities = {n.quantity for n in named}
+    angles = "theta" in quantities or (
+        "wavelength" in quantities and any(n.at is not None for n in named)
+    )
+    return len(cells) >= 2 and angles and bool(quantities & {"R", "R_s", "R_p"})
 
 
 def _numeric(line: str, delimiter: str | None) -> bool:
@@ -269,7 +274,7 @@ def _mapping(path: Path, columns: Mapping[str, str]) -> dict[str, str]:
 
 
 def _used(layout: Layout) -> list[Column]:
-    used = [layout.theta] + ([layout.wavelength] if layout.wavelength else [])
+    used = [c for c in (layout.theta, layout.wavelength) if c is not None]
     for r, sigma, _ in layout.curves:
         used += [*r, *(sigma or ())]
     return used
@@ -414,6 +419,8 @@ def _curves(
     options: dict[str, Any],
 ) -> tuple[Curve, ...]:
     t = layout.theta
+    if t is None:
+        return _angle_curves(path, layout, values, units, lines, options)
     theta = _angles(
         path, t, values[t.index], "rad" if options["radians"] else units[t.index] or "deg", lines
     )
@@ -457,6 +464,66 @@ def _curves(
                 )
             )
     return tuple(curves)
+
+
+def _angle_curves(
+    path: Path,
+    layout: Layout,
+    values: dict[int, np.ndarray],
+    units: dict[int, str | None],
+    lines: np.ndarray,
+    options: dict[str, Any],
+) -> tuple[Curve, ...]:
+    """A curve per wavelength of a file of one column per angle: each row's reflectance
+    at every angle column, rows of one wavelength joined in file order."""
+    wc = layout.wavelength
+    assert wc is not None
+    wavelength = _wavelengths(path, wc, values[wc.index], units[wc.index] or "nm", lines)
+    theta = np.array(
+        [_header_angle(path, r[0], bool(options["radians"])) for r, _, _ in layout.curves]
+    )
+    r_columns, sigma_columns = [], []
+    for (column,), sigma, _ in layout.curves:
+        unit = "percent" if options["percent"] else units[column.index] or "fraction"
+        r = _reflectance(path, column, values[column.index], unit, lines, options["r_tolerance"])
+        r_columns.append(r)
+        if sigma is not None:
+            (s,) = sigma
+            sigma_columns.append(
+                _sigma(path, s, values[s.index], units[s.index] or unit, lines, (column, r))
+            )
+    r_table = np.stack(r_columns, axis=1)  # (rows, angles)
+    sigma_table = np.stack(sigma_columns, axis=1) if sigma_columns else None
+    curves = []
+    for at, rows in _groups(wavelength) or []:
+        r = r_table[rows].ravel()  # row by row, each row's angles in column order
+        kept = np.flatnonzero(~np.isnan(r))
+        if kept.size == 0:
+            raise MeasurementError(_no_values(path, (wc,), at, lines[rows]))
+        per_row = r_table.shape[1]
+        curves.append(
+            Curve(
+                theta_deg=np.tile(theta, r_table[rows].shape[0])[kept],
+                R=r[kept],
+                sigma=None if sigma_table is None else sigma_table[rows].ravel()[kept],
+                wavelength_nm=at,
+                lines=np.repeat(lines[rows], per_row)[kept],
+            )
+        )
+    return tuple(curves)
+
+
+def _header_angle(path: Path, column: Column, radians: bool) -> float:
+    """The angle a column's name gives, in degrees within [0, 90]."""
+    angle = column.theta_deg
+    assert angle is not None
+    if radians and column.bare:
+        angle = math.degrees(angle)
+    if not 0 <= angle <= 90:
+        raise MeasurementError(
+            f"{path}, column {column.name}: angle {angle:g} is outside [0, 90] degrees"
+        )
+    return angle
 
 
 def _no_values(path: Path, columns: tuple[Column, ...], at: float | None, lines: np.ndarray) -> str:

@@ -38,7 +38,12 @@ or ``/unit``; ``columns={"theta_deg": "AOI"}`` maps other names):
 - ``wavelength_nm``, ``wavelength (nm)``, ``lambda_nm`` (> 0), or ``wavelength_um``,
   ``wavelength (µm)``, converted: rows are grouped by wavelength, one curve per wavelength;
 - wide files: ``theta_deg,R_450,R_550`` or ``theta_deg,450,550 nm`` (with ``sigma_450``,
-  ... optionally): one curve per wavelength column.
+  ... optionally): one curve per wavelength column; or one column per angle beside a
+  wavelength column, ``wavelength_nm,R_20deg,R_40deg`` or ``wavelength_nm,20°,40°`` (a bare
+  number up to 90 is an angle there; ``sigma_20deg``, ... optionally): one curve per
+  wavelength, a point per angle column;
+- metadata after the data (a blank line, then a line whose first cell is no number, as a
+  Cary's CSV export ends): skipped with a note; a data row after it is refused.
 
 Other columns are ignored with a note (``strict=True`` refuses them).
 
