@@ -11,7 +11,7 @@ import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -223,7 +223,7 @@ def read_measurements(
         raise MeasurementError(f"{path}: no data rows after the header on line {header.line}")
     values, row_lines = rows.values()
     options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
-    curves = _curves(path, layout, values, rows.units, row_lines, options)
+    curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
     notes = _notes(path, header, ignored, layout) + _trailer(path, rows.trailer)
     notes += _empty_cells(path, layout, values)
     warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
@@ -410,17 +410,22 @@ def _wide_wavelength(path: Path, column: Column) -> float:
     return w
 
 
+class _Cells(NamedTuple):
+    """The rows read: each used column's values and unit (by header position), each row's
+    line."""
+
+    values: dict[int, np.ndarray]
+    units: dict[int, str | None]
+    lines: np.ndarray
+
+
 def _curves(
-    path: Path,
-    layout: Layout,
-    values: dict[int, np.ndarray],
-    units: dict[int, str | None],
-    lines: np.ndarray,
-    options: dict[str, Any],
+    path: Path, layout: Layout, cells: _Cells, options: dict[str, Any]
 ) -> tuple[Curve, ...]:
+    if layout.theta is None:
+        return _angle_curves(path, layout, cells, options)
+    values, units, lines = cells
     t = layout.theta
-    if t is None:
-        return _angle_curves(path, layout, values, units, lines, options)
     theta = _angles(
         path, t, values[t.index], "rad" if options["radians"] else units[t.index] or "deg", lines
     )
@@ -467,15 +472,11 @@ def _curves(
 
 
 def _angle_curves(
-    path: Path,
-    layout: Layout,
-    values: dict[int, np.ndarray],
-    units: dict[int, str | None],
-    lines: np.ndarray,
-    options: dict[str, Any],
+    path: Path, layout: Layout, cells: _Cells, options: dict[str, Any]
 ) -> tuple[Curve, ...]:
     """A curve per wavelength of a file of one column per angle: each row's reflectance
     at every angle column, rows of one wavelength joined in file order."""
+    values, units, lines = cells
     wc = layout.wavelength
     assert wc is not None
     wavelength = _wavelengths(path, wc, values[wc.index], units[wc.index] or "nm", lines)
