@@ -402,6 +402,23 @@ def test_one_column_per_angle_with_sigmas_percent_and_empty_cells(tmp_path):
     np.testing.assert_allclose(second.sigma, [0.004, 0.006], rtol=1e-14)
 
 
+def test_one_column_per_angle_in_radians_and_other_spellings(tmp_path):
+    radians = [math.radians(t) for t in ANGLES]
+    rows = "\n450," + ",".join(f"{r:g}" for r in BY_ANGLE[0])
+    header = "wavelength_nm," + ",".join(f"{a:.6f}" for a in radians)
+    (curve,) = ff.read_measurements(_write(tmp_path / "r.csv", header + rows), radians=True).curves
+    np.testing.assert_allclose(curve.theta_deg, ANGLES, atol=1e-4)
+    header = "wavelength_nm,R_0.349066rad,R_40degrees,60º"
+    (curve,) = ff.read_measurements(_write(tmp_path / "s.csv", header + rows)).curves
+    np.testing.assert_allclose(curve.theta_deg, ANGLES, atol=1e-4)
+
+
+def test_a_metadata_line_of_a_wavelength_before_the_header_stays_metadata(tmp_path):
+    for metadata in ("Wavelength,633", "Wavelength (nm),632.8\nAngle step,5", "lambda,45"):
+        data = ff.read_measurements(_write(tmp_path / "m.csv", metadata + "\n" + PLAIN))
+        assert len(data.curves) == 1 and "before the header" in data.notes[0]
+
+
 @pytest.mark.parametrize(
     ("header", "words"),
     [
@@ -411,6 +428,8 @@ def test_one_column_per_angle_with_sigmas_percent_and_empty_cells(tmp_path):
         ("wavelength_nm,R_20deg,R_40deg,sigma_20deg", "a sigma column for every angle, or none"),
         ("wavelength_nm,R_20deg,20", "both give R at 20 degrees"),
         ("wavelength_nm,20,40,R_450nm", "column 'R_450nm' beside columns of one angle each"),
+        ("wavelength_nm,0.35,0.7,1.05", "columns 0.35...1.05: every angle lies within [0, 1.05]"),
+        ("wavelength_nm,20,20.0", "both give R at 20; name one"),
     ],
 )
 def test_one_column_per_angle_refusals(tmp_path, header, words):
@@ -450,6 +469,16 @@ def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):
     _write(path, table + "Collection Time: 12/24/2026\n")
     with pytest.raises(ff.MeasurementError, match="expected 2 cells"):
         ff.read_measurements(path)
+    # a text column the reader ignores is no metadata: groups parted by blank lines stay
+    groups = "sample,wavelength_nm,theta_deg,R\n" + "\n".join(
+        f"BK7-01,{w},20,0.04\nBK7-01,{w},40,0.05\n" for w in (450, 550, 650)
+    )
+    assert len(ff.read_measurements(_write(path, groups)).curves) == 3
+    # a data row after the text is refused whatever its cells: a spreadsheet's trailing
+    # delimiter, a ragged row
+    for row in ("85,0.5,\n", "85,0.5,,1\n"):
+        with pytest.raises(ff.MeasurementError, match="a data row after the text"):
+            ff.read_measurements(_write(path, table + trailer + row))
     # psi/Delta files alike
     psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n65,500,21,110\n"
     data = ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer))

@@ -7,6 +7,7 @@ The names are documented in :mod:`fresnel_fit.io`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ _BASES = {
     **dict.fromkeys(("wavelength", "lambda", "wl", "λ"), "wavelength"),
 }
 _UNITS = {
-    **dict.fromkeys(("deg", "degree", "degrees", "°"), "deg"),
+    **dict.fromkeys(("deg", "degree", "degrees", "°", "º"), "deg"),
     **dict.fromkeys(("rad", "radian", "radians"), "rad"),
     **dict.fromkeys(("%", "percent", "pct"), "percent"),
     **dict.fromkeys(("a.u.", "au", "-", "1", "fraction"), "fraction"),
@@ -43,7 +44,8 @@ _KIND |= {"nm": "length", "um": "length"}
 _QUANTITY_KIND = {"theta": "angle", "wavelength": "length"}
 _WITH_UNIT = re.compile(r"(.+?)\s*[(\[]\s*(.*?)\s*[)\]]")
 _WIDE = re.compile(
-    r"(?:(r|reflectance|sigma|uncertainty|error)_?)?(\d+(?:\.\d*)?)_?(nm|um|µm|μm|deg|°)?"
+    r"(?:(r|reflectance|sigma|uncertainty|error)_?)?(\d+(?:\.\d*)?)_?"
+    r"(nm|um|µm|μm|deg|degree|degrees|°|º|rad)?"
 )
 KNOWN_NAMES = (
     "theta_deg, theta, angle, aoi, theta (deg), theta_rad; R, reflectance, R (%), R_percent; "
@@ -109,8 +111,10 @@ def parse_name(name: str) -> Name | None:
     if at is None:
         return Name(quantity, unit, value)
     at_unit = unit_of(at)
-    if _KIND.get(at_unit or "") == "angle":
-        return None if at_unit != "deg" else Name(quantity, unit, value, "angle")
+    if at_unit == "rad":
+        return Name(quantity, unit, math.degrees(value), "angle")
+    if at_unit == "deg":
+        return Name(quantity, unit, value, "angle")
     return Name(quantity, unit, value * (1000.0 if at_unit == "um" else 1.0), "length")
 
 
@@ -177,7 +181,8 @@ def _check_distinct(where: str, found: list[Column]) -> None:
             ):
                 if a.name == b.name:
                     raise MeasurementError(f"{where}: column {a.name!r} appears more than once")
-                at = "" if a.wavelength_nm is None else f" at {a.wavelength_nm:g} nm"
+                at = "" if a.wavelength_nm is None else f" at {a.wavelength_nm:g}"
+                at += "" if a.wavelength_nm is None or a.bare else " nm"  # a bare number: either
                 at += "" if a.theta_deg is None else f" at {a.theta_deg:g} degrees"
                 raise MeasurementError(
                     f"{where}: columns {a.name!r} and {b.name!r} both give {a.quantity}{at}; "

@@ -72,9 +72,13 @@ def _is_header(cells: list[str], mapped: Mapping[str, str]) -> bool:
     or wavelength each) and one reflectances."""
     named = [n for n in names(cells, mapped) if n is not None]
     quantities = {n.quantity for n in named}
-    angles = "theta" in quantities or (
-        "wavelength" in quantities and any(n.at is not None for n in named)
+    # columns of one angle each: one named so, or two bare numbers that can be angles (a
+    # metadata line "Wavelength,633" is no header)
+    per_angle = (
+        sum(n.kind == "angle" for n in named) >= 1
+        or sum(n.kind is None and n.at is not None and n.at <= 90 for n in named) >= 2
     )
+    angles = "theta" in quantities or ("wavelength" in quantities and per_angle)
     return len(cells) >= 2 and angles and bool(quantities & {"R", "R_s", "R_p"})
 
 
@@ -339,7 +343,7 @@ def _reflectance(
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {name}: reflectance {v[i]:g} is outside [0, 1] "
             "and every value lies within [0, 100]; looks like percent: use --percent "
-            "(or name the column 'R (%)')"
+            f"(or name the column '{column.name} (%)')"
             + ("; or, for a detector's scale, --free-scale" if scaled else "")
         )
     i = _first(bad)
@@ -480,9 +484,7 @@ def _angle_curves(
     wc = layout.wavelength
     assert wc is not None
     wavelength = _wavelengths(path, wc, values[wc.index], units[wc.index] or "nm", lines)
-    theta = np.array(
-        [_header_angle(path, r[0], bool(options["radians"])) for r, _, _ in layout.curves]
-    )
+    theta = _header_angles(path, [r[0] for r, _, _ in layout.curves], bool(options["radians"]))
     r_columns, sigma_columns = [], []
     for (column,), sigma, _ in layout.curves:
         unit = "percent" if options["percent"] else units[column.index] or "fraction"
@@ -500,7 +502,10 @@ def _angle_curves(
         r = r_table[rows].ravel()  # row by row, each row's angles in column order
         kept = np.flatnonzero(~np.isnan(r))
         if kept.size == 0:
-            raise MeasurementError(_no_values(path, (wc,), at, lines[rows]))
+            raise MeasurementError(
+                f"{path}, line {lines[rows][0]}: no reflectance at {at:g} nm (every angle's cell "
+                "is empty or nan)"
+            )
         per_row = r_table.shape[1]
         curves.append(
             Curve(
@@ -514,17 +519,24 @@ def _angle_curves(
     return tuple(curves)
 
 
-def _header_angle(path: Path, column: Column, radians: bool) -> float:
-    """The angle a column's name gives, in degrees within [0, 90]."""
-    angle = column.theta_deg
-    assert angle is not None
-    if radians and column.bare:
-        angle = math.degrees(angle)
-    if not 0 <= angle <= 90:
+def _header_angles(path: Path, columns: list[Column], radians: bool) -> np.ndarray:
+    """The angles the columns' names give, in degrees within [0, 90] (radians given,
+    converted); names whose every angle lies below 1.6 look like radians and are refused,
+    as a degrees column of such angles is."""
+    angles = np.array([c.theta_deg for c in columns], dtype=float)
+    if radians:
+        angles = np.degrees(angles)
+    for column, angle in zip(columns, angles, strict=True):
+        if not 0 <= angle <= 90:
+            raise MeasurementError(
+                f"{path}, column {column.name}: angle {angle:g} is outside [0, 90] degrees"
+            )
+    if not radians and 0 < angles.max() < RADIANS_BELOW:
         raise MeasurementError(
-            f"{path}, column {column.name}: angle {angle:g} is outside [0, 90] degrees"
+            f"{path}, columns {columns[0].name}...{columns[-1].name}: every angle lies within "
+            f"[0, {angles.max():g}] degrees; looks like radians: use --radians"
         )
-    return angle
+    return angles
 
 
 def _no_values(path: Path, columns: tuple[Column, ...], at: float | None, lines: np.ndarray) -> str:

@@ -8,9 +8,10 @@ A reflectance or sigma cell that is empty, ``nan`` or ``NA`` was not measured, r
 the reader (:mod:`fresnel_fit._read`) drops or masks such points.
 
 Instruments (a Cary's CSV export) write their metadata after the data, past a blank line:
-a line of text (its first cell no number) after a blank line ends the data, and it and the
-lines after it are skipped (``trailer``), unless one of them is a data row again, which is
-refused: a table is never cut short.
+a line after a blank line that does not read as a data row (the columns the reader uses,
+numbers) ends the data, and it and the lines after it are skipped (``trailer``), unless one
+of them reads as a data row again, whatever its number of cells, which is refused: a table
+is never cut short.
 """
 
 from __future__ import annotations
@@ -110,10 +111,10 @@ class Rows:
 
     def _trailing(self, number: int, cells: list[str]) -> bool:
         """Whether a line belongs to the text after the data (module docstring)."""
-        text = not looks_numeric(cells[0]) and not _not_measured(cells[0])
-        if not self.trailer and not (text and self.after_blank and self.count):
+        data = self._data_like(cells)
+        if not self.trailer and (data or not self.after_blank or not self.count):
             return False
-        if not text and len(cells) == self.width:
+        if data:
             raise MeasurementError(
                 f"{self.path}, line {number}: a data row after the text on line "
                 f"{self.trailer[0]}, which ended the data; remove that text or make it a "
@@ -121,6 +122,18 @@ class Rows:
             )
         self.trailer.append(number)
         return True
+
+    def _data_like(self, cells: list[str]) -> bool:
+        """Whether a line reads as a data row, however many cells it has: every cell the
+        reader uses is there and a number (or not measured), one of them measured. Text in
+        a column the reader ignores (a sample's name) does not make a row metadata."""
+        if any(c.index >= len(cells) for c in self.used):
+            return False
+        used = [cells[c.index] for c in self.used]
+        measured = [looks_numeric(cell) for cell in used]
+        return any(measured) and all(
+            m or _not_measured(c) for m, c in zip(measured, used, strict=True)
+        )
 
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width
