@@ -413,8 +413,27 @@ def test_one_column_per_angle_in_radians_and_other_spellings(tmp_path):
     np.testing.assert_allclose(curve.theta_deg, ANGLES, atol=1e-4)
 
 
+def test_one_angle_column_and_named_radians_are_read_whole(tmp_path):
+    rows = "\n500,0.05\n600,0.051\n700,0.052\n"
+    for header in ("wavelength_nm,R_45", "wavelength_nm\tR_45 (%)"):
+        text = header + rows.replace(",", "\t" if "\t" in header else ",")
+        data = ff.read_measurements(_write(tmp_path / "one.csv", text), percent=False)
+        assert [c.wavelength_nm for c in data.curves] == [500.0, 600.0, 700.0], text
+    # names in radians are radians with or without --radians (a bare number is what it says)
+    text = "wavelength_nm,R_0.35rad,R_0.7rad\n500,0.05,0.06\n"
+    for radians in (False, True):
+        (curve,) = ff.read_measurements(_write(tmp_path / "r.csv", text), radians=radians).curves
+        np.testing.assert_allclose(curve.theta_deg, np.degrees([0.35, 0.7]), rtol=1e-12)
+
+
+def test_psi_delta_rows_ending_in_a_delimiter_are_read(tmp_path):
+    text = "theta_deg,wavelength_nm,psi_deg,delta_deg,\n70,500,20,100,\n65,500,21,110,\n"
+    (curve,) = ff.read_ellipsometry(_write(tmp_path / "e.csv", text)).curves
+    np.testing.assert_array_equal(curve.psi_deg, [20.0, 21.0])
+
+
 def test_a_metadata_line_of_a_wavelength_before_the_header_stays_metadata(tmp_path):
-    for metadata in ("Wavelength,633", "Wavelength (nm),632.8\nAngle step,5", "lambda,45"):
+    for metadata in ("Wavelength,633", "Wavelength (nm),632.8\nAngle step,5"):
         data = ff.read_measurements(_write(tmp_path / "m.csv", metadata + "\n" + PLAIN))
         assert len(data.curves) == 1 and "before the header" in data.notes[0]
 
@@ -463,7 +482,10 @@ def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):
     first = len(THETA) + 3  # the header, the rows, the blank line
     assert any(f"lines {first}-{first + 2} after the data skipped" in n for n in data.notes)
     _write(path, table + trailer + "85,0.5\n")
-    with pytest.raises(ff.MeasurementError, match=f"line {first + 3}: a data row after the text"):
+    with pytest.raises(
+        ff.MeasurementError,
+        match=f"line {first + 3}: a data row after line {first}, which follows a blank",
+    ):
         ff.read_measurements(path)
     # text without a blank line before it is a bad row, as before
     _write(path, table + "Collection Time: 12/24/2026\n")
@@ -477,13 +499,17 @@ def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):
     # a data row after the text is refused whatever its cells: a spreadsheet's trailing
     # delimiter, a ragged row
     for row in ("85,0.5,\n", "85,0.5,,1\n"):
-        with pytest.raises(ff.MeasurementError, match="a data row after the text"):
+        with pytest.raises(ff.MeasurementError, match="a data row after line"):
             ff.read_measurements(_write(path, table + trailer + row))
+    # a bad row after a blank line is refused by the row's checks, never taken for metadata
+    for row in ("85,0.5x\n", "85\n", "85,-\n", "85 deg,0.5\n"):
+        with pytest.raises(ff.MeasurementError, match=f"line {first}"):
+            ff.read_measurements(_write(path, table + "\n" + row))
     # psi/Delta files alike
     psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n65,500,21,110\n"
     data = ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer))
     assert len(data.curves[0].theta_deg) == 2 and "lines 5-7 after the data" in data.notes[0]
-    with pytest.raises(ff.MeasurementError, match="line 8: a data row after the text on line 5"):
+    with pytest.raises(ff.MeasurementError, match="line 8: a data row after line 5"):
         ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer + "60,500,22,120\n"))
 
 

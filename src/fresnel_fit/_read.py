@@ -72,11 +72,10 @@ def _is_header(cells: list[str], mapped: Mapping[str, str]) -> bool:
     or wavelength each) and one reflectances."""
     named = [n for n in names(cells, mapped) if n is not None]
     quantities = {n.quantity for n in named}
-    # columns of one angle each: one named so, or two bare numbers that can be angles (a
-    # metadata line "Wavelength,633" is no header)
-    per_angle = (
-        sum(n.kind == "angle" for n in named) >= 1
-        or sum(n.kind is None and n.at is not None and n.at <= 90 for n in named) >= 2
+    # columns of one angle each, as layout_of takes them: named so, or a bare number up to
+    # 90 (a metadata line "Wavelength,633" is no header)
+    per_angle = any(
+        n.kind == "angle" or (n.kind is None and n.at is not None and n.at <= 90) for n in named
     )
     angles = "theta" in quantities or ("wavelength" in quantities and per_angle)
     return len(cells) >= 2 and angles and bool(quantities & {"R", "R_s", "R_p"})
@@ -524,8 +523,9 @@ def _header_angles(path: Path, columns: list[Column], radians: bool) -> np.ndarr
     converted); names whose every angle lies below 1.6 look like radians and are refused,
     as a degrees column of such angles is."""
     angles = np.array([c.theta_deg for c in columns], dtype=float)
+    bare = np.array([c.bare for c in columns])  # --radians: how to read a bare number
     if radians:
-        angles = np.degrees(angles)
+        angles = np.where(bare, np.degrees(angles), angles)
     for column, angle in zip(columns, angles, strict=True):
         if not 0 <= angle <= 90:
             raise MeasurementError(
@@ -534,7 +534,8 @@ def _header_angles(path: Path, columns: list[Column], radians: bool) -> np.ndarr
     if not radians and 0 < angles.max() < RADIANS_BELOW:
         raise MeasurementError(
             f"{path}, columns {columns[0].name}...{columns[-1].name}: every angle lies within "
-            f"[0, {angles.max():g}] degrees; looks like radians: use --radians"
+            f"[0, {angles.max():g}] degrees; looks like radians: use --radians (for names that "
+            "are numbers) or name them R_<angle>rad"
         )
     return angles
 

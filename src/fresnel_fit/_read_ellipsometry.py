@@ -39,7 +39,16 @@ import numpy as np
 
 from ._read import MICRONS_BELOW, RADIANS_BELOW
 from ._read_woollam import is_woollam, woollam_columns
-from ._table import MeasurementError, Numbers, check_names, decode, lines, looks_numeric, split
+from ._table import (
+    MeasurementError,
+    Numbers,
+    check_names,
+    decode,
+    lines,
+    looks_numeric,
+    split,
+    starts_as_number,
+)
 
 __all__ = [
     "DELTA_CONVENTIONS",
@@ -223,7 +232,10 @@ def _columns(path: Path, text: str) -> _Table:
     n_i, n_i_line, header, header_line, rows, trailer = _split(path, text)
     delimiter = _delimiter(header)
     where = f"{path}, line {header_line}"
-    names, factors = _header_names(split(header, delimiter))
+    cells = split(header, delimiter)
+    while len(cells) > 1 and not cells[-1]:  # a delimiter ending the header
+        cells.pop()
+    names, factors = _header_names(cells)
     _check_header(where, names)
     if not rows:
         raise MeasurementError(f"{path}: no data rows after the header on line {header_line}")
@@ -233,6 +245,8 @@ def _columns(path: Path, text: str) -> _Table:
     for row, (line, raw) in enumerate(rows):
         cells = split(raw, delimiter)
         at = f"{path}, line {line}"
+        if len(cells) > len(names) and not any(cells[len(names) :]):
+            cells = cells[: len(names)]  # a delimiter ending the row, as spreadsheets write
         if len(cells) != len(names):
             raise MeasurementError(
                 f"{at}: expected {len(names)} cells ({','.join(names)}), found {len(cells)}"
@@ -275,11 +289,14 @@ def _split(
         if header is None:
             header, header_line = stripped, line
             continue
-        text_line = not looks_numeric(split(stripped, _delimiter(header))[0])
+        first = split(stripped, _delimiter(header))[0]
+        # an empty cell, or one that begins as a number (50 deg): a bad row, not text
+        text_line = bool(first) and not looks_numeric(first) and not starts_as_number(first)
         if trailer and not text_line:
             raise MeasurementError(
-                f"{path}, line {line}: a data row after the text on line {trailer[0]}, which "
-                "ended the data; remove that text or make it a '#' comment"
+                f"{path}, line {line}: a data row after line {trailer[0]}, which follows a "
+                "blank line and does not start with a number, so it was taken for the metadata "
+                "that ends the data; fix that line or make it a '#' comment"
             )
         if trailer or (text_line and after_blank and rows):
             trailer.append(line)

@@ -8,10 +8,10 @@ A reflectance or sigma cell that is empty, ``nan`` or ``NA`` was not measured, r
 the reader (:mod:`fresnel_fit._read`) drops or masks such points.
 
 Instruments (a Cary's CSV export) write their metadata after the data, past a blank line:
-a line after a blank line that does not read as a data row (the columns the reader uses,
-numbers) ends the data, and it and the lines after it are skipped (``trailer``), unless one
-of them reads as a data row again, whatever its number of cells, which is refused: a table
-is never cut short.
+a line after a blank line whose first used column holds no number (text: ``Collection
+Time: ...``) ends the data, and it and the lines after it are skipped (``trailer``), unless
+one of them starts as a data row again, whatever its number of cells, which is refused: a
+table is never cut short.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from ._blocks import line_ends
 from ._columns import Column, checked_unit, unit_of
 from ._plain import block_mark, plain_rows
-from ._table import MeasurementError, Numbers, lines, looks_numeric, split
+from ._table import MeasurementError, Numbers, lines, looks_numeric, split, starts_as_number
 
 __all__ = ["Rows"]
 
@@ -116,24 +116,24 @@ class Rows:
             return False
         if data:
             raise MeasurementError(
-                f"{self.path}, line {number}: a data row after the text on line "
-                f"{self.trailer[0]}, which ended the data; remove that text or make it a "
-                "'#' comment"
+                f"{self.path}, line {number}: a data row after line {self.trailer[0]}, which "
+                "follows a blank line and does not start with a number, so it was taken for "
+                "the metadata that ends the data; fix that line or make it a '#' comment"
             )
         self.trailer.append(number)
         return True
 
     def _data_like(self, cells: list[str]) -> bool:
-        """Whether a line reads as a data row, however many cells it has: every cell the
-        reader uses is there and a number (or not measured), one of them measured. Text in
-        a column the reader ignores (a sample's name) does not make a row metadata."""
-        if any(c.index >= len(cells) for c in self.used):
+        """Whether a line starts as a data row: the first column the reader uses holds a
+        number (or what begins as one: ``50 deg``), or is empty or not measured, which the
+        row's checks then judge. A text column the reader ignores (a sample's name) does not
+        make a row metadata, and a row with a bad cell is refused by those checks, never
+        skipped."""
+        first = min(c.index for c in self.used)
+        if first >= len(cells):
             return False
-        used = [cells[c.index] for c in self.used]
-        measured = [looks_numeric(cell) for cell in used]
-        return any(measured) and all(
-            m or _not_measured(c) for m, c in zip(measured, used, strict=True)
-        )
+        cell = cells[first]
+        return looks_numeric(cell) or starts_as_number(cell) or _not_measured(cell)
 
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width

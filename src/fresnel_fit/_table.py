@@ -23,6 +23,7 @@ __all__ = [
     "normal_delimiter",
     "quoted",
     "split",
+    "starts_as_number",
 ]
 
 #: Delimiters tried, in this order, when none is given; "whitespace" is any run of blanks.
@@ -32,6 +33,7 @@ _ALIASES = {
     " ": "whitespace", "space": "whitespace", "whitespace": "whitespace",
 }  # fmt: skip
 _NEWLINE = re.compile(r"\r\n|\r|\n")
+_NUMBER_START = re.compile(r"[+-]?\.?\d")
 
 
 def quoted(cell: str, limit: int = 40) -> str:
@@ -117,6 +119,12 @@ def split(line: str, delimiter: str) -> list[str]:
     else:
         cells = line.split(delimiter)
     return [c.strip() for c in cells]
+
+
+def starts_as_number(cell: str) -> bool:
+    """Whether a cell begins as a number does (``50 deg``, ``0.06l``): a value mistyped, not
+    text."""
+    return _NUMBER_START.match(cell.strip()) is not None
 
 
 def looks_numeric(cell: str) -> bool:

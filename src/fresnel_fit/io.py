@@ -42,8 +42,8 @@ or ``/unit``; ``columns={"theta_deg": "AOI"}`` maps other names):
   wavelength column, ``wavelength_nm,R_20deg,R_40deg`` or ``wavelength_nm,20°,40°`` (a bare
   number up to 90 is an angle there; ``sigma_20deg``, ... optionally): one curve per
   wavelength, a point per angle column;
-- metadata after the data (a blank line, then a line whose first cell is no number, as a
-  Cary's CSV export ends): skipped with a note; a data row after it is refused.
+- metadata after the data (a blank line, then a line whose first column read holds text,
+  as a Cary's CSV export ends): skipped with a note; a data row after it is refused.
 
 Other columns are ignored with a note (``strict=True`` refuses them).
 
