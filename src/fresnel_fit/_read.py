@@ -18,7 +18,15 @@ import numpy as np
 from ._blocks import Lines, open_source
 from ._columns import KNOWN_NAMES, Column, Layout, header_columns, layout_of, names, parse_name
 from ._rows import Rows
-from ._table import DELIMITERS, MeasurementError, Numbers, looks_numeric, normal_delimiter, split
+from ._table import (
+    DELIMITERS,
+    MeasurementError,
+    Numbers,
+    looks_numeric,
+    normal_delimiter,
+    split,
+    trailer_notes,
+)
 
 __all__ = ["R_TOLERANCE", "Curve", "MeasurementError", "Measurements", "read_measurements"]
 
@@ -227,7 +235,7 @@ def read_measurements(
     values, row_lines = rows.values()
     options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
     curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
-    notes = _notes(path, header, ignored, layout) + _trailer(path, rows.trailer)
+    notes = _notes(path, header, ignored, layout) + trailer_notes(path, rows.trailer)
     notes += _empty_cells(path, layout, values)
     warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
     return Measurements(
@@ -603,13 +611,6 @@ def _notes(path: Path, header: _Header, ignored: list[str], layout: Layout) -> t
             f"(--polarization {layout.polarization})"
         )
     return tuple(notes)
-
-
-def _trailer(path: Path, skipped: list[int]) -> tuple[str, ...]:
-    if not skipped:
-        return ()
-    span = f"line {skipped[0]}" if len(skipped) == 1 else f"lines {skipped[0]}-{skipped[-1]}"
-    return (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
 
 
 def _empty_cells(path: Path, layout: Layout, values: dict[int, np.ndarray]) -> tuple[str, ...]:

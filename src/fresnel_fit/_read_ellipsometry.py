@@ -48,6 +48,7 @@ from ._table import (
     looks_numeric,
     split,
     starts_as_number,
+    trailer_notes,
 )
 
 __all__ = [
@@ -254,11 +255,7 @@ def _columns(path: Path, text: str) -> _Table:
         for col, (name, cell) in enumerate(zip(names, cells, strict=True)):
             table[row, col] = number(cell, at, name)
     columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
-    notes: tuple[str, ...] = ()
-    if trailer:
-        span = f"line {trailer[0]}" if len(trailer) == 1 else f"lines {trailer[0]}-{trailer[-1]}"
-        notes = (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
-    return _Table(columns, line_numbers, notes, n_i, n_i_line)
+    return _Table(columns, line_numbers, trailer_notes(path, trailer), n_i, n_i_line)
 
 
 #: What a cell with a decimal comma needs here (the reading flags are the reflectance files').

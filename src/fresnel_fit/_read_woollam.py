@@ -24,10 +24,11 @@ __all__ = ["MARKER", "is_woollam", "woollam_columns"]
 #: The line that marks a Woollam export, within its first MARKER_LINES lines.
 MARKER = "VASEmethod["
 MARKER_LINES = 20
-#: nm per unit of each spectral unit a file may name: a factor, or how to invert an energy.
+#: The spectral units a file may name: lengths as nm per unit, energies and wavenumbers as
+#: the product of nm and the unit.
 _LENGTHS = {"nm": 1.0, "um": 1e3, "µm": 1e3, "μm": 1e3, "micron": 1e3, "microns": 1e3,
             "a": 0.1, "å": 0.1, "angstrom": 0.1, "angstroms": 0.1}  # fmt: skip
-_INVERSE = {"ev": 1239.8419843320026, "1/cm": 1e7, "cm-1": 1e7}  # nm * unit
+_INVERSE = {"ev": 1239.8419843320026, "1/cm": 1e7, "cm-1": 1e7}
 _COLUMNS = ("wavelength_nm", "theta_deg", "psi_deg", "delta_deg", "sigma_psi", "sigma_delta")
 #: A row's tag: a word, not a number (``nan`` and ``inf`` are cells to refuse, not tags).
 _TAG = re.compile(r"[A-Za-z]\S*")

@@ -24,6 +24,7 @@ __all__ = [
     "quoted",
     "split",
     "starts_as_number",
+    "trailer_notes",
 ]
 
 #: Delimiters tried, in this order, when none is given; "whitespace" is any run of blanks.
@@ -125,6 +126,14 @@ def starts_as_number(cell: str) -> bool:
     """Whether a cell begins as a number does (``50 deg``, ``0.06l``): a value mistyped, not
     text."""
     return _NUMBER_START.match(cell.strip()) is not None
+
+
+def trailer_notes(path: Path, skipped: list[int]) -> tuple[str, ...]:
+    """The note on the lines skipped after the data (instrument metadata), if any."""
+    if not skipped:
+        return ()
+    span = f"line {skipped[0]}" if len(skipped) == 1 else f"lines {skipped[0]}-{skipped[-1]}"
+    return (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
 
 
 def looks_numeric(cell: str) -> bool:
