@@ -44,10 +44,9 @@ from ._table import (
     Numbers,
     check_names,
     decode,
+    is_text,
     lines,
-    looks_numeric,
     split,
-    starts_as_number,
     trailer_notes,
 )
 
@@ -286,9 +285,7 @@ def _split(
         if header is None:
             header, header_line = stripped, line
             continue
-        first = split(stripped, _delimiter(header))[0]
-        # an empty cell, or one that begins as a number (50 deg): a bad row, not text
-        text_line = bool(first) and not looks_numeric(first) and not starts_as_number(first)
+        text_line = is_text(split(stripped, _delimiter(header))[0])
         if trailer and not text_line:
             raise MeasurementError(
                 f"{path}, line {line}: a data row after line {trailer[0]}, which follows a "

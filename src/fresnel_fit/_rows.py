@@ -24,7 +24,7 @@ import numpy as np
 from ._blocks import line_ends
 from ._columns import Column, checked_unit, unit_of
 from ._plain import block_mark, plain_rows
-from ._table import MeasurementError, Numbers, lines, looks_numeric, split, starts_as_number
+from ._table import MeasurementError, Numbers, is_text, lines, looks_numeric, split
 
 __all__ = ["Rows"]
 
@@ -56,6 +56,7 @@ class Rows:
         self.count = 0
         self.first = True  # no row read yet: the next may be a units row
         self.after_blank = False  # the last line read was blank
+        self.first_used = min(c.index for c in used)  # where a line shows data or text
         self.trailer: list[int] = []  # the lines of text after the data, skipped
 
     def add(self, number: int, block: bytes) -> None:
@@ -111,8 +112,10 @@ class Rows:
 
     def _trailing(self, number: int, cells: list[str]) -> bool:
         """Whether a line belongs to the text after the data (module docstring)."""
+        if not self.trailer and (not self.after_blank or not self.count):
+            return False
         data = self._data_like(cells)
-        if not self.trailer and (data or not self.after_blank or not self.count):
+        if not self.trailer and data:
             return False
         if data:
             raise MeasurementError(
@@ -129,11 +132,10 @@ class Rows:
         row's checks then judge. A text column the reader ignores (a sample's name) does not
         make a row metadata, and a row with a bad cell is refused by those checks, never
         skipped."""
-        first = min(c.index for c in self.used)
-        if first >= len(cells):
+        if self.first_used >= len(cells):
             return False
-        cell = cells[first]
-        return looks_numeric(cell) or starts_as_number(cell) or _not_measured(cell)
+        cell = cells[self.first_used]
+        return not is_text(cell) or _not_measured(cell)
 
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width

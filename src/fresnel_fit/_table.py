@@ -18,12 +18,12 @@ __all__ = [
     "MeasurementError",
     "Numbers",
     "decode",
+    "is_text",
     "lines",
     "looks_numeric",
     "normal_delimiter",
     "quoted",
     "split",
-    "starts_as_number",
     "trailer_notes",
 ]
 
@@ -122,10 +122,12 @@ def split(line: str, delimiter: str) -> list[str]:
     return [c.strip() for c in cells]
 
 
-def starts_as_number(cell: str) -> bool:
-    """Whether a cell begins as a number does (``50 deg``, ``0.06l``): a value mistyped, not
-    text."""
-    return _NUMBER_START.match(cell.strip()) is not None
+def is_text(cell: str) -> bool:
+    """Whether a cell is text: not empty, no number, and not what begins as one (``50 deg``,
+    ``0.06l``: a value mistyped). After a blank line below the data, text starts the
+    metadata an instrument writes there."""
+    stripped = cell.strip()
+    return bool(stripped) and not looks_numeric(stripped) and not _NUMBER_START.match(stripped)
 
 
 def trailer_notes(path: Path, skipped: list[int]) -> tuple[str, ...]:
