@@ -439,6 +439,28 @@ def test_a_metadata_line_of_a_wavelength_before_the_header_stays_metadata(tmp_pa
 
 
 @pytest.mark.parametrize(
+    "metadata",
+    ["Angle,45", "AOI (deg);45", "Theta (deg),45\nWavelength (nm),633", "AOI,45\n\n# goniometer"],
+)
+def test_a_metadata_line_named_like_a_header_is_metadata_when_the_header_follows(
+    tmp_path, metadata
+):
+    """``Angle,45`` reads as a header (an angle, and R at 45 nm): where it cannot read the
+    file and the header stands below it, past lines of text only, it was metadata."""
+    plain = ff.read_measurements(_write(tmp_path / "p.csv", PLAIN))
+    data = ff.read_measurements(_write(tmp_path / "m.csv", metadata + "\n" + PLAIN))
+    np.testing.assert_array_equal(data.curves[0].R, plain.curves[0].R)
+    header = metadata.count("\n") + 2
+    assert f"before the header on line {header} skipped" in data.notes[0]
+
+
+def test_a_second_header_after_data_rows_is_no_header(tmp_path):
+    text = "Angle,45\n10,0.04\ntheta_deg,R\n10,0.04\n20,0.05\n"
+    with pytest.raises(ff.MeasurementError, match="line 3, column Angle"):
+        ff.read_measurements(_write(tmp_path / "m.csv", text))
+
+
+@pytest.mark.parametrize(
     ("header", "words"),
     [
         ("wavelength_nm,R_20deg,R_95deg", "column R_95deg: angle 95 is outside [0, 90]"),
@@ -511,6 +533,35 @@ def test_metadata_after_the_data_is_skipped_but_never_data(tmp_path):
     assert len(data.curves[0].theta_deg) == 2 and "lines 5-7 after the data" in data.notes[0]
     with pytest.raises(ff.MeasurementError, match="line 8: a data row after line 5"):
         ff.read_ellipsometry(_write(tmp_path / "e.csv", psi + trailer + "60,500,22,120\n"))
+
+
+def test_summary_rows_of_a_spreadsheet_are_skipped_and_named(tmp_path):
+    """Rows that an ignored column labels Mean or Std hold no measurement: skipped, with a
+    note naming each, wherever they stand; a row whose label only mentions one is data."""
+    rows = "".join(f"BK7,{t:g},{r:g}\n" for t, r in zip(THETA, R, strict=True))
+    text = "sample,theta_deg,R\n" + rows + "Mean,40,0.131\n" + rows + "\n Std. Dev. ,20,0.1\n"
+    data = ff.read_measurements(_write(tmp_path / "s.csv", text))
+    np.testing.assert_array_equal(data.curves[0].R, R + R)
+    [note] = [n for n in data.notes if "summary rows" in n]
+    first = len(THETA) + 2
+    assert f"line {first}: 'Mean' in column 'sample'" in note
+    assert f"line {2 * first}: 'Std. Dev.' in column 'sample'" in note
+    data = ff.read_measurements(_write(tmp_path / "s.csv", text.replace("Mean", "mean of 3")))
+    assert len(data.curves[0].R) == 2 * len(THETA) + 1
+
+
+def test_a_text_column_naming_two_samples_is_a_warning(tmp_path):
+    """Rows of two samples in one file are read as one sample's: said, not left silent; one
+    sample's name on every row, or a comment on a row or two, is no warning."""
+    rows = {s: "".join(f"{s},{t:g},{r:g}\n" for t, r in zip(THETA, R, strict=True)) for s in "AB"}
+    data = ff.read_measurements(
+        _write(tmp_path / "s.csv", "sample,theta_deg,R\n" + rows["A"] + rows["B"])
+    )
+    [warning] = data.warnings
+    assert "column 'sample' labels groups of rows ('A', 'B')" in warning and "own file" in warning
+    notes = ["scratched", "dusty", "", "", ""]
+    text = "sample,theta_deg,R,note\n" + _rows(["A"] * 5, THETA, R, notes, fmt="{}")
+    assert not ff.read_measurements(_write(tmp_path / "s.csv", text)).warnings
 
 
 def test_sigma_larger_than_the_spread_of_r_is_a_warning(tmp_path):

@@ -17,7 +17,7 @@ import numpy as np
 
 from ._blocks import Lines, open_source
 from ._columns import KNOWN_NAMES, Column, Layout, header_columns, layout_of, names, parse_name
-from ._rows import Rows
+from ._rows import Rows, group_warnings, summary_notes
 from ._table import (
     DELIMITERS,
     MeasurementError,
@@ -116,12 +116,19 @@ class _Header:
     skipped: tuple[int, ...]  # lines before it that are not data (instrument metadata)
 
 
+def _header_cells(stripped: str, given: _Given) -> tuple[list[str], str] | None:
+    """A line's cells and delimiter where it is a header (:func:`_is_header`)."""
+    for d in [given.delimiter] if given.delimiter else DELIMITERS:
+        cells = _trimmed(split(stripped, d))
+        if _is_header(cells, given.mapped):
+            return cells, d
+    return None
+
+
 def _find_header(
     path: Path,
     numbered: Iterable[tuple[int, str]],
-    delimiter: str | None,
-    skip_rows: int,
-    mapped: Mapping[str, str],
+    given: _Given,
     on_comment: Callable[[int, str], None],
 ) -> _Header:
     """The first line that names angles and reflectances, before any line of numbers;
@@ -130,23 +137,22 @@ def _find_header(
     skipped: list[int] = []
     for number, line in numbered:
         stripped = line.strip()
-        if number <= skip_rows or not stripped:
+        if number <= given.skip_rows or not stripped:
             continue
         if stripped.startswith("#"):
             on_comment(number, stripped)
             continue
+        found = None if number <= given.metadata else _header_cells(stripped, given)
+        if found is not None:
+            return _Header(number, *found, tuple(skipped))
         first = first or (number, stripped)
-        for d in [delimiter] if delimiter else DELIMITERS:
-            cells = _trimmed(split(stripped, d))
-            if _is_header(cells, mapped):
-                return _Header(number, cells, d, tuple(skipped))
-        if skip_rows or _numeric(stripped, delimiter):
+        if given.skip_rows or _numeric(stripped, given.delimiter):
             break
         skipped.append(number)
     if first is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
     number, stripped = first
-    d = delimiter or _most_cells(stripped)
+    d = given.delimiter or _most_cells(stripped)
     cells = _trimmed(split(stripped, d))
     for position, cell in enumerate(cells, start=1):
         if looks_numeric(cell):
@@ -218,26 +224,54 @@ def read_measurements(
     path = Path(path)
     if skip_rows < 0:
         raise MeasurementError(f"{path}: skip_rows must be >= 0, got {skip_rows}")
-    mapped = _mapping(path, columns or {})
-    source = open_source(path, encoding)
+    given = _Given(
+        normal_delimiter(delimiter), decimal, encoding, _mapping(path, columns or {}), skip_rows
+    )
+    options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
+    try:
+        return _read(path, given, polarization, strict, options)
+    except MeasurementError:
+        later = None if skip_rows else _later_header(path, given)
+        if later is None:
+            raise
+    # a metadata line named like a header ("Angle,45") stood before the header
+    return _read(path, given._replace(metadata=later - 1), polarization, strict, options)
+
+
+class _Given(NamedTuple):
+    """How the file is laid out, as far as the caller said."""
+
+    delimiter: str | None
+    decimal: str | None
+    encoding: str | None
+    mapped: Mapping[str, str]
+    skip_rows: int
+    metadata: int = 0  # lines up to this one that are not blank or comments are metadata
+
+
+def _read(
+    path: Path, given: _Given, polarization: str | None, strict: bool, options: dict[str, Any]
+) -> Measurements:
+    source = open_source(path, given.encoding)
     n_i = _NI(path)
     numbered = Lines(source.blocks())
-    header = _find_header(path, numbered, normal_delimiter(delimiter), skip_rows, mapped, n_i)
-    found, ignored = header_columns(path, header.line, header.cells, mapped, strict)
+    header = _find_header(path, numbered, given, n_i)
+    found, ignored = header_columns(path, header.line, header.cells, given.mapped, strict)
     layout = layout_of(f"{path}, line {header.line}", found, polarization)
     used = _used(layout)
-    numbers = Numbers(path, decimal, header.delimiter)
+    numbers = Numbers(path, given.decimal, header.delimiter)
     rows = Rows(path, header.cells, header.delimiter, used, numbers, n_i, source.lines)
     for number, block in numbered.rest():
         rows.add(number, block)
     if not rows.count:
         raise MeasurementError(f"{path}: no data rows after the header on line {header.line}")
     values, row_lines = rows.values()
-    options = {"percent": percent, "radians": radians, "r_tolerance": r_tolerance}
     curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
     notes = _notes(path, header, ignored, layout) + trailer_notes(path, rows.trailer)
+    notes += summary_notes(path, rows.summaries)
     notes += _empty_cells(path, layout, values)
-    warnings = tuple(w for c in curves for w in _sigma_warnings(path, layout, c))
+    warnings = group_warnings(path, header.cells, rows.labels)
+    warnings += [w for c in curves for w in _sigma_warnings(path, layout, c)]
     return Measurements(
         path=str(path),
         polarization=layout.polarization,
@@ -245,9 +279,32 @@ def read_measurements(
         n_i_line=n_i.line,
         curves=curves,
         notes=notes,
-        warnings=warnings,
+        warnings=tuple(warnings),
         digest=source.digest,
     )
+
+
+#: How far below the line taken for the header another header may stand, past lines of text.
+_HEADER_REACH = 10
+
+
+def _later_header(path: Path, given: _Given) -> int | None:
+    """The line of a second header in the lines of text after the first (of a file that the
+    first could not read): the first was metadata. None where there is none."""
+    first: int | None = None
+    for number, line in Lines(open_source(path, given.encoding).blocks()):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        if first is not None and (
+            number > first + _HEADER_REACH or _numeric(stripped, given.delimiter)
+        ):
+            return None
+        if _header_cells(stripped, given) is not None:
+            if first is not None:
+                return number
+            first = number
+    return None
 
 
 class _NI:

@@ -12,10 +12,17 @@ a line after a blank line whose first used column holds no number (text: ``Colle
 Time: ...``) ends the data, and it and the lines after it are skipped (``trailer``), unless
 one of them starts as a data row again, whatever its number of cells, which is refused: a
 table is never cut short.
+
+Spreadsheets add summary rows under a group (``Mean``, ``Std`` in a sample column the reader
+ignores, numbers in the used ones): such a row is skipped and named in a note
+(``summaries``), since its numbers are not a measurement. Where such a column's text parts
+the rows into groups (two samples' names), the reader warns: it reads every row as one
+sample's.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,9 +31,9 @@ import numpy as np
 from ._blocks import line_ends
 from ._columns import Column, checked_unit, unit_of
 from ._plain import block_mark, plain_rows
-from ._table import MeasurementError, Numbers, is_text, lines, looks_numeric, split
+from ._table import MeasurementError, Numbers, is_text, lines, looks_numeric, quoted, split
 
-__all__ = ["Rows"]
+__all__ = ["Rows", "group_warnings", "summary_notes"]
 
 #: Quantities whose cells may be left empty (or ``nan``, ``NA``) where nothing was measured: an
 #: instrument that measures s and p at different angles, or skips a reading.
@@ -58,6 +65,11 @@ class Rows:
         self.after_blank = False  # the last line read was blank
         self.first_used = min(c.index for c in used)  # where a line shows data or text
         self.trailer: list[int] = []  # the lines of text after the data, skipped
+        read = {c.index for c in used}
+        self.ignored = [i for i in range(self.width) if i not in read]
+        self.summaries: list[tuple[int, str]] = []  # (line, label) of summary rows, skipped
+        # the text each ignored column holds in the rows read, and on how many rows (a few)
+        self.labels: dict[int, dict[str, int]] = {i: {} for i in self.ignored}
 
     def add(self, number: int, block: bytes) -> None:
         """The rows of a block whose first line is ``number``."""
@@ -108,6 +120,10 @@ class Rows:
             if self._trailing(line_number, cells):
                 continue
             self.after_blank = False
+            label = self._summary_label(cells)
+            if label:
+                self.summaries.append((line_number, label))
+                continue
             self._row(line_number, cells)
 
     def _trailing(self, number: int, cells: list[str]) -> bool:
@@ -137,6 +153,13 @@ class Rows:
         cell = cells[self.first_used]
         return not is_text(cell) or _not_measured(cell)
 
+    def _summary_label(self, cells: list[str]) -> str | None:
+        """``column 'label'`` where an ignored column labels the row a summary (``Mean``)."""
+        for i in self.ignored:
+            if i < len(cells) and _summary_word(cells[i]):
+                return f"{quoted(cells[i])} in column {quoted(self.header[i])}"
+        return None
+
     def _row(self, number: int, cells: list[str]) -> None:
         width = self.width
         if len(cells) > width and not any(cells[width:]):
@@ -159,6 +182,8 @@ class Rows:
                 self.store[j, self.count] = self.numbers(cell, where, column.name)
         self.lines[self.count] = number
         self.count += 1
+        for i in self.ignored:
+            _count_label(self.labels[i], cells[i].strip())
 
 
 def _ends_blank(block: bytes) -> bool:
@@ -174,6 +199,53 @@ NOT_MEASURED = frozenset({"nan", "-nan", "na", "n/a", "#n/a"})
 def _not_measured(cell: str) -> bool:
     text = cell.strip()
     return not text or text.casefold() in NOT_MEASURED
+
+
+#: The labels of a spreadsheet's summary rows, letters only and casefolded (``Std. dev.``).
+SUMMARY_WORDS = frozenset(
+    {"mean", "average", "avg", "median", "std", "stdev", "stddev", "standarddeviation", "sd"}
+    | {"sem", "stderr", "standarderror", "var", "variance", "rms", "cv", "min", "max"}
+    | {"minimum", "maximum", "range", "sum", "total", "count"}
+)
+
+
+def _summary_word(cell: str) -> bool:
+    return re.sub(r"[^a-z]", "", cell.casefold()) in SUMMARY_WORDS
+
+
+#: The labels of a column counted, at most: enough to see groups of rows.
+_LABELS = 16
+
+
+def _count_label(counts: dict[str, int], cell: str) -> None:
+    if cell and is_text(cell) and (cell in counts or len(counts) < _LABELS):
+        counts[cell] = counts.get(cell, 0) + 1
+
+
+def group_warnings(path: Path, header: list[str], labels: dict[int, dict[str, int]]) -> list[str]:
+    """A warning for each ignored column whose text parts the rows into groups (a sample
+    column naming two samples): the reader reads every row as one sample's."""
+    warnings = []
+    for i, counts in labels.items():
+        groups = [name for name, rows in counts.items() if rows > 1]  # not a row's comment
+        if len(groups) < 2:
+            continue
+        names = ", ".join(quoted(name) for name in groups[:3])
+        more = ", ..." if len(groups) > 3 else ""
+        warnings.append(
+            f"{path}: column {quoted(header[i])} labels groups of rows ({names}{more}), "
+            "all read as one sample's; if they are different samples, give each its own file"
+        )
+    return warnings
+
+
+def summary_notes(path: Path, summaries: list[tuple[int, str]]) -> tuple[str, ...]:
+    """The note on the summary rows skipped, if any (at most three named)."""
+    if not summaries:
+        return ()
+    named = "; ".join(f"line {line}: {label}" for line, label in summaries[:3])
+    more = f"; and {len(summaries) - 3} more" if len(summaries) > 3 else ""
+    return (f"{path}: summary rows skipped, not measurements ({named}{more})",)
 
 
 def _units_row(cells: list[str]) -> bool:
