@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import mpmath
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import fresnel_fit as ff
@@ -373,20 +373,29 @@ def test_reflectance_is_a_fraction(c, n, k, n_i):
 def test_unpolarized_conductor_is_the_mean_of_s_and_p(c, n, k, n_i):
     """The unpolarised form (the parallelogram law: 1 + R_p / R_s = 2 W A / D_q) against the
     mean of R_s and R_p, which are computed from the squared denominators instead."""
-    r_s, r_p = (float(ff.conductor(c, n, k, n_i=n_i, polarization=p)) for p in ("s", "p"))
     r = float(ff.conductor(c, n, k, n_i=n_i))
+    means = _means_of_s_and_p_beside(lambda x, p: ff.conductor(x, n, k, n_i=n_i, polarization=p), c)
     beyond_range = n == n_i and 0 < k < 1e-150 * n_i  # the documented NaN, in all three
-    assert r == pytest.approx(0.5 * (r_s + r_p), abs=1e-14) or (
-        beyond_range and np.isnan([r, r_s, r_p]).all()
-    )
+    assert min(means) - 1e-14 <= r <= max(means) + 1e-14 or (
+        beyond_range and np.isnan([r, *means]).all()
+    ), means
+
+
+def _means_of_s_and_p_beside(model, c):
+    """The mean of R_s and R_p at ``c`` and a few ulps either side: beside a critical angle
+    R has an infinite slope, and two forms may agree only within its change there."""
+    near = [c * (1 - 4e-16), c, min(c * (1 + 4e-16), 1.0)]
+    return [0.5 * (float(model(x, "s")) + float(model(x, "p"))) for x in near]
 
 
 @settings(max_examples=300, deadline=None)
 @given(c=cosines, n=indices, n_i=st.floats(0.5, 3.0))
+@example(c=0.7075188384102206, n=0.5, n_i=0.7075188384102206)  # 1.4e-14 off, at the cusp
 def test_unpolarized_dielectric_is_the_mean_of_s_and_p(c, n, n_i):
     """The one-quotient unpolarised form against the mean of the two quotients."""
-    r_s, r_p = (float(ff.dielectric(c, n, n_i=n_i, polarization=p)) for p in ("s", "p"))
-    assert float(ff.dielectric(c, n, n_i=n_i)) == pytest.approx(0.5 * (r_s + r_p), abs=1e-14)
+    r = float(ff.dielectric(c, n, n_i=n_i))
+    means = _means_of_s_and_p_beside(lambda x, p: ff.dielectric(x, n, n_i=n_i, polarization=p), c)
+    assert min(means) - 1e-14 <= r <= max(means) + 1e-14, means
 
 
 @settings(max_examples=300, deadline=None)
