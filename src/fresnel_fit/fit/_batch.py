@@ -28,6 +28,9 @@ from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
 
 #: Largest chunk: one compiled shape for any large batch, bounded memory.
 CHUNK = 512
+#: Smallest chunk of more than one curve: batches of 2 to 16 curves, and a few curves' other
+#: basins, share one compiled shape; the padding's work is small beside a call's own cost.
+MIN_CHUNK = 16
 #: Steps of the first round of a batch of more than one chunk.
 ROUND_STEPS = 5
 #: Chunk size of the later rounds.
@@ -200,8 +203,9 @@ def _device_count() -> int:
 
 
 def _chunk_size(flat: int, limit: int) -> int:
-    """A power of two (so few shapes are compiled), whole curves per device."""
-    size = 1
+    """A power of two from ``MIN_CHUNK`` (so few shapes are compiled), whole curves per
+    device."""
+    size = min(MIN_CHUNK, limit)
     while size < min(flat, limit):
         size *= 2
     devices = _device_count()
