@@ -20,11 +20,15 @@ def pytest_configure(config: pytest.Config) -> None:
     the others. A new, empty folder each run, so every run still compiles everything once."""
     if not hasattr(config, "workerinput"):  # the controller, or a run without workers
         folder = tempfile.mkdtemp(prefix="fresnel-fit-tests-jax-cache-")
-        os.environ["FRESNEL_FIT_CACHE_DIR"] = folder  # inherited by workers and subprocesses
+        # inherited by workers and subprocesses: the CLI's variable, and JAX's own for the
+        # processes that only import the library (notebooks' kernels, the two-process test)
+        os.environ["FRESNEL_FIT_CACHE_DIR"] = os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+        os.environ[_MIN_TIME] = "0"
         config.stash[_CACHE] = folder
     folder = os.environ["FRESNEL_FIT_CACHE_DIR"]
     jax.config.update("jax_compilation_cache_dir", folder)  # type: ignore[no-untyped-call]
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # type: ignore[no-untyped-call]
+    # every program, however quick to compile: the workers compile many of the same ones
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # type: ignore[no-untyped-call]
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
@@ -34,3 +38,4 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 _CACHE = pytest.StashKey[str]()
+_MIN_TIME = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"

@@ -1,6 +1,7 @@
 """Fitting: recovery of noise-free parameters, calibrated error bars, batches, flags."""
 
 import dataclasses
+import functools
 import subprocess
 import sys
 
@@ -254,17 +255,19 @@ def test_an_xla_that_refuses_the_options_gets_its_defaults(monkeypatch):
     from fresnel_fit.fit import _batch, _shared
 
     monkeypatch.setattr(_compile, "options", lambda extra=None: {"xla_no_such_option": True})
-    caches = (_batch._program, _shared._joint_program, _shared._summary_program)
-    for cache in caches:
-        cache.cache_clear()
+    # programs of their own for this test, leaving the other tests' compiled ones cached
+    for module, name in (
+        (_batch, "_program"),
+        (_shared, "_joint_program"),
+        (_shared, "_summary_program"),
+    ):
+        monkeypatch.setattr(module, name, functools.lru_cache(getattr(module, name).__wrapped__))
     fit = ff.fit_ior(THETA[::3], _curves(1.5, 0.0)[::3])
     np.testing.assert_allclose(fit["n"], 1.5, rtol=1e-8)
     two = np.stack([_curves(1.5, 0.0)[::3], _curves(1.5, 0.0)[::3] * 0.97])
     shared = ff.fit_ior(THETA[::3], two, free_scale=True, shared=("n",))
     np.testing.assert_allclose(shared["n"], 1.5, rtol=1e-8)
     np.testing.assert_allclose(shared["scale"], [1.0, 0.97], rtol=1e-8)
-    for cache in caches:
-        cache.cache_clear()
 
 
 def test_near_normal_angles_are_flagged_not_reported_as_precise():

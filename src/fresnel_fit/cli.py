@@ -342,13 +342,16 @@ def _bench_command(args: argparse.Namespace) -> int:
 def _enable_compilation_cache() -> None:
     """Keep compiled fits between runs of the command (never done by the library itself).
 
-    ``FRESNEL_FIT_CACHE_DIR`` chooses the folder; an empty value turns the cache off.
+    ``FRESNEL_FIT_CACHE_DIR`` chooses the folder; an empty value turns the cache off. Programs
+    that compile in under 0.5 s are not kept, unless JAX's own
+    ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` says otherwise.
     """
     default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fresnel-fit"
     folder = os.environ.get("FRESNEL_FIT_CACHE_DIR", str(default))
     if folder:
         jax.config.update("jax_compilation_cache_dir", folder)  # type: ignore[no-untyped-call]
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # type: ignore[no-untyped-call]
+        if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # type: ignore[no-untyped-call]
 
 
 def _check_environment() -> None:
