@@ -76,3 +76,29 @@ def test_the_command_refuses_a_bad_vector_width_in_one_line(monkeypatch, capsys,
     assert status == 2 and not out.exists() and captured.out == ""
     assert captured.err.count("\n") == 1
     assert f"{_compile.VECTOR_WIDTH_VARIABLE}='wide'" in captured.err and "512" in captured.err
+
+
+@pytest.mark.parametrize(("variable", "kept"), [(None, 0.5), ("2.5", 0.0)])
+def test_the_command_keeps_programs_of_half_a_second_unless_jax_is_told_otherwise(
+    monkeypatch, tmp_path, variable, kept
+):
+    """The command's cache threshold is 0.5 s; where JAX's own variable is set, JAX has read
+    it and the command leaves it (here the tests' 0.0 stands for what JAX read)."""
+    from fresnel_fit.cli import _enable_compilation_cache
+
+    name = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"
+    setting = "jax_persistent_cache_min_compile_time_secs"
+    before = getattr(jax.config, setting)
+    folder = jax.config.jax_compilation_cache_dir or str(tmp_path)  # the run's: left as it is
+    monkeypatch.setenv("FRESNEL_FIT_CACHE_DIR", folder)
+    if variable is None:
+        monkeypatch.delenv(name, raising=False)
+    else:
+        monkeypatch.setenv(name, variable)
+    jax.config.update(setting, 0.0)
+    try:
+        _enable_compilation_cache()
+        assert getattr(jax.config, setting) == kept
+        assert jax.config.jax_compilation_cache_dir == folder
+    finally:
+        jax.config.update(setting, before)
