@@ -22,6 +22,7 @@ sample's.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -156,7 +157,7 @@ class Rows:
     def _summary_label(self, cells: list[str]) -> str | None:
         """``column 'label'`` where an ignored column labels the row a summary (``Mean``)."""
         for i in self.ignored:
-            if i < len(cells) and _summary_word(cells[i]):
+            if i < len(cells) and _label_kind(cells[i]) == _SUMMARY:
                 return f"{quoted(cells[i])} in column {quoted(self.header[i])}"
         return None
 
@@ -183,7 +184,7 @@ class Rows:
         self.lines[self.count] = number
         self.count += 1
         for i in self.ignored:
-            _count_label(self.labels[i], cells[i].strip())
+            _count_label(self.labels[i], cells[i])
 
 
 def _ends_blank(block: bytes) -> bool:
@@ -209,8 +210,16 @@ SUMMARY_WORDS = frozenset(
 )
 
 
-def _summary_word(cell: str) -> bool:
-    return re.sub(r"[^a-z]", "", cell.casefold()) in SUMMARY_WORDS
+_NONE, _LABEL, _SUMMARY = range(3)
+
+
+@functools.lru_cache(maxsize=1024)
+def _label_kind(cell: str) -> int:
+    """What an ignored column's cell says of its row: nothing (empty, a number), a label (a
+    sample's name), or a summary row's label; cached, as a column repeats its labels."""
+    if not is_text(cell):
+        return _NONE
+    return _SUMMARY if re.sub(r"[^a-z]", "", cell.casefold()) in SUMMARY_WORDS else _LABEL
 
 
 #: The labels of a column counted, at most: enough to see groups of rows.
@@ -218,8 +227,10 @@ _LABELS = 16
 
 
 def _count_label(counts: dict[str, int], cell: str) -> None:
-    if cell and is_text(cell) and (cell in counts or len(counts) < _LABELS):
-        counts[cell] = counts.get(cell, 0) + 1
+    if cell in counts:
+        counts[cell] += 1
+    elif len(counts) < _LABELS and _label_kind(cell) == _LABEL:
+        counts[cell] = 1
 
 
 def group_warnings(path: Path, header: list[str], labels: dict[int, dict[str, int]]) -> list[str]:
