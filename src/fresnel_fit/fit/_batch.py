@@ -29,7 +29,7 @@ from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
 #: Largest chunk: one compiled shape for any large batch, bounded memory.
 CHUNK = 512
 #: Smallest chunk of more than one curve: batches of 2 to 16 curves, and a few curves' other
-#: basins, share one compiled shape; the padding's work is small beside a call's own cost.
+#: basins, share one compiled shape (a compile costs seconds, the padding under a millisecond).
 MIN_CHUNK = 16
 #: Steps of the first round of a batch of more than one chunk.
 ROUND_STEPS = 5
