@@ -991,3 +991,53 @@ def test_cells_not_measured_are_read_as_instruments_write_them(tmp_path, content
     got = np.where(np.isnan(curve.R), -1.0, curve.R)
     want = np.where(np.equal(expected, None), -1.0, np.array(expected, dtype=object)).astype(float)
     np.testing.assert_array_equal(got, want)
+
+
+N_I_WRITTEN = [
+    "# n_i=1.33",
+    "# n_i = 1.33",
+    "# n_i: 1.33",
+    "# N_i=1.33",
+    "# n_i=1,33",  # a decimal comma: 1.33, never 1 followed by 33
+    "# n_i = 1,33;",
+    "# n_i;1,33",  # a spreadsheet's cells, commented
+    "n_i=1.33",  # a line of metadata before the header
+    "n_i,1.33",
+]
+
+
+@pytest.mark.parametrize("line", N_I_WRITTEN)
+def test_n_i_is_read_as_people_write_it(tmp_path, line):
+    data = ff.read_measurements(_write(tmp_path / "m.csv", line + "\n" + PLAIN))
+    assert (data.n_i, data.n_i_line) == (1.33, 1)
+    if not line.startswith("#"):  # skipped as metadata, and said to be read
+        assert any("line 1: n_i=1.33 read from it" in note for note in data.notes)
+    psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n65,500,21,110\n"
+    if line.startswith("#"):
+        assert ff.read_ellipsometry(_write(tmp_path / "e.csv", line + "\n" + psi)).n_i == 1.33
+
+
+@pytest.mark.parametrize(
+    ("lines", "message"),
+    [
+        ("# n_i=1.33\n# n_i=1.0\n", "line 2: n_i=1 contradicts n_i=1.33 on line 1"),
+        ("# n_i=1.33\nn_i=1.5\n", "line 2: n_i=1.5 contradicts n_i=1.33 on line 1"),
+        ("# n_i=water\n", "line 1: n_i='water' is not a number"),
+        ("# n_i=1.33nm\n", "line 1: n_i='1.33nm' is not a number"),
+        ("# n_i=\n", "line 1: n_i='' is not a number"),
+        ("# n_i=0\n", "line 1: n_i must be a finite number > 0"),
+    ],
+)
+def test_n_i_that_cannot_be_one_value_is_refused(tmp_path, lines, message):
+    with pytest.raises(ff.MeasurementError, match=message):
+        ff.read_measurements(_write(tmp_path / "m.csv", lines + PLAIN))
+    psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n"
+    if all(line.startswith("#") for line in lines.splitlines()):
+        with pytest.raises(ff.MeasurementError, match=message):
+            ff.read_ellipsometry(_write(tmp_path / "e.csv", lines + psi))
+
+
+def test_a_comment_naming_n_i_without_a_value_sets_nothing(tmp_path):
+    for line in ("# columns: theta, R, n_i, k", "# fitted n_i, k below"):
+        data = ff.read_measurements(_write(tmp_path / "m.csv", line + "\n" + PLAIN))
+        assert (data.n_i, data.n_i_line) == (1.0, None)

@@ -7,7 +7,6 @@ The file format is documented in :mod:`fresnel_fit.io`, which re-exports these n
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from ._columns import KNOWN_NAMES, Column, Layout, header_columns, layout_of, na
 from ._rows import Rows, group_warnings, summary_notes
 from ._table import (
     DELIMITERS,
+    IncidentIndex,
     MeasurementError,
     Numbers,
     looks_numeric,
@@ -39,7 +39,6 @@ SCALE_TOLERANCE = 0.25
 RADIANS_BELOW = 1.6
 #: Wavelengths in a nm column below this look like µm (EUV starts above 10 nm).
 MICRONS_BELOW = 10.0
-_N_I = re.compile(r"\bn_i\s*=\s*([^\s,;]+)")
 
 
 @dataclass(frozen=True)
@@ -129,10 +128,11 @@ def _find_header(
     path: Path,
     numbered: Iterable[tuple[int, str]],
     given: _Given,
-    on_comment: Callable[[int, str], None],
+    on_text: Callable[[int, str], None],
 ) -> _Header:
     """The first line that names angles and reflectances, before any line of numbers;
-    after ``skip_rows`` lines, the first line that is not a comment."""
+    after ``skip_rows`` lines, the first line that is not a comment. ``on_text`` reads each
+    comment and skipped line for settings (``n_i=1.33``)."""
     first: tuple[int, str] | None = None
     skipped: list[int] = []
     for number, line in numbered:
@@ -140,7 +140,7 @@ def _find_header(
         if number <= given.skip_rows or not stripped:
             continue
         if stripped.startswith("#"):
-            on_comment(number, stripped)
+            on_text(number, stripped)
             continue
         found = None if number <= given.metadata else _header_cells(stripped, given)
         if found is not None:
@@ -148,6 +148,7 @@ def _find_header(
         first = first or (number, stripped)
         if given.skip_rows or _numeric(stripped, given.delimiter):
             break
+        on_text(number, stripped)
         skipped.append(number)
     if first is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
@@ -253,7 +254,7 @@ def _read(
     path: Path, given: _Given, polarization: str | None, strict: bool, options: dict[str, Any]
 ) -> Measurements:
     source = open_source(path, given.encoding)
-    n_i = _NI(path)
+    n_i = IncidentIndex(path)
     numbered = Lines(source.blocks())
     header = _find_header(path, numbered, given, n_i)
     found, ignored = header_columns(path, header.line, header.cells, given.mapped, strict)
@@ -268,6 +269,8 @@ def _read(
     values, row_lines = rows.values()
     curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
     notes = _notes(path, header, ignored, layout) + trailer_notes(path, rows.trailer)
+    if n_i.line in header.skipped:  # a setting among the skipped lines is still read
+        notes += (f"{path}, line {n_i.line}: n_i={n_i.value:g} read from it",)
     notes += summary_notes(path, rows.summaries)
     notes += _empty_cells(path, layout, values)
     warnings = group_warnings(path, header.cells, rows.labels)
@@ -305,27 +308,6 @@ def _later_header(path: Path, given: _Given) -> int | None:
                 return number
             first = number
     return None
-
-
-class _NI:
-    """``# n_i=<value>`` comment lines: the incident medium (default 1)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path, self.value = path, 1.0
-        self.line: int | None = None
-
-    def __call__(self, number: int, stripped: str) -> None:
-        match = _N_I.search(stripped)
-        if not match:
-            return
-        where = f"{self.path}, line {number}"
-        try:
-            value = float(match.group(1))
-        except ValueError:
-            raise MeasurementError(f"{where}: n_i={match.group(1)!r} is not a number") from None
-        if not (math.isfinite(value) and value > 0):
-            raise MeasurementError(f"{where}: n_i must be a finite number > 0")
-        self.value, self.line = value, number
 
 
 def _mapping(path: Path, columns: Mapping[str, str]) -> dict[str, str]:

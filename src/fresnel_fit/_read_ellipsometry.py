@@ -40,6 +40,7 @@ import numpy as np
 from ._read import MICRONS_BELOW, RADIANS_BELOW
 from ._read_woollam import is_woollam, woollam_columns
 from ._table import (
+    IncidentIndex,
     MeasurementError,
     Numbers,
     check_names,
@@ -78,7 +79,6 @@ _ALIASES = {
 _ANGLE_UNITS = {"deg": 1.0, "degree": 1.0, "degrees": 1.0, "°": 1.0, "rad": 180.0 / np.pi}
 _LENGTH_UNITS = {"nm": 1.0, "um": 1000.0, "µm": 1000.0, "μm": 1000.0, "micron": 1000.0}
 _UNIT = re.compile(r"(.+?)\s*(?:[(\[]\s*(.*?)\s*[)\]]|/\s*(\S+))")
-_N_I = re.compile(r"\bn_i\s*=\s*([^\s,;]+)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -266,7 +266,7 @@ def _split(
 ) -> tuple[float, int | None, str, int, list[tuple[int, str]], list[int]]:
     """n_i and its line, the header and its line, the data rows, and the lines of text
     after the data (past a blank line, as the reflectance reader skips them)."""
-    n_i, n_i_line = 1.0, None
+    n_i = IncidentIndex(path)
     header: str | None = None
     header_line = 0
     rows: list[tuple[int, str]] = []
@@ -278,9 +278,7 @@ def _split(
             after_blank = True
             continue
         if stripped.startswith("#"):
-            match = _N_I.search(stripped)
-            if match:
-                n_i, n_i_line = _n_i(path, line, match.group(1)), line
+            n_i(line, stripped)
             continue
         if header is None:
             header, header_line = stripped, line
@@ -299,17 +297,7 @@ def _split(
         after_blank = False
     if header is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
-    return n_i, n_i_line, header, header_line, rows, trailer
-
-
-def _n_i(path: Path, line: int, text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value > 0):
-        raise MeasurementError(f"{path}, line {line}: n_i={text!r} must be a number > 0")
-    return value
+    return n_i.value, n_i.line, header, header_line, rows, trailer
 
 
 def _column(cell: str) -> tuple[str, float] | None:

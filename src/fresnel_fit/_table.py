@@ -15,6 +15,7 @@ from pathlib import Path
 
 __all__ = [
     "DELIMITERS",
+    "IncidentIndex",
     "MeasurementError",
     "Numbers",
     "decode",
@@ -35,6 +36,11 @@ _ALIASES = {
 }  # fmt: skip
 _NEWLINE = re.compile(r"\r\n|\r|\n")
 _NUMBER_START = re.compile(r"[+-]?\.?\d")
+#: ``n_i=1.33`` in a file's text, as people write it: ``n_i: 1.33``, ``N_i = 1,33``, and a
+#: spreadsheet's cells ``n_i;1,33`` (a delimiter only before a number: "n_i, k" sets nothing).
+_N_I = re.compile(r"\bn_i\s*(?:[=:]|[,;\t](?=\s*[+-]?[.,]?\d))\s*(\S*)", re.IGNORECASE)
+#: Its value: a plain decimal with either mark (``1,33`` is 1.33, never "1" then "33").
+_N_I_VALUE = re.compile(r"[+-]?(?:\d+(?:[.,]\d+)?|[.,]\d+)(?:[eE][+-]?\d+)?")
 
 
 def quoted(cell: str, limit: int = 40) -> str:
@@ -145,6 +151,44 @@ def looks_numeric(cell: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+class IncidentIndex:
+    """The incident medium's index that a file's text sets (``n_i=1.33``; 1 where none
+    does), and the line that set it. Every line that sets it must agree: two values would
+    leave the file's medium unknown, and the last silently winning is a wrong n."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.value = path, 1.0
+        self.line: int | None = None
+
+    def __call__(self, number: int, text: str) -> None:
+        """Read a comment, or a line of metadata before the header, for ``n_i``."""
+        match = _N_I.search(text)
+        if not match:
+            return
+        value = self._value(number, match.group(1))
+        if self.line is not None and value != self.value:
+            raise MeasurementError(
+                f"{self.path}, line {number}: n_i={value:g} contradicts n_i={self.value:g} on "
+                f"line {self.line}; keep the one that is right"
+            )
+        self.value, self.line = value, number
+
+    def _value(self, number: int, token: str) -> float:
+        found = _N_I_VALUE.match(token)
+        rest = token[found.end() :] if found else token
+        if found is None or (rest and (rest[0].isalnum() or rest[0] in "._")):
+            raise MeasurementError(
+                f"{self.path}, line {number}: n_i={quoted(token)} is not a number; write it "
+                "as n_i=1.33"
+            )
+        value = float(found.group().replace(",", "."))
+        if not (math.isfinite(value) and value > 0):
+            raise MeasurementError(
+                f"{self.path}, line {number}: n_i must be a finite number > 0, got {token!r}"
+            )
+        return value
 
 
 class Numbers:
