@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import csv
 import json
+import math
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -238,3 +240,50 @@ def test_a_reflectance_file_with_empty_cells_is_fitted_on_its_values_and_says_so
     assert code == 0 and "stack fit of reflectance (257 points" in out, out
     assert f"note: {data}: reflectance cells with no value (2 in R)" in err, err
     assert "film.thickness_nm = 247.0" in out
+
+
+def _rewritten(path: Path, to: Path, row: Callable[[list[float]], list[float]], keep: int) -> Path:
+    """The shipped psi/Delta file's first ``keep`` columns, each row through ``row``."""
+    lines = [x for x in path.read_text().splitlines() if not x.startswith("#")]
+    out = [",".join(lines[0].split(",")[:keep])]
+    out += [
+        ",".join(repr(v) for v in row([float(c) for c in x.split(",")])[:keep]) for x in lines[1:]
+    ]
+    to.write_text("\n".join(out) + "\n")
+    return to
+
+
+@pytest.mark.parametrize(
+    "misread",
+    [
+        lambda r: [r[0], r[1], r[2], r[3] - 180.0],  # tmm's Delta, 180 degrees from ours
+        lambda r: [r[0], r[1], r[2], math.radians(r[3])],  # Delta in radians, psi not
+    ],
+    ids=["delta + 180", "delta in radians"],
+)
+def test_a_misread_file_without_sigma_is_a_misfit(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    misread: Callable[[list[float]], list[float]],
+) -> None:
+    """Without sigma chi2 cannot be tested, but the residuals' signs can: a thickness fitted
+    to a misread file runs in long stretches of one sign and is never 'converged'."""
+    stack = str(STACKS / "oxide_film_fit.toml")
+    plain = _rewritten(PSI_DELTA, tmp_path / "plain.csv", lambda r: r, keep=4)
+    code, out, _ = _run(["fit", str(plain), "--stack", stack, "--json"], capsys)
+    assert code == 0 and not json.loads(out)[0]["misfit"]
+    bad = _rewritten(PSI_DELTA, tmp_path / "bad.csv", misread, keep=4)
+    code, out, _ = _run(["fit", str(bad), "--stack", stack, "--json"], capsys)
+    (summary,) = json.loads(out)
+    assert code == 1 and summary["misfit"] and summary["message"] != "converged"
+    assert "the residuals run in long stretches of one sign" in summary["reason"]
+
+
+def test_sigma_far_too_large_is_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    wide = _rewritten(
+        PSI_DELTA, tmp_path / "wide.csv", lambda r: [*r[:4], 100 * r[4], 100 * r[5]], 6
+    )
+    code, _, err = _run(["fit", str(wide), "--stack", str(STACKS / "oxide_film_fit.toml")], capsys)
+    assert code == 0 and "sigma may be in the wrong units or far too large" in err

@@ -271,6 +271,31 @@ def test_a_write_protected_results_file_is_refused(capsys, inputs, tmp_path, mon
     assert locked.read_text() == "kept\n"
 
 
+def test_a_file_without_write_permission_is_refused_for_root_too(capsys, inputs, tmp_path):
+    # root passes os.access; no write bit for anyone is the owner's word all the same
+    locked = tmp_path / "r.csv"
+    locked.write_text("kept\n")
+    locked.chmod(0o444)
+    status, _, err = _fit(capsys, inputs[0], "--out", locked)
+    assert status == 2 and "write-protected" in _one_line(err)
+    assert locked.read_text() == "kept\n"
+
+
+def test_a_file_that_holds_no_results_is_not_replaced(capsys, inputs, results, tmp_path):
+    """A measurement (not among this run's inputs) or any other data named by --out would be
+    lost: refused before fitting. An earlier run's results, and an empty file, are replaced."""
+    data = tmp_path / "other_sample.csv"
+    data.write_text("theta_deg,R\n10,0.04\n")
+    status, stdout, err = _fit(capsys, inputs[0], "--out", data)
+    assert status == 2 and stdout == "" and "is not a fresnel-fit results file" in _one_line(err)
+    assert data.read_text() == "theta_deg,R\n10,0.04\n"
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    for target in (_copy(results, tmp_path), empty):
+        status, _, _ = _fit(capsys, inputs[0], "--out", target)
+        assert status == 0 and target.read_text().startswith("# fresnel-fit results 1")
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root may write in any folder")
 def test_a_read_only_folder_is_refused(capsys, inputs, tmp_path):
     folder = tmp_path / "ro"

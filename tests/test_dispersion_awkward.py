@@ -11,7 +11,7 @@ import pytest
 import scipy.optimize
 
 import fresnel_fit as ff
-from dispersion_data import SIGMA, WAVELENGTHS, reflectance, silica
+from dispersion_data import SIGMA, WAVELENGTHS, measurements, reflectance, silica
 from fresnel_fit.io import Curve, Measurements
 
 d = ff.dispersion
@@ -127,3 +127,17 @@ def test_a_goniometer_zero_is_one_offset_for_every_wavelength() -> None:
     summary = fit.summary()
     assert summary["theta_offset_deg"] == offset and summary["theta_offset_stderr"] == err
     assert "theta_offset_deg" not in plain.summary()
+
+
+def test_a_small_scale_error_that_each_curve_passes_is_a_misfit_of_the_whole() -> None:
+    """A detector reading 0.3 % low biases n at every wavelength by several of its bands;
+    each curve's chi2 alone is probable, the joint fit's over 21 curves is not."""
+    data = measurements(silica(), sigma=SIGMA, seed=4)
+    low = tuple(Curve(c.theta_deg, 0.997 * c.R, c.sigma, c.wavelength_nm, ()) for c in data.curves)
+    fit = ff.fit_dispersion(
+        Measurements(data.path, data.polarization, 1.0, None, low), "sellmeier:2"
+    )
+    assert np.all(fit.result.p_value > 1e-3)  # no curve misfits on its own
+    assert fit.misfit and np.all(fit.result.misfit)
+    assert "over all 21 curves" in fit.reason and "try a free scale" in fit.reason
+    assert "joint chi2/dof" in fit.result.reason[0]

@@ -14,7 +14,10 @@ from typing import Any
 
 from ._write import OutputError
 
-__all__ = ["UsageError", "format_value", "plot_after_results", "read_options"]
+__all__ = ["CHI2_DOF_SMALL", "UsageError", "format_value", "plot_after_results", "read_options"]
+
+#: chi2/dof below this, with sigma given, says sigma is far larger than the scatter.
+CHI2_DOF_SMALL = 0.01
 
 
 class Interrupts:

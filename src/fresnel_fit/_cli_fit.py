@@ -10,11 +10,24 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._cli_common import INTERRUPTS, UsageError, format_value, plot_after_results, read_options
+from ._cli_common import (
+    CHI2_DOF_SMALL,
+    INTERRUPTS,
+    UsageError,
+    format_value,
+    plot_after_results,
+    read_options,
+)
 from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
 from ._report import advice, complete_record, flags
-from ._results_file import Input, ResultsFileError, read_results, resolved
+from ._results_file import (
+    Input,
+    ResultsFileError,
+    check_replaceable,
+    read_results,
+    resolved,
+)
 from ._resume import ResumePlan, plan_resume
 from ._write import check_output_path, output_lock
 from .fit._measurements import (
@@ -75,10 +88,6 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
         for warning in data.warnings:
             print(f"fresnel-fit fit: warning: {warning}", file=sys.stderr)
     return loaded
-
-
-#: chi2/dof below this, with sigma given, says sigma is far larger than the scatter.
-CHI2_DOF_SMALL = 0.01
 
 
 def _warn_small_chi2(records: list[dict[str, Any]]) -> None:
@@ -197,6 +206,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         for name, what in inputs:
             if _same_file(value, name):
                 raise UsageError(f"--{option} {value}: refusing to write over {what}")
+        if option == "out" and not args.resume:  # --resume reads it, and says what it is
+            check_replaceable(targets[option])
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(
             f"--out and --plot both name {args.out}: the plot would replace the results; "

@@ -13,7 +13,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._cli_common import UsageError, format_value, plot_after_results, read_options
+from ._cli_common import (
+    CHI2_DOF_SMALL,
+    UsageError,
+    format_value,
+    plot_after_results,
+    read_options,
+)
 from ._read import read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
 from ._results_file import write_results
@@ -132,6 +138,13 @@ def run(args: argparse.Namespace) -> int:
             fits.append((path, found))
         except ValueError as error:
             raise UsageError(str(error)) from None
+    for path, found in fits:
+        if found.chi2_dof < CHI2_DOF_SMALL:  # NaN (no sigma) compares False
+            print(
+                f"fresnel-fit fit: warning: {path}: chi2/dof = {found.chi2_dof:.2g} < "
+                f"{CHI2_DOF_SMALL:g}; sigma may be in the wrong units or far too large",
+                file=sys.stderr,
+            )
     if args.json:
         summaries = [{"file": path, **found.summary()} for path, found in fits]
         print(json.dumps(summaries, indent=2, allow_nan=False))

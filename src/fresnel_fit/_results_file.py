@@ -38,6 +38,7 @@ __all__ = [
     "Input",
     "ResultsFile",
     "ResultsFileError",
+    "check_replaceable",
     "check_spectrum_rows",
     "read_results",
     "write_results",
@@ -125,6 +126,7 @@ def write_results(
     for source in inputs:
         if target.exists() and os.path.samefile(target, source):
             raise OutputError(f"{target}: refusing to write results over the input file")
+    check_replaceable(target)
     records: Sequence[Mapping[str, Any]]
     records = results.records() if hasattr(results, "records") else list(results)
     text = format_results(records, options=options, curves=curves, metadata=metadata)
@@ -136,6 +138,25 @@ def write_results(
             f"{target}: a file name holds bytes that are not UTF-8 ({shown!r}); rename the file"
         ) from None
     atomic_write_bytes(target, data)
+
+
+def check_replaceable(target: Path) -> None:
+    """Refuse to replace a file that holds something other than results: a measurement
+    (of another run) or any other data would be lost. Results of an earlier run (with or
+    without their header), and an empty file, may be replaced."""
+    try:
+        with open(target, "rb") as f:
+            start = f.read(len(SIGNATURE) + 3)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError):
+        return  # nothing there, or check_output_path's to refuse
+    except OSError:
+        return  # unreadable: writing it is refused or succeeds on its own terms
+    start = start.removeprefix(b"\xef\xbb\xbf")
+    if start and not start.startswith((SIGNATURE.encode(), b"file,")):  # a header, or a bare one
+        raise OutputError(
+            f"{target}: exists and is not a fresnel-fit results file (it does not start with "
+            f"{SIGNATURE!r}), so writing would lose it; give another name or remove it first"
+        )
 
 
 def format_results(

@@ -59,7 +59,8 @@ def check_output_path(path: str | os.PathLike[str], option: str) -> Path:
             f"{option} {target}: not a regular file (a device, pipe or socket), which would be "
             "replaced; give a file name"
         )
-    if mode is not None and not os.access(target, os.W_OK):
+    # no write bit for anyone is write-protected for root too, whom os.access lets write
+    if mode is not None and (not mode & 0o222 or not os.access(target, os.W_OK)):
         raise OutputError(
             f"{option} {target}: the file is write-protected; make it writable or give another name"
         )

@@ -20,13 +20,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
+import scipy.special
 
 from .._compile import jit
 from ..fit._api import fit
 from ..fit._measurements import _padded
 from ..fit._model import CONDUCTOR, DIELECTRIC, incidence_cos
 from ..fit._one import VAGUE
-from ..fit._result import AMBIGUOUS_DELTA, FitResult
+from ..fit._result import AMBIGUOUS_DELTA, MISFIT_P, FitResult
 from ..io import Measurements
 from ._base import Dispersion
 from ._model import as_model, from_spec
@@ -425,7 +426,10 @@ def _apart(
     n_band = np.maximum(found.n_stderr, 1e-9 * np.abs(found.n))
     k_band = np.maximum(found.k_stderr, 1e-9 * np.abs(found.k) + 1e-12)
     gap = np.maximum(np.abs(one.real - other.real) / n_band, np.abs(one.imag - other.imag) / k_band)
-    return bool(np.nanmax(gap) > 3)
+    judged = np.isfinite(gap)
+    if not judged.any():  # no band to judge by (NaN error bars): distinct spectra are apart
+        return bool(np.any(np.abs(one - other) > 1e-6 * np.abs(other)))
+    return bool(gap[judged].max() > 3)
 
 
 def _at(found: DispersionFit, values: Mapping[str, float], w: float) -> str:
@@ -494,7 +498,7 @@ def _summarise(
         bic=float(bic),
         converged=bool(np.all(result.converged)),
         poorly_determined=bool(np.any(result.poorly_determined)),
-        reason=_reason(result, wavelength),
+        reason=_reason(result, wavelength, _joint_p(sse, dof, absolute), sse / dof),
         wavelength_nm=wavelength,
         n=n,
         n_stderr=n_err,
@@ -516,13 +520,24 @@ def _remedy(result: FitResult) -> str:
     return "a free scale (free_scale=True, --free-scale), " + remedy
 
 
-def _reason(result: FitResult, wavelength: np.ndarray) -> str:
-    """The joint fit's flags in one line: at how many curves the model misfits (the worst
-    named, with the fix), then each distinct reason of the curves' other flags. The
-    curves' own reasons each carry their numbers, so joined they would be one a curve."""
+def _joint_p(sse: float, dof: int, absolute: bool) -> float:
+    """The probability of a chi2 above the joint fit's (NaN without absolute sigma)."""
+    return float(scipy.special.gammaincc(dof / 2, sse / 2)) if absolute else float("nan")
+
+
+def _reason(result: FitResult, wavelength: np.ndarray, p: float, chi2_dof: float) -> str:
+    """The joint fit's flags in one line: that the model misfits the whole (its chi2), or
+    at how many curves it misfits (the worst named), with the fix; then each distinct
+    reason of the curves' other flags. The curves' own reasons each carry their numbers,
+    so joined they would be one a curve."""
     misfit = np.asarray(result.misfit, bool)
     parts = []
-    if misfit.any():
+    if p < MISFIT_P:  # NaN compares False
+        parts.append(
+            f"the model does not describe the data: chi2/dof = {chi2_dof:.3g} over all "
+            f"{misfit.size} curves (p = {p:.2g}); try {_remedy(result)}"
+        )
+    elif misfit.any():
         worst = int(np.argmax(np.where(misfit, np.nan_to_num(result.chi2_dof, nan=0.0), -1.0)))
         parts.append(
             f"the model does not describe the data of {int(misfit.sum())} of {misfit.size} "

@@ -384,10 +384,14 @@ def fit(
         best, pool = limited, (limited if pool is best else pool)
     if batch == () and best.problem[0] != 0:
         raise ValueError(f"cannot fit: {PROBLEMS[int(best.problem[0])]}")
+    joint = np.full(best.sse.shape, "", dtype=object)
     if shared:
         p = p_value(best)
-        misfit = _misfit(best, p)
-    return _result(setup, tuple(fixed), best, pool, owner, best_row, batch, shared, p, misfit)
+        joint = _joint_misfit(best, group, len(plan.shared))
+        misfit = _misfit(best, p) | (joint != "")
+    return _result(
+        setup, tuple(fixed), best, pool, owner, best_row, batch, shared, p, misfit, joint
+    )
 
 
 def p_value(solution: Solution) -> np.ndarray:
@@ -396,6 +400,32 @@ def p_value(solution: Solution) -> np.ndarray:
     dof = np.maximum(solution.dof, 1)
     chi2 = np.where(np.isnan(solution.chi2_dof), np.nan, solution.sse)
     return np.where(solution.dof > 0, scipy.special.gammaincc(dof / 2, chi2 / 2), np.nan)
+
+
+def _joint_misfit(solution: Solution, group: np.ndarray, shared: int) -> np.ndarray:
+    """Per curve, the evidence that its group misfits as a whole ("" where it does not):
+    chi2 over every point of the group, whose degrees of freedom pay for the shared
+    parameters once. A small systematic error (a detector's scale of 0.995) can pass each
+    curve's test and fail the group's by far."""
+    fitted = solution.problem == 0
+    count = int(group.max()) + 1 if group.size else 0
+    total = functools.partial(np.bincount, group, minlength=count)
+    sse = total(weights=np.where(fitted, solution.sse, 0.0))
+    dof = total(weights=np.where(fitted, solution.dof, 0)) - shared
+    tested = total(weights=fitted & np.isnan(solution.chi2_dof)) == 0  # sigma throughout
+    curves = total(weights=fitted)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = scipy.special.gammaincc(np.maximum(dof, 1) / 2, sse / 2)
+    failed = tested & (dof > 0) & (curves > 1) & (p < MISFIT_P)
+    words = [
+        f"the joint chi2/dof = {sse[g] / dof[g]:.3g} of its {int(curves[g])} curves "
+        f"(p = {p[g]:.2g})"
+        if failed[g]
+        else ""
+        for g in range(count)
+    ]
+    evidence: np.ndarray = np.array(words, dtype=object)[group] if count else np.array([], object)
+    return np.where(fitted, evidence, "")
 
 
 def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
@@ -588,11 +618,12 @@ def _result(
     shared: tuple[str, ...],
     p: np.ndarray,
     misfit: np.ndarray,
+    joint: np.ndarray,
 ) -> FitResult:
     """The :class:`FitResult` of the best solutions, ``p`` and ``misfit`` their p-values and
-    misfit flags."""
+    misfit flags, ``joint`` the evidence of each one's group misfitting ("" for none)."""
     if batch == ():
-        return _result_one(setup, fixed, best, pool, owner, best_row, shared, p, misfit)
+        return _result_one(setup, fixed, best, pool, owner, best_row, shared, p, misfit, joint)
     flat = best.sse.shape[0]
     problem = best.problem
     fitted = problem == 0
@@ -611,7 +642,7 @@ def _result(
     reason = np.full(flat, "", dtype=object)
     clean = converged & ~misfit & ~ambiguous & ~poorly
     for i in np.flatnonzero(~clean):
-        message[i], reason[i] = _words(setup, best, p[i], i, misfit[i], alternatives[i])
+        message[i], reason[i] = _words(setup, best, p[i], i, misfit[i], alternatives[i], joint[i])
 
     def shaped(a: np.ndarray) -> np.ndarray:
         return a.reshape((*batch, *a.shape[1:]))
@@ -652,6 +683,7 @@ def _result_one(
     shared: tuple[str, ...],
     p: np.ndarray,
     misfit: np.ndarray,
+    joint: np.ndarray,
 ) -> FitResult:
     """:func:`_result` of one fitted curve (a curve with a data problem raises before), its
     fields read from the one row as numbers and 0-d arrays."""
@@ -664,7 +696,7 @@ def _result_one(
     poorly = int(best.vague[0]) != 0
     message, reason = "converged", ""
     if not converged or flagged or alternatives or poorly:
-        message, reason = _words(setup, best, p[0], 0, flagged, alternatives)
+        message, reason = _words(setup, best, p[0], 0, flagged, alternatives, joint[0])
     return FitResult._of(
         model=setup.model.name,
         names=setup.model.names,
@@ -737,8 +769,9 @@ def _words(
     i: Any,
     misfit: bool,
     alternatives: list[dict[str, float]],
+    joint: str = "",
 ) -> tuple[str, str]:
-    """The message and the reason of curve ``i``."""
+    """The message and the reason of curve ``i`` (``joint``: its group's misfit)."""
     if best.problem[i] != 0:
         text = "not fitted: " + PROBLEMS[int(best.problem[i])]
         return text, text
@@ -758,6 +791,8 @@ def _words(
             evidence.append(
                 f"the residuals run in long stretches of one sign (z = {best.runs_z[i]:.2g})"
             )
+        if joint:
+            evidence.append(joint)
         remedy = "another model, or check sigma"
         if "scale" not in setup.free:
             remedy = "a free scale (free_scale=True, --free-scale), " + remedy

@@ -412,10 +412,22 @@ def _unsettled(setup: Setup, solutions: Solution, absolute: bool) -> bool:
 
 
 def _misfits(setup: Setup, solutions: Solution, absolute: bool) -> bool:
-    """Whether the best of the minima solved misfits (with sigma given)."""
+    """Whether the best of the minima solved misfits (:func:`_misfit`)."""
     best = int(np.argmin(solutions.sse))
     dof = int(solutions.num_points[best]) - len(setup.model.names)
-    return _p_value(float(solutions.sse[best]), dof, absolute) < MISFIT_P
+    p = _p_value(float(solutions.sse[best]), dof, absolute)
+    return _misfit(p, float(solutions.runs_z[best]), absolute)
+
+
+def _misfit(p: float, runs_z: float, absolute: bool) -> bool:
+    """chi2 improbably large (with sigma given), or the residuals' signs in improbably long
+    runs (sigma or not): the engine's two tests, so that a file misread (Delta off by 180
+    degrees, psi and Delta swapped) never fits "converged" for want of sigma."""
+    return bool((absolute and p < MISFIT_P) or _runs_p(runs_z) < MISFIT_P)
+
+
+def _runs_p(runs_z: float) -> float:
+    return float(scipy.special.ndtr(runs_z))
 
 
 def _p_value(chi2: float, dof: int, absolute: bool) -> float:
@@ -511,7 +523,8 @@ class StackFit:
         Over every point (psi and Delta count apart); ``chi2_dof`` and ``p_value`` NaN
         without absolute sigma, when ``chi2`` is the weighted sum of squares.
     converged, misfit, poorly_determined, ambiguous
-        The flags: ``misfit`` when ``p_value < 1e-3``; ``ambiguous`` when another minimum
+        The flags: ``misfit`` when ``p_value < 1e-3`` or the residuals' signs run in
+        improbably long stretches (with sigma or without); ``ambiguous`` when another minimum
         (``alternatives``) fits within ``AMBIGUOUS_DELTA``.
     alternatives
         ``[{name: value, ..., "chi2": value}]``: the other minima the data cannot rule out.
@@ -893,9 +906,15 @@ def _summarise(
     reasons = [words for bit, words in enumerate(VAGUE) if vague >> bit & 1] + boxed
     chi2 = float(sse[best])
     p = _p_value(chi2, dof, data.absolute)
-    misfit = bool(data.absolute and p < MISFIT_P)
+    runs_z = float(solutions.runs_z[best])
+    misfit = _misfit(p, runs_z, data.absolute)
+    evidence = []
+    if data.absolute and p < MISFIT_P:
+        evidence.append(f"chi2 improbably large (p = {p:.2g})")
+    if _runs_p(runs_z) < MISFIT_P:
+        evidence.append(f"the residuals run in long stretches of one sign (z = {runs_z:.2g})")
     message, reason = _words(
-        names, solutions.values[best], alternatives, converged, misfit, p, reasons
+        names, solutions.values[best], alternatives, converged, " and ".join(evidence), reasons
     )
     stderr = solutions.stderr[best]
     return StackFit(
@@ -953,11 +972,10 @@ def _words(
     best: np.ndarray,
     alternatives: list[dict[str, float]],
     converged: bool,
-    misfit: bool,
-    p: float,
+    misfit: str,
     vague: list[str],
 ) -> tuple[str, str]:
-    """The fit's message and reason."""
+    """The fit's message and reason (``misfit``: its evidence, "" for none)."""
     reasons = list(vague)
     if alternatives:
         told = []
@@ -968,8 +986,8 @@ def _words(
         reasons.insert(0, f"the data cannot tell apart {', '.join(told)}")
     if misfit:
         reasons.append(
-            f"chi2 improbably large (p = {p:.2g}): the stack does not describe the data; "
-            "check its layers, its free parameters, or sigma"
+            f"{misfit}: the stack does not describe the data; check its layers, its free "
+            "parameters, the file's units and Delta's convention, or sigma"
         )
     if not converged:
         message = "not converged"
