@@ -550,6 +550,18 @@ def test_summary_rows_of_a_spreadsheet_are_skipped_and_named(tmp_path):
     assert len(data.curves[0].R) == 2 * len(THETA) + 1
 
 
+@pytest.mark.parametrize(
+    "label", ["mean value", "Std. deviation", "STDEV.S", "Mittelwert", "Stabw", "Écart-type"]
+)
+def test_summary_rows_in_other_words_are_skipped(tmp_path, label):
+    rows = "".join(f"BK7,{t:g},{r:g}\n" for t, r in zip(THETA, R, strict=True))
+    data = ff.read_measurements(
+        _write(tmp_path / "s.csv", f"sample,theta_deg,R\n{rows}{label},40,0.13\n")
+    )
+    np.testing.assert_array_equal(data.curves[0].R, R)
+    assert any(f"{label!r} in column 'sample'" in n for n in data.notes)
+
+
 def test_a_text_column_naming_two_samples_is_a_warning(tmp_path):
     """Rows of two samples in one file are read as one sample's: said, not left silent; one
     sample's name on every row, or a comment on a row or two, is no warning."""

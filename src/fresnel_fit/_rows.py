@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import re
+import unicodedata
 from collections.abc import Callable
 from pathlib import Path
 
@@ -207,6 +208,11 @@ SUMMARY_WORDS = frozenset(
     {"mean", "average", "avg", "median", "std", "stdev", "stddev", "standarddeviation", "sd"}
     | {"sem", "stderr", "standarderror", "var", "variance", "rms", "cv", "min", "max"}
     | {"minimum", "maximum", "range", "sum", "total", "count"}
+    | {"meanvalue", "averagevalue", "medianvalue", "maxvalue", "minvalue", "stddeviation"}
+    | {"standarddev", "stdevs", "stdevp", "stdeva", "relativestddev", "rsd"}
+    # German, French and Spanish spreadsheets' words for the same rows
+    | {"mittelwert", "mittel", "durchschnitt", "standardabweichung", "stabw", "summe"}
+    | {"anzahl", "moyenne", "ecarttype", "somme", "promedio", "desviacionestandar"}
 )
 
 
@@ -219,7 +225,8 @@ def _label_kind(cell: str) -> int:
     sample's name), or a summary row's label; cached, as a column repeats its labels."""
     if not is_text(cell):
         return _NONE
-    return _SUMMARY if re.sub(r"[^a-z]", "", cell.casefold()) in SUMMARY_WORDS else _LABEL
+    plain = unicodedata.normalize("NFKD", cell.casefold())  # écart-type: ecart-type
+    return _SUMMARY if re.sub(r"[^a-z]", "", plain) in SUMMARY_WORDS else _LABEL
 
 
 #: The labels of a column counted, at most: enough to see groups of rows.
