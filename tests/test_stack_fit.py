@@ -451,6 +451,18 @@ def test_refusals_name_the_problem(tmp_path: Path) -> None:
     far.write_text("theta_deg,wavelength_nm,psi_deg,delta_deg\n70,900,30,10\n65,900,31,12\n")
     with pytest.raises(ValueError, match="substrate: bk7 is tabulated over 380-780 nm"):
         ff.fit_stack(glass, ff.read_ellipsometry(far))
+    # a dispersion model past its range of validity is refused as a table past its ends
+    cauchy = Medium(
+        dispersion=ff.dispersion.Cauchy(), coefficients={"A": 1.45, "B": 0.0035, "C": 0.0}
+    )
+    film = Stack("air", [Layer(cauchy, StackParameter(100.0, 0.0, 600.0), name="film")], N_SUB)
+    deep = tmp_path / "deep.csv"
+    deep.write_text("theta_deg,wavelength_nm,psi_deg,delta_deg\n70,250,30,10\n65,250,31,12\n")
+    words = "film: wavelength_nm: 250 nm is outside the cauchy model's range of validity"
+    with pytest.raises(ValueError, match=words):
+        ff.fit_stack(film, ff.read_ellipsometry(deep))
+    with pytest.raises(ValueError, match=words):
+        film.reflectance(np.ones(1), 250.0)
 
 
 @pytest.mark.parametrize(

@@ -125,6 +125,8 @@ class Medium:
             n = jnp.asarray(get("n", self.n)) + 1j * jnp.asarray(get("k", self.k))
             return jnp.broadcast_to(n, jnp.shape(wavelength_nm))
         if self.dispersion is not None:
+            if not isinstance(wavelength_nm, jax.core.Tracer):  # as a material's, below
+                self.check_wavelengths(wavelength_nm, label)
             params = {key: get(key, v) for key, v in self.coefficients.items()}
             return self.dispersion.index(wavelength_nm, params)
         assert self.material is not None
@@ -141,7 +143,14 @@ class Medium:
 
     def check_wavelengths(self, wavelength_nm: ArrayLike, label: str) -> None:
         """A one-line ValueError where a library material is asked for a wavelength outside
-        its table (interpolation would hold its end value)."""
+        its table (interpolation would hold its end value), or a dispersion model for one
+        outside its range of validity (a Cauchy glass at 50 nm is no glass)."""
+        if self.dispersion is not None:
+            try:
+                self.dispersion.check_wavelengths(wavelength_nm)
+            except ValueError as error:
+                raise ValueError(f"{label}: {error}") from None
+            return
         if self.material is None or self.material.lower() in CONSTANTS:
             return
         m = materials.load(self.material)
