@@ -137,10 +137,11 @@ def test_bad_second_file_writes_nothing_and_keeps_old_results(capsys, tmp_path):
     good.write_text(HEADER + GOOD_ROWS)
     bad.write_text(HEADER + "0,abc\n")
     out_csv = tmp_path / "out.csv"
-    out_csv.write_text("old results\n")
+    old = "# fresnel-fit results 1\nfile,n\nold.csv,1.5\n"  # an earlier run's
+    out_csv.write_text(old)
     status, _, err = _run(capsys, good, bad, "--out", out_csv)
     assert status == 2 and "bad.csv, line 2" in err
-    assert out_csv.read_text() == "old results\n"
+    assert out_csv.read_text() == old
 
 
 def test_n_i_conflict_and_domain(capsys, tmp_path):
@@ -211,3 +212,26 @@ def test_a_poorly_determined_fit_is_advised_what_its_data_lack(record, span, sai
     assert all(words in tip for words in said), tip
     assert not any(words in tip for words in unsaid), tip
     assert (tip == "") == (not said)
+
+
+def test_what_the_reader_doubted_stays_with_the_results(capsys, tmp_path):
+    """A file read with a warning (sigma in percent, unlabelled) fits, but every record of
+    it carries the warning: in --json, in the table's flags, in the results file, and a
+    colour computed from those n, k is refused unless flagged fits are allowed."""
+    glass = GOOD_ROWS.splitlines()
+    rows = [f"{w},{row},2.0" for w in (450, 650) for row in glass]
+    path = tmp_path / "pct_sigma.csv"
+    path.write_text("wavelength_nm,theta_deg,R,sigma\n" + "\n".join(rows) + "\n")
+    status, out, err = _run(capsys, path, "--model", "dielectric", "--json")
+    records = json.loads(out)
+    assert status == 0 and "sigma may be in the wrong units" in err
+    assert all(any("wrong units" in w for w in r["warnings"]) for r in records)
+    status, out, _ = _run(capsys, path, "--model", "dielectric", "--out", tmp_path / "r.csv")
+    assert "read with warnings" in out
+    status = main(["rgb", "--nk-csv", str(tmp_path / "r.csv")])
+    err = capsys.readouterr().err
+    assert status == 2 and "read with warnings" in err and "--allow-flagged" in err
+    assert err.count("\n") == 1
+    # a clean file's records carry no warning
+    status, out, _ = _run(capsys, DATA / "glass_noisy.csv", "--json")
+    assert json.loads(out)[0]["warnings"] == []

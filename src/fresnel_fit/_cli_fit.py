@@ -90,16 +90,25 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     return loaded
 
 
+def _small_chi2(record: dict[str, Any]) -> dict[str, Any]:
+    """``record`` with a warning where chi2/dof is far below 1: sigma given in the wrong
+    units or far too large, so the error bars are too."""
+    chi2 = record.get("chi2_dof")
+    if chi2 is None or chi2 >= CHI2_DOF_SMALL:
+        return record
+    at = "" if record["wavelength_nm"] is None else f" at {record['wavelength_nm']:g} nm"
+    words = (
+        f"{record['file']}{at}: chi2/dof = {chi2:.2g} < {CHI2_DOF_SMALL:g}; sigma may be in "
+        "the wrong units (percent?) or far too large"
+    )
+    return {**record, "warnings": [*record.get("warnings", ()), words]}
+
+
 def _warn_small_chi2(records: list[dict[str, Any]]) -> None:
     for r in records:
-        chi2 = r.get("chi2_dof")
-        if chi2 is not None and chi2 < CHI2_DOF_SMALL:
-            at = "" if r["wavelength_nm"] is None else f" at {r['wavelength_nm']:g} nm"
-            print(
-                f"fresnel-fit fit: warning: {r['file']}{at}: chi2/dof = {chi2:.2g} < "
-                f"{CHI2_DOF_SMALL:g}; sigma may be in the wrong units (percent?) or far too large",
-                file=sys.stderr,
-            )
+        for words in r.get("warnings", ()):
+            if "chi2/dof" in words:  # the file's own warnings were said when it was read
+                print(f"fresnel-fit fit: warning: {words}", file=sys.stderr)
 
 
 class _Progress:
@@ -302,6 +311,7 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = {"file": ", ".join(d.path for d in data), **found.summary()}
+    summary["warnings"] = [w for d in data for w in d.warnings]  # as every fit's record
     if args.json:
         print(json.dumps(summary, indent=2, allow_nan=False))
     else:
@@ -419,7 +429,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
         group = fit_measurements(
             chunk, args.model, shared=_shared_names(args), **_fit_keywords(args)
         )
-        group = [complete_record(r, args.model) for r in group]
+        group = [_small_chi2(complete_record(r, args.model)) for r in group]
         records += group
         if args.out is not None:
             rows += [_csv_row(r) for r in group]
@@ -446,10 +456,12 @@ def _input(data: Measurements) -> Input:
 
 def _csv_row(record: dict[str, Any]) -> dict[str, Any]:
     """A record as one CSV row, its lists in cells without commas: ``fixed`` and ``shared``
-    as names separated by spaces, ``alternatives`` as ``n=0.749 chi2=3.1; ...``."""
+    as names separated by spaces, ``alternatives`` as ``n=0.749 chi2=3.1; ...``, the
+    file's ``warnings`` separated by `` | ``."""
     row = dict(record)
     row["fixed"] = " ".join(record.get("fixed", ()))
     row["shared"] = " ".join(record.get("shared", ()))
+    row["warnings"] = " | ".join(record.get("warnings", ()))
     row["alternatives"] = "; ".join(
         " ".join(f"{k}={v:.6g}" for k, v in a.items() if v is not None)
         for a in record.get("alternatives", ())

@@ -22,7 +22,7 @@ from jax import Array
 
 from ._cli_common import UsageError
 from ._compile import jit
-from ._results_file import check_replaceable, resolved
+from ._results_file import resolved
 from ._write import atomic_write_bytes, check_output_path, output_lock
 from .stack import Stack, ellipsometry
 from .stack._models import _intensities
@@ -132,8 +132,6 @@ def _check_outputs(args: argparse.Namespace) -> None:
         targets[option] = check_output_path(value, f"--{option}")
         if Path(args.file).exists() and resolved(value) == resolved(args.file):
             raise UsageError(f"--{option} {value}: refusing to write over the stack file")
-        if option == "out":
-            check_replaceable(targets[option])
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(f"--out and --plot both name {args.out}; give each its own file")
 

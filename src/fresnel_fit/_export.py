@@ -189,6 +189,7 @@ def _check_span(wavelength_nm: np.ndarray) -> None:
 def _flags(summary: Mapping[str, Any]) -> list[str]:
     words = [] if summary.get("converged") is True else ["not converged"]
     words += ["poorly determined"] if summary.get("poorly_determined") else []
+    words += ["read with warnings"] if summary.get("warnings") else []
     return words + (["misfit"] if summary.get("misfit") else [])
 
 

@@ -19,6 +19,7 @@ FLAG_WORDS = {
     "poorly_determined": "poorly determined",
     "ambiguous": "ambiguous",
     "misfit": "misfit",
+    "warnings": "read with warnings",
 }
 
 

@@ -423,6 +423,8 @@ def check_spectrum_rows(
                 "file with a wavelength_nm column"
             )
         words = [name.replace("_", " ") for name in FLAG_COLUMNS if row.get(name) == "True"]
+        if row.get("warnings", "").strip():  # the file was read with doubts
+            words.append(f"read with warnings: {row['warnings'].strip()}")
         if words and not allow_flagged:
             raise ResultsFileError(
                 f"{where}: the fit at {row['wavelength_nm']} nm is flagged ({', '.join(words)}): "

@@ -160,7 +160,7 @@ FIT_RESULT_COLUMNS = (
     "condition", "num_points", "num_steps", "converged", "poorly_determined", "message",
     "reason", "f0", "f0_stderr", "f90", "f90_stderr", "fixed", "p_value", "misfit",
     "ambiguous", "alternatives", "n_upper_95", "k_upper_95", "scale", "scale_stderr",
-    "theta_offset_deg", "theta_offset_deg_stderr", "shared", "nk_correlation",
+    "theta_offset_deg", "theta_offset_deg_stderr", "shared", "nk_correlation", "warnings",
 )  # fmt: skip
 _META = re.compile(r"^#\s*([A-Za-z_]+)\s*=\s*(.*)$")
 

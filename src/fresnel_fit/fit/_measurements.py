@@ -104,6 +104,9 @@ def fit_measurements(
                 "polarization": data.polarization,
             }
             row.update(record)
+            # what the reader doubted in the file (sigma in percent? two samples?) stays
+            # with every fit of it, so that no reader of the results takes them for sure
+            row["warnings"] = list(data.warnings)
             records[index] = row
     return [r for r in records if r is not None]
 
