@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import fresnel_fit as ff
+from fresnel_fit._read_ellipsometry import is_ellipsometry
 from fresnel_fit.cli import main
 
 THETA = [0.0, 20.0, 40.0, 60.0, 80.0]
@@ -1053,3 +1054,18 @@ def test_a_comment_naming_n_i_without_a_value_sets_nothing(tmp_path):
     for line in ("# columns: theta, R, n_i, k", "# fitted n_i, k below"):
         data = ff.read_measurements(_write(tmp_path / "m.csv", line + "\n" + PLAIN))
         assert (data.n_i, data.n_i_line) == (1.0, None)
+
+
+def test_a_psi_delta_file_after_an_instrument_preamble_is_read(tmp_path):
+    """Lines of text before a psi/Delta header (instrument, sample, date) are skipped with a
+    note, as before a reflectance header, and the file is still told from a reflectance's."""
+    psi = "theta_deg,wavelength_nm,psi_deg,delta_deg\n70,500,20,100\n65,500,21,110\n"
+    for preamble in ("Instrument: M-2000\nSample: SiO2\n\n", "Instrument: M-2000\nn_i=1.33\n"):
+        path = _write(tmp_path / "e.csv", preamble + psi)
+        data = ff.read_ellipsometry(path)
+        np.testing.assert_array_equal(data.curves[0].psi_deg, [20.0, 21.0])
+        assert "lines 1-2 before the header" in data.notes[0]
+        assert data.n_i == (1.33 if "n_i" in preamble else 1.0)
+    # the CLI reads it as psi/Delta, not as a reflectance file missing theta_deg
+    assert is_ellipsometry(_write(tmp_path / "e.csv", "Instrument: M-2000\n\n" + psi))
+    assert not is_ellipsometry(_write(tmp_path / "r.csv", "Instrument: M-2000\n" + PLAIN))

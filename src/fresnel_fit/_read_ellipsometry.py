@@ -123,12 +123,32 @@ def is_ellipsometry(path: str | os.PathLike[str], encoding: str | None = None) -
         return False
     if is_woollam(text):
         return True
-    for _, line in lines(text):
+    return _header_line(text) is not None
+
+
+#: Lines of text (an instrument's preamble) before the header, at most.
+_PREAMBLE = 30
+
+
+def _names_psi_or_delta(stripped: str) -> bool:
+    names = [c.strip().casefold() for c in split(stripped, _delimiter(stripped))]
+    return any(name.startswith(("psi", "delta")) for name in names)
+
+
+def _header_line(text: str) -> int | None:
+    """The line of the header naming a psi or a Delta column, after comments and at most
+    _PREAMBLE lines of text (an instrument's preamble) and before any data; None if none."""
+    seen = 0
+    for number, line in lines(text):
         stripped = line.strip()
-        if stripped and not stripped.startswith("#"):
-            names = [c.strip().casefold() for c in split(stripped, _delimiter(stripped))]
-            return any(name.startswith(("psi", "delta")) for name in names)
-    return False
+        if not stripped or stripped.startswith("#"):
+            continue
+        if _names_psi_or_delta(stripped):
+            return number
+        seen += 1
+        if seen > _PREAMBLE or not is_text(split(stripped, _delimiter(stripped))[0]):
+            return None  # data, or no preamble this long
+    return None
 
 
 def _delimiter(header: str) -> str:
@@ -229,7 +249,7 @@ def _checked(path: Path, table: _Table, convention: str) -> Ellipsometry:
 
 def _columns(path: Path, text: str) -> _Table:
     """The columns of a text file of named columns."""
-    n_i, n_i_line, header, header_line, rows, trailer = _split(path, text)
+    n_i, n_i_line, header, header_line, rows, trailer, preamble = _split(path, text)
     delimiter = _delimiter(header)
     where = f"{path}, line {header_line}"
     cells = split(header, delimiter)
@@ -254,7 +274,12 @@ def _columns(path: Path, text: str) -> _Table:
         for col, (name, cell) in enumerate(zip(names, cells, strict=True)):
             table[row, col] = number(cell, at, name)
     columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
-    return _Table(columns, line_numbers, trailer_notes(path, trailer), n_i, n_i_line)
+    notes = trailer_notes(path, trailer)
+    if preamble:
+        first, last = preamble[0], preamble[-1]
+        span = f"line {first}" if first == last else f"lines {first}-{last}"
+        notes = (f"{path}: {span} before the header on line {header_line} skipped (text)", *notes)
+    return _Table(columns, line_numbers, notes, n_i, n_i_line)
 
 
 #: What a cell with a decimal comma needs here (the reading flags are the reflectance files').
@@ -263,10 +288,13 @@ _COMMA_HINT = "a decimal comma? separate the columns with semicolons or tabs"
 
 def _split(
     path: Path, text: str
-) -> tuple[float, int | None, str, int, list[tuple[int, str]], list[int]]:
-    """n_i and its line, the header and its line, the data rows, and the lines of text
-    after the data (past a blank line, as the reflectance reader skips them)."""
+) -> tuple[float, int | None, str, int, list[tuple[int, str]], list[int], list[int]]:
+    """n_i and its line, the header and its line, the data rows, the lines of text after
+    the data (past a blank line, as the reflectance reader skips them) and before the
+    header (an instrument's preamble)."""
     n_i = IncidentIndex(path)
+    first = _header_line(text)  # lines of text before it are a preamble
+    preamble: list[int] = []
     header: str | None = None
     header_line = 0
     rows: list[tuple[int, str]] = []
@@ -279,6 +307,10 @@ def _split(
             continue
         if stripped.startswith("#"):
             n_i(line, stripped)
+            continue
+        if header is None and first is not None and line < first:
+            n_i(line, stripped)  # a preamble's setting is read as a comment's
+            preamble.append(line)
             continue
         if header is None:
             header, header_line = stripped, line
@@ -297,7 +329,7 @@ def _split(
         after_blank = False
     if header is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
-    return n_i.value, n_i.line, header, header_line, rows, trailer
+    return n_i.value, n_i.line, header, header_line, rows, trailer, preamble
 
 
 def _column(cell: str) -> tuple[str, float] | None:
