@@ -4,6 +4,7 @@ one line naming the file, the column and the fix. None is accepted and misread."
 import codecs
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -1069,3 +1070,32 @@ def test_a_psi_delta_file_after_an_instrument_preamble_is_read(tmp_path):
     # the CLI reads it as psi/Delta, not as a reflectance file missing theta_deg
     assert is_ellipsometry(_write(tmp_path / "e.csv", "Instrument: M-2000\n\n" + psi))
     assert not is_ellipsometry(_write(tmp_path / "r.csv", "Instrument: M-2000\n" + PLAIN))
+
+
+def test_a_spectrometers_percent_column_is_read_after_a_sample_line(tmp_path):
+    """A Cary's export: the sample's name, then ``AOI,%R`` in percent."""
+    text = "Sample1,\nAOI,%R\n" + _rows(THETA, PERCENT)
+    data = ff.read_measurements(_write(tmp_path / "cary.csv", text))
+    np.testing.assert_allclose(data.curves[0].R, R, rtol=1e-12)
+    for header in ("theta_deg,R%", "theta_deg,% R", "theta_deg,R (%)"):
+        text = header + "\n" + _rows(THETA, PERCENT)
+        np.testing.assert_allclose(
+            ff.read_measurements(_write(tmp_path / "p.csv", text)).curves[0].R, R, rtol=1e-12
+        )
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        # polarised columns of one angle each: refused, not read as a file without angles
+        ("wavelength_nm,Rs_20deg,Rp_20deg\n500,0.1,0.05\n", "column 'Rs_20deg': polarised"),
+        ("wavelength_nm,R_s_20deg,R_p_20deg\n500,0.1,0.05\n", "column 'R_s_20deg': polarised"),
+        # the refusal names the line that looks like a header, and how to map a column
+        ("Sample1,\nAOI,Refl.\n10,0.04\n", "line 2: missing column 'R' (or reflectance"),
+        # photon energies under a wavelength name are not taken for µm without a word
+        ("wavelength,theta_deg,R\n2.75,20,0.4\n", "energies in eV are not read here"),
+    ],
+)
+def test_layouts_this_reader_does_not_take_are_refused_with_the_fix(tmp_path, text, words):
+    with pytest.raises(ff.MeasurementError, match=re.escape(words)):
+        ff.read_measurements(_write(tmp_path / "m.csv", text))

@@ -47,6 +47,13 @@ _WIDE = re.compile(
     r"(?:(r|reflectance|sigma|uncertainty|error)_?)?(\d+(?:\.\d*)?)_?"
     r"(nm|um|µm|μm|deg|degree|degrees|°|º|rad)?"
 )
+#: A polarised column of one wavelength or angle (``Rs_20deg``, ``R_p_450``, ``sigma_s_20deg``):
+#: a layout this reader does not take, refused rather than ignored (the file would then read
+#: as missing its angles, or worse, as another layout).
+_POLARISED_WIDE = re.compile(
+    r"(?:r_?|reflectance_?|sigma_?r?_?|uncertainty_?|error_?)[sp]_?\d+(?:\.\d*)?_?"
+    r"(?:nm|um|µm|μm|deg|degree|degrees|°|º|rad)?"
+)
 KNOWN_NAMES = (
     "theta_deg, theta, angle, aoi, theta (deg), theta_rad; R, reflectance, R (%), R_percent; "
     "R_s, R_p; sigma, uncertainty, error, sigma_s, sigma_p; wavelength_nm, wavelength (nm), "
@@ -92,6 +99,8 @@ def parse_name(name: str) -> Name | None:
         text, unit = match.group(1), match.group(2)
     elif "/" in text:
         text, unit = (part.strip() for part in text.rsplit("/", 1))
+    elif len(text) > 1 and "%" in (text[0], text[-1]):  # "%R", "R %": a spectrometer's
+        text, unit = text.strip("%").strip(), "%"
     text = re.sub(r"[\s\-]+", "_", text)
     if unit is None:
         for suffix in _SUFFIXES:
@@ -205,6 +214,17 @@ class Layout:
     unused: tuple[str, ...]  # columns left out by the polarization asked for
 
 
+def refuse_polarised_wide(where: str, ignored: list[str]) -> None:
+    """A one-line refusal of polarised columns of one wavelength or angle each."""
+    for name in ignored:
+        if _POLARISED_WIDE.fullmatch(re.sub(r"\s+", "", name.casefold())):
+            raise MeasurementError(
+                f"{where}: column {name!r}: polarised columns of one angle or wavelength each "
+                "are not read; give one row a point, with columns wavelength_nm, theta_deg, "
+                "R_s and R_p (and sigma_s, sigma_p)"
+            )
+
+
 def layout_of(where: str, found: list[Column], polarization: str | None) -> Layout:
     plain = [c for c in found if c.wavelength_nm is None and c.theta_deg is None]
     kinds = {c.quantity for c in plain}
@@ -252,7 +272,10 @@ def layout_of(where: str, found: list[Column], polarization: str | None) -> Layo
             (),
         )
     if not present & {"R_s", "R_p"}:
-        raise MeasurementError(f"{where}: missing column 'R'")
+        raise MeasurementError(
+            f"{where}: missing column 'R' (or reflectance, R (%), R_s, R_p; --columns R=NAME "
+            "maps another, --columns R_percent=NAME one in percent)"
+        )
     if {"R_s", "R_p"} <= present:
         return _both(where, by, polarization)
     side = "s" if "R_s" in present else "p"

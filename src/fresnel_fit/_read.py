@@ -15,7 +15,16 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ._blocks import Lines, open_source
-from ._columns import KNOWN_NAMES, Column, Layout, header_columns, layout_of, names, parse_name
+from ._columns import (
+    KNOWN_NAMES,
+    Column,
+    Layout,
+    header_columns,
+    layout_of,
+    names,
+    parse_name,
+    refuse_polarised_wide,
+)
 from ._rows import Rows, group_warnings, summary_notes
 from ._table import (
     DELIMITERS,
@@ -88,6 +97,17 @@ def _is_header(cells: list[str], mapped: Mapping[str, str]) -> bool:
     return len(cells) >= 2 and angles and bool(quantities & {"R", "R_s", "R_p"})
 
 
+def _names_some(stripped: str, given: _Given) -> bool:
+    """Whether a line's cells name an angle or a reflectance column (a header missing the
+    other, or naming it so that this reader does not know it)."""
+    for d in [given.delimiter] if given.delimiter else DELIMITERS:
+        cells = _trimmed(split(stripped, d))
+        quantities = {n.quantity for n in names(cells, given.mapped) if n is not None}
+        if len(cells) >= 2 and quantities & {"theta", "R", "R_s", "R_p"}:
+            return True
+    return False
+
+
 def _numeric(line: str, delimiter: str | None) -> bool:
     return any(
         all(looks_numeric(c) for c in split(line, d))
@@ -134,6 +154,7 @@ def _find_header(
     after ``skip_rows`` lines, the first line that is not a comment. ``on_text`` reads each
     comment and skipped line for settings (``n_i=1.33``)."""
     first: tuple[int, str] | None = None
+    partial: tuple[int, str] | None = None  # names angles or reflectances, not both
     skipped: list[int] = []
     for number, line in numbered:
         stripped = line.strip()
@@ -148,11 +169,14 @@ def _find_header(
         first = first or (number, stripped)
         if given.skip_rows or _numeric(stripped, given.delimiter):
             break
+        if partial is None and _names_some(stripped, given):
+            partial = (number, stripped)
         on_text(number, stripped)
         skipped.append(number)
     if first is None:
         raise MeasurementError(f"{path}: no header row and no data (only comments)")
-    number, stripped = first
+    # the refusal is of the line that looks most like a header ("AOI,%R" after "Sample1,")
+    number, stripped = partial or first
     d = given.delimiter or _most_cells(stripped)
     cells = _trimmed(split(stripped, d))
     for position, cell in enumerate(cells, start=1):
@@ -258,6 +282,7 @@ def _read(
     numbered = Lines(source.blocks())
     header = _find_header(path, numbered, given, n_i)
     found, ignored = header_columns(path, header.line, header.cells, given.mapped, strict)
+    refuse_polarised_wide(f"{path}, line {header.line}", ignored)
     layout = layout_of(f"{path}, line {header.line}", found, polarization)
     used = _used(layout)
     numbers = Numbers(path, given.decimal, header.delimiter)
@@ -386,10 +411,12 @@ def _reflectance(
     if high.any() and np.all(((v >= -low) & (v <= 100 * (1 + tol))) | np.isnan(v)):
         i = _first(high)
         scaled = float(np.nanmax(v)) <= 1 + SCALE_TOLERANCE  # a detector's scale, or percent
+        # a name this reader knows with its unit, whatever --columns mapped
+        wide = column.wavelength_nm is not None or column.theta_deg is not None
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {name}: reflectance {v[i]:g} is outside [0, 1] "
             "and every value lies within [0, 100]; looks like percent: use --percent "
-            f"(or name the column '{column.name} (%)')"
+            f"(or name the column '{column.name if wide else column.quantity} (%)')"
             + ("; or, for a detector's scale, --free-scale" if scaled else "")
         )
     i = _first(bad)
@@ -444,7 +471,8 @@ def _wavelengths(
         i = _first(small)
         raise MeasurementError(
             f"{path}, line {lines[i]}, column {name}: wavelength {v[i]:g} nm is below "
-            f"{MICRONS_BELOW:g} nm; looks like µm: name the column wavelength_um"
+            f"{MICRONS_BELOW:g} nm; looks like µm: name the column wavelength_um (photon "
+            "energies in eV are not read here: give wavelengths, 1239.84 / E nm)"
         )
     return v
 
