@@ -585,3 +585,15 @@ def test_stack_intensities_equal_the_four_calls() -> None:
         t = ff.stack_transmittance(cos, wavelength, n, d, polarization=pol)
         np.testing.assert_array_equal(getattr(out, f"R_{pol}"), r)
         np.testing.assert_array_equal(getattr(out, f"T_{pol}"), t)
+
+
+def test_psi_and_delta_of_a_stack_without_an_interface_are_nan():
+    """One index throughout reflects nothing: rho = 0/0 has no value (its limit depends on
+    the path), where rounding had given any psi (45, 0 or 90 degrees)."""
+    with jax.enable_x64(True):
+        c = np.array([1.0, 0.5, 0.2])
+        for index in (1.0, 1.5, 2.0 + 0.1j):
+            psi, delta = ff.ellipsometry(c, 633.0, np.full(3, index), np.array([100.0]))
+            assert np.all(np.isnan(psi)) and np.all(np.isnan(delta))
+        psi, delta = ff.ellipsometry(c, 633.0, np.array([1.5, 1.5, 1.5 + 1e-9]), np.array([100.0]))
+        assert np.all(np.isfinite(psi)) and np.all(np.isfinite(delta))

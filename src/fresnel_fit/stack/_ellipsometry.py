@@ -41,7 +41,10 @@ def ellipsometry(
     tuple of Array
         ``psi`` in ``[0, 90]`` and ``Delta`` in ``(-180, 180]`` (module docstring). Where
         ``r_p = 0`` (Brewster's angle of a lossless stack) ``Delta`` is undefined and 0 is
-        returned, with zero gradient; gradients are finite everywhere.
+        returned, with zero gradient; gradients are finite everywhere. A stack of one index
+        throughout reflects nothing: ``rho = 0/0``, whose limit depends on how the indices
+        approach each other, so both are NaN (what rounding left of r_s and r_p would give
+        any psi).
 
     Examples
     --------
@@ -75,7 +78,9 @@ def _ellipsometry(
     psi = jnp.where(both_zero, 0, jnp.arctan2(mod_p, jnp.where(both_zero, 1, mod_s)))
     # safe_sqrt maps NaN to 0: invalid input (NaN amplitudes) stays NaN here too
     invalid = jnp.isnan(re) | jnp.isnan(im)
-    return jnp.where(invalid, jnp.nan, jnp.degrees(psi)), delta
+    no_interface = jnp.all(n == n[..., :1], axis=-1)
+    invalid = invalid | jnp.broadcast_to(no_interface, invalid.shape)
+    return jnp.where(invalid, jnp.nan, jnp.degrees(psi)), jnp.where(invalid, jnp.nan, delta)
 
 
 def _half_open(delta_deg: np.ndarray) -> np.ndarray:
