@@ -394,3 +394,39 @@ def test_a_joint_fit_under_total_internal_reflection_converges() -> None:
     assert np.all(np.abs(fit["scale"] - 1.02) < 4 * fit.error("scale"))
     assert np.all(np.abs(fit["n"] - 1.0) < 4 * fit.error("n"))
     assert np.all(np.isfinite(fit.k_upper_95))  # k consistent with 0, its limit exact
+
+
+def test_an_exact_upper_limit_includes_the_shared_scales_uncertainty() -> None:
+    """Glass to air past the critical angle: R falls linearly in k, so k's upper limit is
+    the exact profile's. With a shared scale, the profile of one curve's k must let the
+    scale (and the other curve) move; held at its fitted value the limit was a sixth too
+    tight. Against scipy's profile of the dense joint problem on an independent model."""
+    theta, n_i, sigma = np.linspace(10.0, 80.0, 15), 1.5, 0.01
+    c = np.cos(np.radians(theta)).astype(complex)
+
+    def model(n: float, k: float) -> np.ndarray:
+        eta, s2 = (n + 1j * k) / n_i, 1 - c * c
+        ct = np.sqrt(eta * eta - s2) / eta
+        rs, rp = (c - eta * ct) / (c + eta * ct), (eta * c - ct) / (eta * c + ct)
+        return np.asarray(0.5 * (abs(rs) ** 2 + abs(rp) ** 2))
+
+    rng = np.random.default_rng(3)
+    data = np.stack([model(n, 0.0) + rng.normal(0.0, sigma, theta.size) for n in (1.0, 1.05)])
+    fit = ff.fit_nk(theta, data, sigma=sigma, n_i=n_i, free_scale=True, shared=("scale",))
+    assert not fit.flagged.any()
+
+    def profile(k0: float) -> float:
+        def residuals(p: np.ndarray) -> np.ndarray:
+            n0, n1, k1, s = p
+            return np.concatenate([s * model(n0, k0) - data[0], s * model(n1, k1) - data[1]])
+
+        start = [fit["n"][0], fit["n"][1], max(fit["k"][1], 1e-6), fit["scale"][0]]
+        bounds = ([0.1, 0.1, 0.0, 0.5], [5.0, 5.0, 1.0, 1.5])
+        found = scipy.optimize.least_squares(
+            residuals, start, bounds=bounds, xtol=1e-15, ftol=1e-15, gtol=1e-15
+        )
+        return float(np.sum(found.fun**2) / sigma**2)
+
+    lowest = min(profile(k) for k in (0.0, 1e-5, 1e-4))
+    limit = scipy.optimize.brentq(lambda k: profile(k) - lowest - 2.7055, 1e-5, 0.1, xtol=1e-9)
+    assert fit.upper_limit("k")[0] == pytest.approx(limit, rel=5e-3)

@@ -380,17 +380,18 @@ def fit(
             setup = plan.full  # alternatives may differ in shared values too
         else:
             best, pool, owner, best_row, p, misfit = _searched(setup, curves)
-        limited = _profile.resolve(setup, curves, best, functools.partial(_holding, setup, shared))
+        holding = functools.partial(_holding, setup, shared)
+        limited = _profile.resolve(setup, curves, best, holding, (plan, group) if shared else None)
         best, pool = limited, (limited if pool is best else pool)
     if batch == () and best.problem[0] != 0:
         raise ValueError(f"cannot fit: {PROBLEMS[int(best.problem[0])]}")
-    joint = np.full(best.sse.shape, "", dtype=object)
+    group_misfit = np.full(best.sse.shape, "", dtype=object)
     if shared:
         p = p_value(best)
-        joint = _joint_misfit(best, group, len(plan.shared))
-        misfit = _misfit(best, p) | (joint != "")
+        group_misfit = _joint_misfit(best, group, len(plan.shared))
+        misfit = _misfit(best, p) | (group_misfit != "")
     return _result(
-        setup, tuple(fixed), best, pool, owner, best_row, batch, shared, p, misfit, joint
+        setup, tuple(fixed), best, pool, owner, best_row, batch, shared, p, misfit, group_misfit
     )
 
 

@@ -10,10 +10,16 @@ least value. The limit reported is the bracket's upper end. A held solve that st
 of its minimum overstates chi2, so only converged solves may close the bracket (one that
 did not counts as within the target) and the limit never understates the profile; a curve
 whose solve at 0 did not converge keeps no limit. Curves that are not pending pay nothing.
+
+In a fit with shared parameters a curve's held solve is its whole group's joint solve (a copy
+of the group per curve, every other parameter free): holding the shared values at the fit's
+would leave their uncertainty out, and the limit too tight (by a sixth for two curves of one
+scale under total reflection).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 
@@ -24,6 +30,7 @@ import optimistix as optx
 from jax import Array
 
 from .._compile import FIT_OPTIONS, Jitted
+from . import _shared
 from ._one import (
     CONSISTENT_DELTA,
     UPPER_DELTA,
@@ -52,11 +59,13 @@ def resolve(
     curves: Curve,
     best: Solution,
     holding: Callable[[str], Setup],
+    joint: tuple[_shared.Plan, np.ndarray] | None = None,
 ) -> Solution:
     """``best`` with every pending upper limit computed from the exact profile.
 
-    ``holding(name)``: the setup of the same fit with ``name`` (and any shared parameter,
-    which stays at its fitted value) held."""
+    ``holding(name)``: the setup of the same fit with ``name`` (and any shared parameter)
+    held. ``joint``: the plan and each curve's group of a fit with shared parameters, whose
+    profiles of a curve's own parameter solve its group again (:class:`_JointProfile`)."""
     # A poorly determined fit keeps no limit (NaN): it is flagged, and in its flat valley
     # (near-normal data, which cannot tell n from k) each held solve would crawl.
     determined = (best.problem == 0) & (best.vague == 0)
@@ -67,18 +76,22 @@ def resolve(
     for j in map(int, np.flatnonzero(pending.any(axis=0))):
         name = setup.model.names[j]
         rows = np.flatnonzero(pending[:, j])
-        held = holding(name)
-        # with nothing else to fit, the fit's own setup evaluates chi2, taking no step
-        solving, steps = (setup, 0) if not held.free else (held, held.max_steps)
-        upper[rows, j] = _limits(_Profile(solving, steps, curves, best, rows, j), best, rows, j)
+        chi2: _Profile | _JointProfile
+        if joint is not None and name not in joint[0].shared:
+            chi2 = _JointProfile(*joint, curves, best, rows, j)
+        else:
+            held = holding(name)
+            # with nothing else to fit, the fit's own setup evaluates chi2, taking no step
+            solving, steps = (setup, 0) if not held.free else (held, held.max_steps)
+            chi2 = _Profile(solving, steps, curves, best, rows, j)
+        upper[rows, j] = _limits(chi2, best, rows, j)
     return best._replace(upper_95=upper, upper_pending=np.zeros_like(pending))
 
 
-def _limits(chi2: _Profile, best: Solution, rows: np.ndarray, j: int) -> np.ndarray:
+def _limits(chi2: _Profile | _JointProfile, best: Solution, rows: np.ndarray, j: int) -> np.ndarray:
     """The exact upper limits of parameter ``j`` of curves ``rows`` (NaN where not
     consistent with 0)."""
-    unit = np.where(np.isnan(best.chi2_dof[rows]), best.residual_variance[rows], 1.0)
-    unit = np.where(np.isfinite(unit) & (unit > 0), unit, 1.0)
+    unit = np.where(np.isfinite(chi2.unit) & (chi2.unit > 0), chi2.unit, 1.0)
     at_zero, settled = chi2(np.arange(rows.size), np.zeros(rows.size))
     lowest = np.fmin(best.sse[rows], at_zero)
     consistent = settled & ((at_zero - lowest) / unit < CONSISTENT_DELTA)
@@ -120,6 +133,8 @@ class _Profile:
         self.curves = Curve(*(np.asarray(a)[rows] for a in curves))
         # every parameter the held setup does not fit is held at its fitted value
         self.values = np.array(best.values[rows], float)
+        #: chi2's unit: 1 with absolute sigma, else the curve's residual variance
+        self.unit = np.where(np.isnan(best.chi2_dof[rows]), best.residual_variance[rows], 1.0)
 
     def __call__(self, which: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # every call solves as many curves as the first, a power of two (repeating some),
@@ -141,6 +156,64 @@ class _Profile:
         chi2 = np.where(np.isfinite(sse), sse, np.inf)[: which.size]
         # with nothing to fit (no steps) chi2 is exact
         return chi2, (converged | (self.steps == 0))[: which.size]
+
+
+class _JointProfile:
+    """:class:`_Profile` of a fit with shared parameters: each curve's group solved again
+    with the curve's parameter ``j`` held (a copy of the group per curve, all in one joint
+    solve), reported as the curve's chi2 at the fit plus its group's rise, so that the
+    targets of :func:`_limits` hold; without sigma the unit is the group's pooled residual
+    variance, as the joint fit's error bars'."""
+
+    def __init__(
+        self,
+        plan: _shared.Plan,
+        group: np.ndarray,
+        curves: Curve,
+        best: Solution,
+        rows: np.ndarray,
+        j: int,
+    ):
+        self.plan, self.j, self.curves = plan, j, curves
+        self.members = [np.flatnonzero(group == group[r]) for r in rows]
+        self.position = np.array(
+            [int(np.flatnonzero(m == r)[0]) for m, r in zip(self.members, rows, strict=True)]
+        )
+        self.values = np.array(best.values, float)
+        sse = np.where(np.isfinite(best.sse), best.sse, 0.0)
+        group_sse = np.array([sse[m].sum() for m in self.members])
+        self.rest = group_sse - sse[rows]  # the other members' chi2 at the fit
+        dof = np.array([best.dof[m].sum() for m in self.members]) - len(plan.shared)
+        pooled = group_sse / np.maximum(dof, 1)
+        self.unit = np.where(np.isnan(best.chi2_dof[rows]), pooled, 1.0)
+        own = list(plan.own_index)
+        self.own_column = own.index(plan.full.free.index(plan.full.model.names[j]))
+
+    def __call__(self, which: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # as many copies as a power of two (repeating some): few compiled shapes
+        copies = max(MIN_ROWS, 1 << (len(self.members) - 1).bit_length())
+        pick, held_at = np.resize(which, copies), np.resize(x, copies)
+        sizes = np.array([self.members[w].size for w in pick])
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        index = np.concatenate([self.members[w] for w in pick])
+        copy = np.repeat(np.arange(copies), sizes)
+        held_rows = starts + self.position[pick]
+        values = self.values[index]
+        values[held_rows, self.j] = held_at
+        with jax.enable_x64(True):
+            z = np.asarray(z_of_params(self.plan.full, jnp.asarray(values)))
+        own, shared = z[:, self.plan.own_index], z[starts][:, self.plan.shared_index]
+        hold = np.zeros(own.shape, bool)
+        hold[held_rows, self.own_column] = True
+        picked = Curve(*(np.asarray(a)[index] for a in self.curves))
+        padded, padded_copy, rows = _shared._padded(picked, copy)
+        plan = dataclasses.replace(self.plan, groups=_shared.padded_size(copies))
+        start = np.zeros((plan.groups, shared.shape[1]))
+        start[:copies] = shared
+        solved, _ = _shared._joint(plan, padded, padded_copy, own[rows], start, hold[rows])
+        sse = np.asarray(solved.sse)[:copies]
+        chi2 = np.where(np.isfinite(sse), sse - self.rest[pick], np.inf)
+        return chi2[: which.size], _shared._converged(solved)[:copies][: which.size]
 
 
 @functools.lru_cache(maxsize=32)

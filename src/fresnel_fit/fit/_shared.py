@@ -250,9 +250,10 @@ def _joint_program(plan: Plan) -> Any:
         return jnp.sum(r * r)
 
     def run(
-        curves: Curve, group: Array, own: Array, shared: Array, max_steps: Array
+        curves: Curve, group: Array, own: Array, shared: Array, max_steps: Array, hold: Array
     ) -> tuple[Joint, Array]:
-        """The joint solution and each curve's chi-squared there."""
+        """The joint solution and each curve's chi-squared there; ``hold`` (N, own) marks
+        own parameters held at their start (an exact profile's)."""
         clean, cos = jax.vmap(per_curve)(curves)
         own_box, shared_box = _boxes(plan, clean, group)
         total = functools.partial(jax.ops.segment_sum, segment_ids=group, num_segments=plan.groups)
@@ -276,7 +277,7 @@ def _joint_program(plan: Plan) -> Any:
 
         def body(state: Joint) -> Joint:
             state = jax.lax.cond(state.stale, refreshed, lambda state: state, state)
-            held = pushed_out(state.own, *own_box, state.blocks[3])
+            held = pushed_out(state.own, *own_box, state.blocks[3]) | hold
             d_own, d_shared = _step(plan, _holding(state.blocks, held), group, state.damping)
             own = jnp.clip(state.own + d_own, *own_box)
             shared = jnp.clip(state.shared + d_shared, *shared_box)
@@ -556,12 +557,18 @@ def _padded(curves: Curve, group: np.ndarray) -> tuple[Curve, np.ndarray, np.nda
 
 
 def _joint(
-    plan: Plan, padded: Curve, group: np.ndarray, own: np.ndarray, shared: np.ndarray
+    plan: Plan,
+    padded: Curve,
+    group: np.ndarray,
+    own: np.ndarray,
+    shared: np.ndarray,
+    hold: np.ndarray | None = None,
 ) -> tuple[Joint, np.ndarray]:
+    hold = np.zeros(own.shape, bool) if hold is None else hold
     with jax.enable_x64(True):
         program = _joint_program(plan)
         out: tuple[Joint, np.ndarray] = jax.device_get(
-            program(padded, group, own, shared, plan.full.max_steps)
+            program(padded, group, own, shared, plan.full.max_steps, hold)
         )
         return out
 
