@@ -170,7 +170,9 @@ def test_python_m_reports_a_verbs_refusal_in_one_line(tmp_path: Path) -> None:
     assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr
 
 
-@pytest.mark.parametrize("extra", [["--radians"], ["--percent"], ["--delimiter", ";"]])
+@pytest.mark.parametrize(
+    "extra", [["--radians"], ["--degrees"], ["--percent"], ["--delimiter", ";"]]
+)
 def test_reading_options_a_psi_delta_file_would_ignore_are_refused(
     capsys: pytest.CaptureFixture[str], extra: list[str]
 ) -> None:

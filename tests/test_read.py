@@ -1099,3 +1099,23 @@ def test_a_spectrometers_percent_column_is_read_after_a_sample_line(tmp_path):
 def test_layouts_this_reader_does_not_take_are_refused_with_the_fix(tmp_path, text, words):
     with pytest.raises(ff.MeasurementError, match=re.escape(words)):
         ff.read_measurements(_write(tmp_path / "m.csv", text))
+
+
+def test_angles_this_near_normal_are_degrees_when_told(tmp_path):
+    """0-1.5 degrees look like radians and are refused, but a user who says they are degrees
+    (radians=False, --degrees) gets them read as such."""
+    text = "theta_deg,R\n" + _rows([0.0, 0.5, 1.0, 1.5], [0.04] * 4)
+    path = _write(tmp_path / "near.csv", text)
+    with pytest.raises(ff.MeasurementError, match=r"looks like radians.*--degrees"):
+        ff.read_measurements(path)
+    np.testing.assert_array_equal(
+        ff.read_measurements(path, radians=False).curves[0].theta_deg, [0.0, 0.5, 1.0, 1.5]
+    )
+    wide = _write(tmp_path / "wide.csv", "wavelength_nm,R_0.5deg,R_1deg\n500,0.04,0.04\n")
+    np.testing.assert_array_equal(
+        ff.read_measurements(wide, radians=False).curves[0].theta_deg, [0.5, 1.0]
+    )
+    assert main(["fit", str(path), "--degrees", "--model", "dielectric"]) in (0, 1)
+    with pytest.raises(SystemExit) as refused:  # argparse's: the two are one choice
+        main(["fit", str(path), "--degrees", "--radians"])
+    assert refused.value.code == 2

@@ -87,7 +87,7 @@ def read_options(args: argparse.Namespace) -> dict[str, Any]:
         "columns": columns,
         "skip_rows": args.skip_rows,
         "percent": args.percent,
-        "radians": args.radians,
+        "radians": True if args.radians else (False if args.degrees else None),
         "polarization": args.polarization,
         "strict": args.strict,
     }

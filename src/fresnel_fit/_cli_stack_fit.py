@@ -53,8 +53,10 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
     if is_ellipsometry(path, args.encoding):
         # a psi/Delta file has one format: a reading option given would be silently dropped
         for name, value in options.items():
-            if value and name != "encoding":  # every reading option's default is empty or false
-                option = "--" + name.replace("_", "-")
+            # every reading option's default is empty, false or (radians) None
+            given = bool(value) or (name == "radians" and value is False)  # False: --degrees
+            if given and name != "encoding":
+                option = "--degrees" if value is False else "--" + name.replace("_", "-")
                 raise UsageError(
                     f"{path}: {option} does not apply to a psi/Delta file, which is read in "
                     "its one format (columns theta_deg, wavelength_nm, psi_deg, delta_deg, in "

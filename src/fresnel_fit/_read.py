@@ -198,7 +198,7 @@ def read_measurements(
     columns: Mapping[str, str] | None = None,
     skip_rows: int = 0,
     percent: bool = False,
-    radians: bool = False,
+    radians: bool | None = None,
     polarization: str | None = None,
     strict: bool = False,
     r_tolerance: float = R_TOLERANCE,
@@ -223,8 +223,9 @@ def read_measurements(
         Lines to skip before the header; if 0, lines before the header that name no angle
         and reflectance columns, and are not numbers, are skipped with a note.
     percent, radians
-        Reflectances (and their sigmas) are in percent; angles are in radians; whatever
-        the names say.
+        Reflectances (and their sigmas) are in percent; angles are in radians (True), or in
+        degrees even where every angle lies below 1.6 (False: near-normal data, which None,
+        the default, refuses as looking like radians); whatever the names say.
     polarization
         ``"s"`` or ``"p"``: the light was so polarised (an ``R`` column holds R_s or R_p;
         of ``R_s`` and ``R_p`` only that one is read). None: from the columns.
@@ -360,8 +361,11 @@ def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
-def _angles(path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray) -> np.ndarray:
-    """Degrees in [0, 90]; a degrees column whose every angle is below 1.6 is refused."""
+def _angles(
+    path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndarray, doubt: bool
+) -> np.ndarray:
+    """Degrees in [0, 90]; a degrees column whose every angle is below 1.6 is refused, unless
+    the caller said it is degrees (``doubt`` False)."""
     name = column.name
     if unit == "rad":
         bad = (v < 0) | (v > math.pi / 2 + 5e-5)  # pi/2 as written to 4 decimals is 90 degrees
@@ -379,10 +383,11 @@ def _angles(path: Path, column: Column, v: np.ndarray, unit: str, lines: np.ndar
             f"{path}, line {lines[i]}, column {name}: {v[i]:g} is outside [0, 90] degrees"
         )
     top = float(v.max())
-    if 0 < top < RADIANS_BELOW:
+    if doubt and 0 < top < RADIANS_BELOW:
         raise MeasurementError(
             f"{path}, column {name}: every angle lies within [0, {top:g}] degrees; looks like "
-            "radians: use --radians or name the column theta_rad"
+            "radians: use --radians or name the column theta_rad (or --degrees, for angles "
+            "this near normal)"
         )
     return v
 
@@ -504,9 +509,8 @@ def _curves(
         return _angle_curves(path, layout, cells, options)
     values, units, lines = cells
     t = layout.theta
-    theta = _angles(
-        path, t, values[t.index], "rad" if options["radians"] else units[t.index] or "deg", lines
-    )
+    unit = "rad" if options["radians"] else units[t.index] or "deg"
+    theta = _angles(path, t, values[t.index], unit, lines, doubt=options["radians"] is None)
     wavelength = None
     if layout.wavelength is not None:
         wc = layout.wavelength
@@ -558,7 +562,7 @@ def _angle_curves(
     wc = layout.wavelength
     assert wc is not None
     wavelength = _wavelengths(path, wc, values[wc.index], units[wc.index] or "nm", lines)
-    theta = _header_angles(path, [r[0] for r, _, _ in layout.curves], bool(options["radians"]))
+    theta = _header_angles(path, [r[0] for r, _, _ in layout.curves], options["radians"])
     r_columns, sigma_columns = [], []
     for (column,), sigma, _ in layout.curves:
         unit = "percent" if options["percent"] else units[column.index] or "fraction"
@@ -593,7 +597,7 @@ def _angle_curves(
     return tuple(curves)
 
 
-def _header_angles(path: Path, columns: list[Column], radians: bool) -> np.ndarray:
+def _header_angles(path: Path, columns: list[Column], radians: bool | None) -> np.ndarray:
     """The angles the columns' names give, in degrees within [0, 90] (radians given,
     converted); names whose every angle lies below 1.6 look like radians and are refused,
     as a degrees column of such angles is."""
@@ -606,7 +610,7 @@ def _header_angles(path: Path, columns: list[Column], radians: bool) -> np.ndarr
             raise MeasurementError(
                 f"{path}, column {column.name}: angle {angle:g} is outside [0, 90] degrees"
             )
-    if not radians and 0 < angles.max() < RADIANS_BELOW:
+    if radians is None and 0 < angles.max() < RADIANS_BELOW:
         raise MeasurementError(
             f"{path}, columns {columns[0].name}...{columns[-1].name}: every angle lies within "
             f"[0, {angles.max():g}] degrees; looks like radians: use --radians (for names that "

@@ -142,7 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     reading.add_argument(
         "--percent", action="store_true", help="reflectances (and sigma) are in percent"
     )
-    reading.add_argument("--radians", action="store_true", help="angles are in radians")
+    angles = reading.add_mutually_exclusive_group()
+    angles.add_argument("--radians", action="store_true", help="angles are in radians")
+    angles.add_argument(
+        "--degrees",
+        action="store_true",
+        help="angles are in degrees, even all below 1.6 (near normal), which looks like radians",
+    )
     reading.add_argument(
         "--polarization",
         choices=("s", "p"),
