@@ -6,6 +6,7 @@ written)."""
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -289,3 +290,17 @@ def test_sigma_far_too_large_is_a_warning(
     )
     code, _, err = _run(["fit", str(wide), "--stack", str(STACKS / "oxide_film_fit.toml")], capsys)
     assert code == 0 and "sigma may be in the wrong units or far too large" in err
+
+
+def test_a_stack_fits_results_file_says_what_made_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The stack file (path and SHA-256), the options and each input's digest, as `fit`
+    records them, so that the numbers can be traced to what made them."""
+    stack, out = STACKS / "oxide_film_fit.toml", tmp_path / "fit.csv"
+    assert _run(["fit", str(PSI_DELTA), "--stack", str(stack), "--out", str(out)], capsys)[0] == 0
+    head = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    digest = hashlib.sha256(stack.read_bytes()).hexdigest()
+    assert f'# option stack="{stack.resolve()}"' in head
+    assert f'# option stack_sha256="{digest}"' in head
+    assert any(line.startswith("# input ") and str(PSI_DELTA.name) in line for line in head)

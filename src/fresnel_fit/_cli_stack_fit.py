@@ -7,6 +7,7 @@ file, reflectance (``R``, or ``R_s`` and ``R_p``, with a wavelength per curve) o
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
@@ -22,7 +23,7 @@ from ._cli_common import (
 )
 from ._read import read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
-from ._results_file import write_results
+from ._results_file import Input, resolved, write_results
 from ._table import MeasurementError
 from ._write import output_lock
 from .stack import Stack
@@ -68,6 +69,25 @@ def _read(args: argparse.Namespace, path: Path) -> Any:
     if args.delta_convention:
         raise UsageError(f"{path}: --delta-convention applies to psi/Delta files only")
     return read_measurements(path, **options)
+
+
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    """What made the fits, as a results file's ``# option`` lines: the stack file (its
+    path and the SHA-256 of its bytes) and every option that changes a fitted value."""
+    stack = Path(args.stack)
+    return {
+        "stack": str(stack.resolve()),
+        "stack_sha256": hashlib.sha256(stack.read_bytes()).hexdigest(),
+        "delta_convention": args.delta_convention,
+        "free_scale": args.free_scale,
+        "free_theta_offset": args.free_theta_offset,
+        "max_steps": args.max_steps,
+    }
+
+
+def _input(path: str) -> Input:
+    """The ``# input`` entry of a data file: its name, path, one fit, its bytes' digest."""
+    return Input(path, resolved(path), 1, hashlib.sha256(Path(path).read_bytes()).hexdigest())
 
 
 def _text(path: str, found: StackFit) -> None:
@@ -138,8 +158,9 @@ def run(args: argparse.Namespace) -> int:
                 max_steps=args.max_steps,
             )
             fits.append((path, found))
-        except ValueError as error:
-            raise UsageError(str(error)) from None
+        except ValueError as error:  # named by its data file, as the readers' errors are
+            text = str(error)
+            raise UsageError(text if text.startswith(str(path)) else f"{path}: {text}") from None
     for path, found in fits:
         if found.chi2_dof < CHI2_DOF_SMALL:  # NaN (no sigma) compares False
             print(
@@ -155,7 +176,13 @@ def run(args: argparse.Namespace) -> int:
             _text(path, found)
     if args.out is not None:
         with output_lock(args.out, wait=args.wait):
-            write_results(args.out, [_row(p, f) for p, f in fits], inputs=args.files)
+            write_results(
+                args.out,
+                [_row(p, f) for p, f in fits],
+                inputs=args.files,
+                options=_options(args),
+                curves={p: _input(p) for p, _ in fits},
+            )
     if args.plot is not None:
         from .stack._plot import plot_stack_fits
 
