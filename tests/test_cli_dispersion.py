@@ -19,7 +19,8 @@ from fresnel_fit.cli import main
 
 KEYS = {"file", "dispersion", "coefficients", "stderr", "chi2_dof", "aic", "bic", "converged"}
 EXTRAS = {"misfit", "ambiguous", "alternatives", "poorly_determined", "reason", "kk_consistent",
-          "num_points", "num_parameters", "comparison", "wavelength_range_nm"}  # fmt: skip
+          "num_points", "num_parameters", "comparison", "wavelength_range_nm",
+          "warnings"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -229,3 +230,14 @@ def test_a_wavelength_left_with_one_point_is_fitted_with_the_others(tmp_path, ca
     full = sum(1 for line in lines if line[:1].isdigit())
     assert record["num_points"] == full - len(rows) + 1
     assert f"({len(rows) - 1} in R)" in err
+
+
+def test_fixed_holds_a_coefficient(glass_run, capsys) -> None:
+    """--fixed C=0: the two-term Cauchy the data may support, C reported as held."""
+    argv = ["fit", str(glass_run["path"]), "--dispersion", "cauchy", "--fixed", "C=0", "--json"]
+    assert main(argv) in (0, 1)
+    record = json.loads(capsys.readouterr().out)
+    assert record["coefficients"]["C"] == 0.0 and record["stderr"]["C"] is None
+    assert record["stderr"]["A"] < glass_run["json"]["stderr"]["A"]  # one trade-off fewer
+    assert main([*argv[:-1], "--fixed", "Q=0"]) == 2
+    assert "the cauchy model has no 'Q'" in capsys.readouterr().err

@@ -235,3 +235,19 @@ def test_what_the_reader_doubted_stays_with_the_results(capsys, tmp_path):
     # a clean file's records carry no warning
     status, out, _ = _run(capsys, DATA / "glass_noisy.csv", "--json")
     assert json.loads(out)[0]["warnings"] == []
+
+
+def test_fixed_holds_a_parameter_of_the_model_named(capsys):
+    glass = DATA / "glass_noisy.csv"
+    status, out, _ = _run(capsys, glass, "--model", "conductor", "--fixed", "k=0.0", "--json")
+    (record,) = json.loads(out)
+    assert status == 0 and record["k"] == 0.0 and record["fixed"] == ["k"]
+    assert record["k_stderr"] is None
+    for extra, words in [
+        (["--fixed", "k=0"], "--fixed with --model auto: name the model"),
+        (["--model", "conductor", "--fixed", "q=1"], "the conductor model's parameters are n, k"),
+        (["--model", "conductor", "--fixed", "k"], "give NAME=VALUE"),
+        (["--model", "conductor", "--fixed", "k=nan"], "give NAME=VALUE"),
+    ]:
+        status, out, err = _run(capsys, glass, *extra)
+        assert status == 2 and out == "" and words in err and err.count("\n") == 1

@@ -298,8 +298,34 @@ def _fit_keywords(args: argparse.Namespace) -> dict[str, Any]:
         "n_i": args.n_i,
         "free_scale": args.free_scale,
         "free_theta_offset": args.free_theta_offset,
+        "fixed": _fixed(args),
         "max_steps": args.max_steps,
     }
+
+
+def _fixed(args: argparse.Namespace) -> dict[str, float]:
+    """--fixed as ``{name: value}``; with --model auto (two models' names) refused."""
+    held: dict[str, float] = {}
+    for item in _listed(args.fixed):
+        name, equals, text = item.partition("=")
+        try:
+            value = float(text) if equals and name.strip() else math.nan
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise UsageError(f"--fixed {item!r}: give NAME=VALUE, e.g. --fixed k=0")
+        held[name.strip()] = value
+    if not held or args.dispersion is not None:  # a dispersion fit checks its coefficients
+        return held
+    if args.model == "auto":
+        raise UsageError("--fixed with --model auto: name the model whose parameters it holds")
+    names = MODELS[args.model].names
+    for name in held:
+        if name not in names:
+            raise UsageError(
+                f"--fixed {name}: the {args.model} model's parameters are {', '.join(names)}"
+            )
+    return held
 
 
 def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:

@@ -111,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
         "file (a global fit), e.g. --free-scale --shared scale",
     )
     fit.add_argument(
+        "--fixed",
+        default="",
+        metavar="NAME=VALUE,...",
+        help="parameters held at a value, e.g. --fixed k=0 (with --model) or, with "
+        "--dispersion cauchy, --fixed C=0",
+    )
+    fit.add_argument(
         "--n-i",
         type=float,
         default=None,

@@ -3,7 +3,7 @@ between a dielectric and a conductor."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import jax
@@ -46,6 +46,7 @@ def fit_measurements(
     free_scale: bool = False,
     free_theta_offset: bool = False,
     shared: Sequence[str] = (),
+    fixed: Mapping[str, float] | None = None,
     max_steps: int = 256,
 ) -> list[dict[str, Any]]:
     """Fit every curve of one or more measurement files; one record per curve, in order.
@@ -61,7 +62,8 @@ def fit_measurements(
     and, where the two fit alike but k is not bounded (n and k trade off), the conductor,
     flagged ambiguous with the dielectric among its alternatives. ``reason`` says which.
     With ``shared`` it is refused: its two fits would hold two shared values, and a curve's
-    choice between them no one joint fit.
+    choice between them no one joint fit; so is ``fixed`` (``{name: value}`` held in every
+    fit), whose names belong to one model.
     """
     files = [measurements] if isinstance(measurements, Measurements) else list(measurements)
     groups: dict[str, list[tuple[int, int, Measurements, Any]]] = {}
@@ -72,12 +74,17 @@ def fit_measurements(
             order += 1
     if shared and model == "auto":
         raise ValueError(f"shared: {AUTO_SHARED}")
+    if fixed and model == "auto":
+        raise ValueError(
+            "fixed: name a model (model='dielectric', 'conductor', ...) to hold its parameters"
+        )
     records: list[dict[str, Any] | None] = [None] * order
     options: dict[str, Any] = {
         "free_scale": free_scale,
         "free_theta_offset": free_theta_offset,
         "max_steps": max_steps,
         "shared": tuple(shared),
+        "fixed": dict(fixed or {}),
     }
     for polarization, entries in groups.items():
         members = [(index, data, curve) for index, _, data, curve in entries]
