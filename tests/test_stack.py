@@ -597,3 +597,18 @@ def test_psi_and_delta_of_a_stack_without_an_interface_are_nan():
             assert np.all(np.isnan(psi)) and np.all(np.isnan(delta))
         psi, delta = ff.ellipsometry(c, 633.0, np.array([1.5, 1.5, 1.5 + 1e-9]), np.array([100.0]))
         assert np.all(np.isfinite(psi)) and np.all(np.isfinite(delta))
+
+
+def test_a_library_liquid_is_an_ambient():
+    """Water's tabulated k (2e-9 at 550 nm, metres of absorption length) is taken as 0 in
+    an ambient, which must be transparent, rather than the stack refused."""
+    from fresnel_fit.stack import Layer, Stack
+
+    with jax.enable_x64(True):
+        water = ff.materials.load("water")
+        n = float(np.interp(550.0, water.wavelength_nm, water.n))
+        assert 0 < float(np.interp(550.0, water.wavelength_nm, water.k)) < 1e-6
+        cos = np.array([1.0, 0.8, 0.3])
+        immersed = Stack("water", [Layer(1.38, 100.0)], "bk7").reflectance(cos, 550.0)
+        plain = Stack(n, [Layer(1.38, 100.0)], "bk7").reflectance(cos, 550.0)
+        np.testing.assert_allclose(immersed, plain, rtol=1e-14)

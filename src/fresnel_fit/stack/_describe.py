@@ -32,6 +32,9 @@ __all__ = ["Layer", "Medium", "Stack", "StackParameter"]
 
 #: Names that are a constant index rather than a library material.
 CONSTANTS = {"air": 1.0, "vacuum": 1.0}
+#: A library ambient's k at or below this is taken as 0: the formulas need a transparent
+#: ambient, and a liquid's k of 2e-9 (water) absorbs over metres, not over a measurement.
+AMBIENT_K = 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,6 +253,8 @@ class Stack:
             m.index(wavelength_nm, label, values)
             for label, m in zip(self.labels, self.media, strict=True)
         ]
+        if self.media[0].material is not None:
+            cols[0] = jnp.where(jnp.imag(cols[0]) <= AMBIENT_K, jnp.real(cols[0]) + 0j, cols[0])
         return jnp.stack(jnp.broadcast_arrays(*cols), axis=-1)
 
     def check_indices(self, wavelength_nm: Any, index: Any, origin: str) -> None:
