@@ -173,3 +173,22 @@ def test_auto_refuses_coefficients_to_hold() -> None:
         with pytest.raises(ValueError, match="name the model to hold its coefficients") as error:
             ff.fit_dispersion(data, "auto", fixed=fixed)
         assert "\n" not in str(error.value)
+
+
+def test_auto_tries_a_plain_drude_metal_that_few_wavelengths_support() -> None:
+    """A free-electron metal at four wavelengths: Drude-Lorentz(2) has more coefficients than
+    the wavelengths allow, and Sellmeier misfits it; auto had no Drude to try."""
+    w = np.array([400.0, 550.0, 700.0, 850.0])
+    metal = np.asarray(d.Drude()(w, {"eps_inf": 1.5, "wp_eV": 9.0, "gamma_eV": 0.1}))
+    fit = ff.fit_dispersion(measurements(metal, w, sigma=SIGMA, seed=2), "auto")
+    assert fit.model.name == "drude" and not (fit.misfit or fit.poorly_determined), fit.reason
+    assert "auto: drude has the least BIC" in fit.reason
+    np.testing.assert_allclose(fit.n + 1j * fit.k, metal, rtol=1e-2)
+
+
+def test_auto_with_one_candidate_fitted_says_no_comparison_was_made(monkeypatch) -> None:
+    from fresnel_fit.dispersion import _fit as dispersion_fit
+
+    monkeypatch.setattr(dispersion_fit, "AUTO_CANDIDATES", ("cauchy", "sellmeier:x"))
+    fit = ff.fit_dispersion(measurements(silica(), sigma=SIGMA, seed=3), "auto")
+    assert "auto: cauchy is the only candidate fitted (sellmeier:x: " in fit.reason

@@ -37,7 +37,7 @@ from ._starts import starts as candidate_starts
 __all__ = ["AUTO_CANDIDATES", "DispersionFit", "fit_dispersion"]
 
 #: ``model="auto"``: the candidates, compared by BIC.
-AUTO_CANDIDATES = ("cauchy", "sellmeier:2", "drude-lorentz:2", "tauc-lorentz:1")
+AUTO_CANDIDATES = ("cauchy", "sellmeier:2", "drude", "drude-lorentz:2", "tauc-lorentz:1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -663,8 +663,16 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
         raise ValueError(errors[0] if errors else "auto: no candidate model could be fitted")
     spec, best = min(usable, key=lambda pair: pair[1].bic)
     others = ", ".join(f"{s} {f.bic:.1f}" for s, f in usable if s != spec)
-    why = f"auto: {spec} has the least BIC, {best.bic:.1f}" + (
-        f" (against {others})" if others else ""
-    )
+    if others:
+        why = f"auto: {spec} has the least BIC, {best.bic:.1f} (against {others})"
+    else:  # no comparison was made: say so, and why the others were not fitted
+        refused = [row for row in table if "error" in row]
+        why = f"auto: {spec} is the only candidate fitted" + (
+            f" ({refused[0]['dispersion']}: {refused[0]['error']}"
+            + (f"; and {len(refused) - 1} more" if len(refused) > 1 else "")
+            + ")"
+            if refused
+            else ""
+        )
     reason = "; ".join(r for r in (best.reason, why) if r)
     return dataclasses.replace(best, reason=reason, comparison=tuple(table))
