@@ -241,3 +241,9 @@ def test_fixed_holds_a_coefficient(glass_run, capsys) -> None:
     assert record["stderr"]["A"] < glass_run["json"]["stderr"]["A"]  # one trade-off fewer
     assert main([*argv[:-1], "--fixed", "Q=0"]) == 2
     assert "the cauchy model has no 'Q'" in capsys.readouterr().err
+
+
+def test_out_table_says_what_made_it(glass_run) -> None:
+    head = [line for line in glass_run["out"].read_text().splitlines() if line.startswith("#")]
+    assert '# option dispersion="cauchy"' in head and "# option free_scale=false" in head
+    assert any(line.startswith("# input ") and '"sha256"' in line for line in head)

@@ -375,7 +375,12 @@ def _dispersion_fit(args: argparse.Namespace, data: list[Measurements]) -> int:
         if words:  # readers of the table refuse it unless flagged fits are allowed
             metadata["flags"] = ", ".join(words)
         write_results(
-            args.out, [unique[w] for w in sorted(unique)], inputs=args.files, metadata=metadata
+            args.out,
+            [unique[w] for w in sorted(unique)],
+            inputs=args.files,
+            metadata=metadata,
+            options=_fit_options(args),  # what made the table, and from which bytes
+            curves={d.path: _input(d) for d in data},
         )
     if args.plot is not None:
         from .dispersion._plot import plot_dispersion
