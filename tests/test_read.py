@@ -1094,6 +1094,10 @@ def test_a_spectrometers_percent_column_is_read_after_a_sample_line(tmp_path):
         ("Sample1,\nAOI,Refl.\n10,0.04\n", "line 2: missing column 'R' (or reflectance"),
         # photon energies under a wavelength name are not taken for µm without a word
         ("wavelength,theta_deg,R\n2.75,20,0.4\n", "energies in eV are not read here"),
+        # ignored columns that would merge rows of several energies or polarisations
+        ("energy_eV,theta_deg,R\n2.7,20,0.4\n2.2,20,0.8\n", "photon energies are not read"),
+        ("E (eV),theta_deg,R\n2.7,20,0.4\n", "photon energies are not read"),
+        ("theta_deg,polarizer_deg,R\n20,0,0.4\n20,90,0.3\n", "may be of different polarisations"),
     ],
 )
 def test_layouts_this_reader_does_not_take_are_refused_with_the_fix(tmp_path, text, words):
@@ -1119,3 +1123,11 @@ def test_angles_this_near_normal_are_degrees_when_told(tmp_path):
     with pytest.raises(SystemExit) as refused:  # argparse's: the two are one choice
         main(["fit", str(path), "--degrees", "--radians"])
     assert refused.value.code == 2
+
+
+def test_an_energy_column_beside_wavelengths_and_a_polariser_told_are_read(tmp_path):
+    text = "wavelength_nm,energy_eV,theta_deg,R\n450,2.755,20,0.4\n450,2.755,30,0.41\n"
+    assert len(ff.read_measurements(_write(tmp_path / "e.csv", text)).curves) == 1
+    text = "theta_deg,polarizer_deg,R\n20,0,0.4\n30,0,0.41\n"
+    data = ff.read_measurements(_write(tmp_path / "p.csv", text), polarization="s")
+    assert data.polarization == "s"

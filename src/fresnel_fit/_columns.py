@@ -214,14 +214,39 @@ class Layout:
     unused: tuple[str, ...]  # columns left out by the polarization asked for
 
 
-def refuse_polarised_wide(where: str, ignored: list[str]) -> None:
-    """A one-line refusal of polarised columns of one wavelength or angle each."""
+#: An ignored column of photon energies, or of a polariser's setting: ignored, it would merge
+#: the rows of several energies (or of s and p) into one curve.
+_ENERGY = re.compile(r"(photon_?)?energy.*|ev|e_?ev|.*[_(\[ ]ev[)\]]?")
+_POLARISER = re.compile(r".*(polari[sz]|analy[sz]).*")
+
+
+def check_ignored(
+    where: str, ignored: list[str], found: list[Column], polarization: str | None
+) -> None:
+    """A one-line refusal of ignored columns that say the rows are not one curve: polarised
+    columns of one wavelength or angle each, photon energies without a wavelength column,
+    a polariser's setting beside an unpolarised R column."""
+    quantities = {c.quantity for c in found}
+    wavelengths = "wavelength" in quantities or any(c.wavelength_nm is not None for c in found)
     for name in ignored:
-        if _POLARISED_WIDE.fullmatch(re.sub(r"\s+", "", name.casefold())):
+        plain = re.sub(r"\s+", "", name.casefold())
+        if _POLARISED_WIDE.fullmatch(plain):
             raise MeasurementError(
                 f"{where}: column {name!r}: polarised columns of one angle or wavelength each "
                 "are not read; give one row a point, with columns wavelength_nm, theta_deg, "
                 "R_s and R_p (and sigma_s, sigma_p)"
+            )
+        if not wavelengths and _ENERGY.fullmatch(plain):
+            raise MeasurementError(
+                f"{where}: column {name!r}: photon energies are not read, and ignored they "
+                "would merge every energy's rows into one curve; give a column wavelength_nm "
+                "(1239.84 / E nm)"
+            )
+        if polarization is None and "R" in quantities and _POLARISER.fullmatch(plain):
+            raise MeasurementError(
+                f"{where}: column {name!r}: the rows may be of different polarisations, which "
+                "an R column reads as one unpolarised curve; give R_s and R_p columns, or "
+                "--polarization s (or p) where every row is of one"
             )
 
 

@@ -19,11 +19,11 @@ from ._columns import (
     KNOWN_NAMES,
     Column,
     Layout,
+    check_ignored,
     header_columns,
     layout_of,
     names,
     parse_name,
-    refuse_polarised_wide,
 )
 from ._rows import Rows, group_warnings, summary_notes
 from ._table import (
@@ -283,7 +283,7 @@ def _read(
     numbered = Lines(source.blocks())
     header = _find_header(path, numbered, given, n_i)
     found, ignored = header_columns(path, header.line, header.cells, given.mapped, strict)
-    refuse_polarised_wide(f"{path}, line {header.line}", ignored)
+    check_ignored(f"{path}, line {header.line}", ignored, found, polarization)
     layout = layout_of(f"{path}, line {header.line}", found, polarization)
     used = _used(layout)
     numbers = Numbers(path, given.decimal, header.delimiter)
