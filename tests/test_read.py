@@ -1131,3 +1131,6 @@ def test_an_energy_column_beside_wavelengths_and_a_polariser_told_are_read(tmp_p
     text = "theta_deg,polarizer_deg,R\n20,0,0.4\n30,0,0.41\n"
     data = ff.read_measurements(_write(tmp_path / "p.csv", text), polarization="s")
     assert data.polarization == "s"
+    # a column that only sounds alike is ignored as any other
+    text = "theta_deg,analyst,R\n20,AB,0.4\n30,AB,0.41\n"
+    assert ff.read_measurements(_write(tmp_path / "a.csv", text)).polarization == "unpolarized"

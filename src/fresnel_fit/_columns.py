@@ -217,7 +217,7 @@ class Layout:
 #: An ignored column of photon energies, or of a polariser's setting: ignored, it would merge
 #: the rows of several energies (or of s and p) into one curve.
 _ENERGY = re.compile(r"(photon_?)?energy.*|ev|e_?ev|.*[_(\[ ]ev[)\]]?")
-_POLARISER = re.compile(r".*(polari[sz]|analy[sz]).*")
+_POLARISER = re.compile(r".*(polari[sz]|analy[sz]er).*")
 
 
 def check_ignored(
