@@ -1070,6 +1070,9 @@ def test_a_psi_delta_file_after_an_instrument_preamble_is_read(tmp_path):
     # the CLI reads it as psi/Delta, not as a reflectance file missing theta_deg
     assert is_ellipsometry(_write(tmp_path / "e.csv", "Instrument: M-2000\n\n" + psi))
     assert not is_ellipsometry(_write(tmp_path / "r.csv", "Instrument: M-2000\n" + PLAIN))
+    # a reflectance file's metadata that mentions a Delta is no psi/Delta header
+    for line in ("Delta wavelength,1", "Instrument: x\nDelta T: 5 K"):
+        assert not is_ellipsometry(_write(tmp_path / "r.csv", line + "\n" + PLAIN))
 
 
 def test_a_spectrometers_percent_column_is_read_after_a_sample_line(tmp_path):

@@ -130,9 +130,14 @@ def is_ellipsometry(path: str | os.PathLike[str], encoding: str | None = None) -
 _PREAMBLE = 30
 
 
-def _names_psi_or_delta(stripped: str) -> bool:
+def _names_psi_or_delta(stripped: str, both: bool = False) -> bool:
+    """Whether a line is a header naming a psi or a Delta column (both, if ``both``): a
+    metadata line with a number ("Delta wavelength,1 nm") is none."""
     names = [c.strip().casefold() for c in split(stripped, _delimiter(stripped))]
-    return any(name.startswith(("psi", "delta")) for name in names)
+    if any(name and not is_text(name) for name in names):
+        return False
+    found = [any(name.startswith(word) for name in names) for word in ("psi", "delta")]
+    return all(found) if both else any(found)
 
 
 def _header_line(text: str) -> int | None:
@@ -143,7 +148,9 @@ def _header_line(text: str) -> int | None:
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
             continue
-        if _names_psi_or_delta(stripped):
+        # the first line is the header if it names either (a file missing the other is told
+        # so); past a preamble's line ("Delta T,5 K") a header must name both
+        if _names_psi_or_delta(stripped, both=seen > 0):
             return number
         seen += 1
         if seen > _PREAMBLE or not is_text(split(stripped, _delimiter(stripped))[0]):
