@@ -31,6 +31,7 @@ from ._table import (
     IncidentIndex,
     MeasurementError,
     Numbers,
+    line_span,
     looks_numeric,
     normal_delimiter,
     split,
@@ -97,15 +98,11 @@ def _is_header(cells: list[str], mapped: Mapping[str, str]) -> bool:
     return len(cells) >= 2 and angles and bool(quantities & {"R", "R_s", "R_p"})
 
 
-def _names_some(stripped: str, given: _Given) -> bool:
-    """Whether a line's cells name an angle or a reflectance column (a header missing the
-    other, or naming it so that this reader does not know it)."""
-    for d in [given.delimiter] if given.delimiter else DELIMITERS:
-        cells = _trimmed(split(stripped, d))
-        quantities = {n.quantity for n in names(cells, given.mapped) if n is not None}
-        if len(cells) >= 2 and quantities & {"theta", "R", "R_s", "R_p"}:
-            return True
-    return False
+def _names_some(cells: list[str], mapped: Mapping[str, str]) -> bool:
+    """Whether cells name an angle or a reflectance column: a header missing the other, or
+    naming it so that this reader does not know it."""
+    quantities = {n.quantity for n in names(cells, mapped) if n is not None}
+    return len(cells) >= 2 and bool(quantities & {"theta", "R", "R_s", "R_p"})
 
 
 def _numeric(line: str, delimiter: str | None) -> bool:
@@ -135,11 +132,16 @@ class _Header:
     skipped: tuple[int, ...]  # lines before it that are not data (instrument metadata)
 
 
-def _header_cells(stripped: str, given: _Given) -> tuple[list[str], str] | None:
-    """A line's cells and delimiter where it is a header (:func:`_is_header`)."""
+def _header_cells(
+    stripped: str,
+    given: _Given,
+    header: Callable[[list[str], Mapping[str, str]], bool] | None = None,
+) -> tuple[list[str], str] | None:
+    """A line's cells and delimiter where it is a header (``header``, default
+    :func:`_is_header`, tried with each delimiter)."""
     for d in [given.delimiter] if given.delimiter else DELIMITERS:
         cells = _trimmed(split(stripped, d))
-        if _is_header(cells, given.mapped):
+        if (header or _is_header)(cells, given.mapped):
             return cells, d
     return None
 
@@ -169,7 +171,7 @@ def _find_header(
         first = first or (number, stripped)
         if given.skip_rows or _numeric(stripped, given.delimiter):
             break
-        if partial is None and _names_some(stripped, given):
+        if partial is None and _header_cells(stripped, given, _names_some) is not None:
             partial = (number, stripped)
         on_text(number, stripped)
         skipped.append(number)
@@ -665,10 +667,9 @@ def _groups(
 def _notes(path: Path, header: _Header, ignored: list[str], layout: Layout) -> tuple[str, ...]:
     notes = []
     if header.skipped:
-        first, last = header.skipped[0], header.skipped[-1]
-        span = f"line {first}" if first == last else f"lines {first}-{last}"
         notes.append(
-            f"{path}: {span} before the header on line {header.line} skipped (not data; "
+            f"{path}: {line_span(header.skipped)} before the header on line {header.line} "
+            "skipped (not data; "
             "--skip-rows N says how many lines to skip)"
         )
     if ignored:

@@ -46,6 +46,7 @@ from ._table import (
     check_names,
     decode,
     is_text,
+    line_span,
     lines,
     split,
     trailer_notes,
@@ -283,9 +284,8 @@ def _columns(path: Path, text: str) -> _Table:
     columns = {name: table[:, i] * factors.get(name, 1.0) for i, name in enumerate(names)}
     notes = trailer_notes(path, trailer)
     if preamble:
-        first, last = preamble[0], preamble[-1]
-        span = f"line {first}" if first == last else f"lines {first}-{last}"
-        notes = (f"{path}: {span} before the header on line {header_line} skipped (text)", *notes)
+        skipped = f"{line_span(preamble)} before the header on line {header_line} skipped (text)"
+        notes = (f"{path}: {skipped}", *notes)
     return _Table(columns, line_numbers, notes, n_i, n_i_line)
 
 

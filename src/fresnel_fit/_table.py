@@ -20,6 +20,7 @@ __all__ = [
     "Numbers",
     "decode",
     "is_text",
+    "line_span",
     "lines",
     "looks_numeric",
     "normal_delimiter",
@@ -136,12 +137,19 @@ def is_text(cell: str) -> bool:
     return bool(stripped) and not looks_numeric(stripped) and not _NUMBER_START.match(stripped)
 
 
+def line_span(numbers: Sequence[int]) -> str:
+    """``line 3`` or ``lines 3-7``: the first and last of lines skipped together."""
+    first, last = numbers[0], numbers[-1]
+    return f"line {first}" if first == last else f"lines {first}-{last}"
+
+
 def trailer_notes(path: Path, skipped: list[int]) -> tuple[str, ...]:
     """The note on the lines skipped after the data (instrument metadata), if any."""
     if not skipped:
         return ()
-    span = f"line {skipped[0]}" if len(skipped) == 1 else f"lines {skipped[0]}-{skipped[-1]}"
-    return (f"{path}: {span} after the data skipped (text after a blank line: metadata)",)
+    return (
+        f"{path}: {line_span(skipped)} after the data skipped (text after a blank line: metadata)",
+    )
 
 
 def looks_numeric(cell: str) -> bool:
