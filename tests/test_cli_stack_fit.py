@@ -289,7 +289,7 @@ def test_sigma_far_too_large_is_a_warning(
         PSI_DELTA, tmp_path / "wide.csv", lambda r: [*r[:4], 100 * r[4], 100 * r[5]], 6
     )
     code, _, err = _run(["fit", str(wide), "--stack", str(STACKS / "oxide_film_fit.toml")], capsys)
-    assert code == 0 and "sigma may be in the wrong units or far too large" in err
+    assert code == 0 and "sigma may be in the wrong units" in err and "far too large" in err
 
 
 def test_a_stack_fits_results_file_says_what_made_it(

@@ -14,10 +14,27 @@ from typing import Any
 
 from ._write import OutputError
 
-__all__ = ["CHI2_DOF_SMALL", "UsageError", "format_value", "plot_after_results", "read_options"]
+__all__ = [
+    "UsageError",
+    "format_value",
+    "plot_after_results",
+    "read_options",
+    "small_chi2_warning",
+]
 
 #: chi2/dof below this, with sigma given, says sigma is far larger than the scatter.
 CHI2_DOF_SMALL = 0.01
+
+
+def small_chi2_warning(where: str, chi2_dof: float | None) -> str | None:
+    """The warning of a fit whose chi2/dof is far below 1 (sigma in the wrong units or far
+    too large, and the error bars with it), or None; None or NaN (no sigma) is none."""
+    if chi2_dof is None or not chi2_dof < CHI2_DOF_SMALL:
+        return None
+    return (
+        f"{where}: chi2/dof = {chi2_dof:.2g} < {CHI2_DOF_SMALL:g}; sigma may be in the wrong "
+        "units (percent?) or far too large"
+    )
 
 
 class Interrupts:

@@ -11,12 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from ._cli_common import (
-    CHI2_DOF_SMALL,
     INTERRUPTS,
     UsageError,
     format_value,
     plot_after_results,
     read_options,
+    small_chi2_warning,
 )
 from ._read import SCALE_TOLERANCE
 from ._read_ellipsometry import is_ellipsometry
@@ -90,25 +90,22 @@ def _load(args: argparse.Namespace) -> list[Measurements]:
     return loaded
 
 
-def _small_chi2(record: dict[str, Any]) -> dict[str, Any]:
-    """``record`` with a warning where chi2/dof is far below 1: sigma given in the wrong
-    units or far too large, so the error bars are too."""
-    chi2 = record.get("chi2_dof")
-    if chi2 is None or chi2 >= CHI2_DOF_SMALL:
-        return record
+def _small_chi2(record: dict[str, Any]) -> str | None:
+    """The warning of a record whose chi2/dof is far below 1 (:func:`small_chi2_warning`)."""
     at = "" if record["wavelength_nm"] is None else f" at {record['wavelength_nm']:g} nm"
-    words = (
-        f"{record['file']}{at}: chi2/dof = {chi2:.2g} < {CHI2_DOF_SMALL:g}; sigma may be in "
-        "the wrong units (percent?) or far too large"
-    )
-    return {**record, "warnings": [*record.get("warnings", ()), words]}
+    return small_chi2_warning(f"{record['file']}{at}", record.get("chi2_dof"))
+
+
+def _with_small_chi2(record: dict[str, Any]) -> dict[str, Any]:
+    """``record`` with its small-chi2 warning among the file's warnings, if it has one."""
+    words = _small_chi2(record)
+    return record if words is None else {**record, "warnings": [*record["warnings"], words]}
 
 
 def _warn_small_chi2(records: list[dict[str, Any]]) -> None:
-    for r in records:
-        for words in r.get("warnings", ()):
-            if "chi2/dof" in words:  # the file's own warnings were said when it was read
-                print(f"fresnel-fit fit: warning: {words}", file=sys.stderr)
+    """Say each small-chi2 warning (the file's own warnings were said when it was read)."""
+    for words in filter(None, map(_small_chi2, records)):
+        print(f"fresnel-fit fit: warning: {words}", file=sys.stderr)
 
 
 class _Progress:
@@ -460,7 +457,7 @@ def _fit_files(args: argparse.Namespace, data: list[Measurements], plan: ResumeP
         group = fit_measurements(
             chunk, args.model, shared=_shared_names(args), **_fit_keywords(args)
         )
-        group = [_small_chi2(complete_record(r, args.model)) for r in group]
+        group = [_with_small_chi2(complete_record(r, args.model)) for r in group]
         records += group
         if args.out is not None:
             rows += [_csv_row(r) for r in group]

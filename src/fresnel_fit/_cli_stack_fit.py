@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from ._cli_common import (
-    CHI2_DOF_SMALL,
     UsageError,
     format_value,
     plot_after_results,
     read_options,
+    small_chi2_warning,
 )
 from ._read import read_measurements
 from ._read_ellipsometry import Ellipsometry, is_ellipsometry, read_ellipsometry
@@ -161,13 +161,8 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as error:  # named by its data file, as the readers' errors are
             text = str(error)
             raise UsageError(text if text.startswith(str(path)) else f"{path}: {text}") from None
-    for path, found in fits:
-        if found.chi2_dof < CHI2_DOF_SMALL:  # NaN (no sigma) compares False
-            print(
-                f"fresnel-fit fit: warning: {path}: chi2/dof = {found.chi2_dof:.2g} < "
-                f"{CHI2_DOF_SMALL:g}; sigma may be in the wrong units or far too large",
-                file=sys.stderr,
-            )
+    for words in filter(None, (small_chi2_warning(p, f.chi2_dof) for p, f in fits)):
+        print(f"fresnel-fit fit: warning: {words}", file=sys.stderr)
     if args.json:
         summaries = [{"file": path, **found.summary()} for path, found in fits]
         print(json.dumps(summaries, indent=2, allow_nan=False))

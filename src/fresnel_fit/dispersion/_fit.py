@@ -663,16 +663,13 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
         raise ValueError(errors[0] if errors else "auto: no candidate model could be fitted")
     spec, best = min(usable, key=lambda pair: pair[1].bic)
     others = ", ".join(f"{s} {f.bic:.1f}" for s, f in usable if s != spec)
+    refused = [f"{row['dispersion']}: {row['error']}" for row in table if "error" in row]
     if others:
         why = f"auto: {spec} has the least BIC, {best.bic:.1f} (against {others})"
-    else:  # no comparison was made: say so, and why the others were not fitted
-        refused = [row for row in table if "error" in row]
+    else:  # no comparison was made: say so, and why the first other was not fitted
+        more = f"; and {len(refused) - 1} more" if len(refused) > 1 else ""
         why = f"auto: {spec} is the only candidate fitted" + (
-            f" ({refused[0]['dispersion']}: {refused[0]['error']}"
-            + (f"; and {len(refused) - 1} more" if len(refused) > 1 else "")
-            + ")"
-            if refused
-            else ""
+            f" ({refused[0]}{more})" if refused else ""
         )
     reason = "; ".join(r for r in (best.reason, why) if r)
     return dataclasses.replace(best, reason=reason, comparison=tuple(table))

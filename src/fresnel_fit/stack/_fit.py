@@ -416,18 +416,20 @@ def _misfits(setup: Setup, solutions: Solution, absolute: bool) -> bool:
     best = int(np.argmin(solutions.sse))
     dof = int(solutions.num_points[best]) - len(setup.model.names)
     p = _p_value(float(solutions.sse[best]), dof, absolute)
-    return _misfit(p, float(solutions.runs_z[best]), absolute)
+    return bool(_misfit(p, float(solutions.runs_z[best]), absolute))
 
 
-def _misfit(p: float, runs_z: float, absolute: bool) -> bool:
-    """chi2 improbably large (with sigma given), or the residuals' signs in improbably long
-    runs (sigma or not): the engine's two tests, so that a file misread (Delta off by 180
-    degrees, psi and Delta swapped) never fits "converged" for want of sigma."""
-    return bool((absolute and p < MISFIT_P) or _runs_p(runs_z) < MISFIT_P)
-
-
-def _runs_p(runs_z: float) -> float:
-    return float(scipy.special.ndtr(runs_z))
+def _misfit(p: float, runs_z: float, absolute: bool) -> str:
+    """The evidence that a fit misfits ("" for none): chi2 improbably large (with sigma
+    given), or the residuals' signs in improbably long runs (sigma or not). The engine's
+    two tests, so that a file misread (Delta off by 180 degrees, psi and Delta swapped)
+    never fits "converged" for want of sigma."""
+    evidence = []
+    if absolute and p < MISFIT_P:
+        evidence.append(f"chi2 improbably large (p = {p:.2g})")
+    if scipy.special.ndtr(runs_z) < MISFIT_P:
+        evidence.append(f"the residuals run in long stretches of one sign (z = {runs_z:.2g})")
+    return " and ".join(evidence)
 
 
 def _p_value(chi2: float, dof: int, absolute: bool) -> float:
@@ -906,15 +908,10 @@ def _summarise(
     reasons = [words for bit, words in enumerate(VAGUE) if vague >> bit & 1] + boxed
     chi2 = float(sse[best])
     p = _p_value(chi2, dof, data.absolute)
-    runs_z = float(solutions.runs_z[best])
-    misfit = _misfit(p, runs_z, data.absolute)
-    evidence = []
-    if data.absolute and p < MISFIT_P:
-        evidence.append(f"chi2 improbably large (p = {p:.2g})")
-    if _runs_p(runs_z) < MISFIT_P:
-        evidence.append(f"the residuals run in long stretches of one sign (z = {runs_z:.2g})")
+    evidence = _misfit(p, float(solutions.runs_z[best]), data.absolute)
+    misfit = bool(evidence)
     message, reason = _words(
-        names, solutions.values[best], alternatives, converged, " and ".join(evidence), reasons
+        names, solutions.values[best], alternatives, converged, evidence, reasons
     )
     stderr = solutions.stderr[best]
     return StackFit(
