@@ -12,6 +12,7 @@ determined or not converged.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import jax
@@ -256,8 +257,86 @@ def test_a_misfit_suggests_a_free_scale_only_where_the_scale_is_held():
     held = ff.fit_ior(FULL, gold, sigma=SIGMA)
     free = ff.fit_ior(FULL, gold, sigma=SIGMA, free_scale=True)
     assert held.misfit and free.misfit
-    assert "try a free scale" in str(held.reason)
+    assert "a free scale (free_scale=True" in str(held.reason)
     assert "free scale" not in str(free.reason) and "another model" in str(free.reason)
+
+
+# --- score tests of the nuisance parameters -------------------------------------------------
+METAL = (0.5, 2.5)  # a metal whose n and k absorb most of a detector's scale
+METAL_ANGLES_WIDE = np.linspace(5.0, 80.0, 25)
+
+
+def test_a_scale_error_that_n_and_k_absorb_is_still_a_misfit():
+    """25 angles of a metal read 3 % high: n and k absorb most of it, leaving chi2/dof near
+    1.9 (p ~ 0.006, not a misfit by chi2) with n 34 sigma from the truth in half the
+    replicates. The score test of a free scale finds what they cannot mimic: at most 10 %
+    of the replicates pass unflagged."""
+    r = noisy(METAL_ANGLES_WIDE, *METAL, seed=40, scale=1.03, replicates=40)
+    fit = ff.fit_nk(METAL_ANGLES_WIDE, r, sigma=SIGMA)
+    assert np.mean(fit.flagged) >= 0.9, fit.reason
+    assert np.mean(fit.p_value < 1e-3) < 0.7  # chi2 alone flags about half
+    named = [str(x) for x in np.asarray(fit.reason)[fit.misfit & (fit.p_value >= 1e-3)]]
+    assert named and all(x.startswith("a free scale") for x in named), named
+    # freeing the scale as told gives fits that are right or flagged
+    freed = ff.fit_nk(METAL_ANGLES_WIDE, r, sigma=SIGMA, free_scale=True)
+    z = np.abs(freed["n"] - METAL[0]) / freed.error("n")
+    assert np.all(freed.flagged | (z < 4)), (freed["n"], freed.error("n"))
+
+
+def _gains(reason):
+    """The chi2 gains a reason's score tests give, in its order (scale first)."""
+    found = re.search(r"would lower chi2 by ([0-9.e+]+)(?: or ([0-9.e+]+))? ", str(reason))
+    assert found, reason
+    return [float(g) for g in found.groups() if g is not None]
+
+
+@pytest.mark.parametrize("error", ["scale", "offset"])
+def test_the_score_tests_predict_what_refitting_gains(error):
+    """Glass read 0.5 % high or 0.3 degrees off: each score test's first-order gain within
+    10 % of the chi2 that refitting with that nuisance free gains. For glass the two
+    errors look alike (gains within 1 of each other), and the reason says the data cannot
+    tell which."""
+    r = noisy(
+        FULL + (0.3 if error == "offset" else 0.0),
+        SILICA_550,
+        seed=41,
+        scale=1.005 if error == "scale" else 1.0,
+    )
+    held = ff.fit_ior(FULL, r, sigma=SIGMA)
+    chi2 = held.chi2_dof * (FULL.size - 1)
+    refits = [
+        chi2 - ff.fit_ior(FULL, r, sigma=SIGMA, **{option: True}).chi2_dof * (FULL.size - 2)
+        for option in ("free_scale", "free_theta_offset")
+    ]
+    assert min(refits) > 20 and held.misfit
+    assert _gains(held.reason) == pytest.approx(refits, rel=0.1)
+    assert "these data cannot tell which" in str(held.reason)
+    remedy = str(held.reason).split("try ")[1]
+    assert "a free angle offset (free_theta_offset=True" in remedy and "a free scale (" in remedy
+
+
+def test_the_score_tests_rarely_flag_right_models():
+    """Right models, right sigma: 200 replicates each of gold and silica, unflagged by the
+    score tests (two more tests at p < 1e-3: about 0.4 % expected) in at most 1.5 %."""
+    for n, k in (GOLD_550, (SILICA_550, 0.0)):
+        r = noisy(FULL, n, k, seed=43, replicates=200)
+        fit = ff.fit_nk(FULL, r, sigma=SIGMA)
+        scored = ["score test" in str(x) for x in np.asarray(fit.reason)]
+        assert np.mean(scored) <= 0.015, (n, k, np.mean(scored))
+
+
+def test_a_lower_bound_above_zero_of_a_square_parameter_is_a_bound_like_any_other():
+    """k >= 0 at 0 is an upper limit; k held at a user's bound of 2.53 (truth 2.5) or 0.05
+    (truth 0) rests on a bound, flagged, with no upper limit."""
+    metal = noisy(FULL, *GOLD_550, seed=44)
+    fit = ff.fit_nk(FULL, metal, sigma=SIGMA, bounds={"k": (GOLD_550[1] + 0.03, 5.0)})
+    assert fit.poorly_determined and "rests on a bound" in str(fit.reason)
+    glass = noisy(FULL, SILICA_550, seed=45)
+    fit = ff.fit_nk(FULL, glass, sigma=SIGMA, bounds={"k": (0.05, 3.0)})
+    assert fit.poorly_determined and "rests on a bound" in str(fit.reason)
+    assert np.isnan(fit.upper_limit("k"))
+    free = ff.fit_nk(FULL, glass, sigma=SIGMA)
+    assert not free.flagged and np.isfinite(free.upper_limit("k"))
 
 
 # --- near-normal data ----------------------------------------------------------------------

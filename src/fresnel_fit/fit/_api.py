@@ -277,6 +277,34 @@ def _model_traced(model: Model) -> Iterator[None]:
         ) from None
 
 
+@functools.lru_cache(maxsize=64)
+def _check_output(setup: Setup, m: int) -> None:
+    """The model's reflectance at ``m`` angles has the shape a fit compares with the data
+    (or one that broadcasts to it) and is real: checked once per model and length, as a
+    wrong one fails deep inside the solver."""
+    model = setup.model
+    number = jax.ShapeDtypeStruct((), np.float64)
+    params = {name: number for name in model.names if name not in NUISANCE}
+    arguments = [jax.ShapeDtypeStruct((m,), np.float64), params, number]
+
+    def reflectance(cos: Any, params: Any, n_i: Any, *wavelength: Any) -> Any:
+        return model.reflectance(cos, params, n_i, setup.polarization, *wavelength)
+
+    out = jax.eval_shape(reflectance, *arguments, *([number] if model.spectral else []))
+    expected = (2, m) if setup.polarization == "sp" else (m,)
+    shape, dtype = getattr(out, "shape", None), getattr(out, "dtype", None)
+    try:
+        fits = shape is not None and np.broadcast_shapes(shape, expected) == expected
+    except ValueError:
+        fits = False
+    if not fits or not np.issubdtype(dtype, np.floating):
+        raise ValueError(
+            f"model {model.name!r}: its reflectance at {m} angles ({setup.polarization}) has "
+            f"shape {shape} and dtype {dtype}; a fit needs shape {expected} of real numbers "
+            "(|r|**2, not r)"
+        )
+
+
 def _every(mask: np.ndarray) -> bool:
     """``mask.all()``, without numpy's reduction machinery for one curve's value."""
     return bool(mask[0]) if mask.size == 1 else bool(mask.all())
@@ -374,6 +402,7 @@ def fit(
     curves = _curves(setup, theta, r, weight, batch, n_i, absolute, fixed, start, wavelength_nm)
     shared = (shared,) if isinstance(shared, str) else tuple(shared)  # "scale": one name
     with jax.enable_x64(True), _model_traced(setup.model):
+        _check_output(setup, theta.shape[-1])
         if shared:
             plan, group = _shared_plan(setup, shared, groups, batch, fixed)
             best, pool, owner, best_row = _search_shared(plan, curves, group)
@@ -430,11 +459,30 @@ def _joint_misfit(solution: Solution, group: np.ndarray, shared: int) -> np.ndar
 
 
 def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
-    """chi-squared improbably large, or residual signs in improbably long runs (a test that
-    needs no sigma): each at MISFIT_P."""
+    """chi-squared improbably large, residual signs in improbably long runs (a test that
+    needs no sigma), or a free scale or angle offset improbably good: each at MISFIT_P."""
     runs_p = scipy.special.ndtr(solution.runs_z)
-    misfit: np.ndarray = (p < MISFIT_P) | (runs_p < MISFIT_P)  # NaN compares False
+    nuisance = np.any(nuisance_p(solution) < MISFIT_P, axis=-1)
+    misfit: np.ndarray = (p < MISFIT_P) | (runs_p < MISFIT_P) | nuisance  # NaN compares False
     return misfit
+
+
+def nuisance_p(solution: Solution) -> np.ndarray:
+    """Per curve, the p-values (last axis: NUISANCE's order) of the score tests that a free
+    detector scale and a free angle offset would not fit better (``_one._nuisance_gains``):
+    chi-squared with one degree of freedom with absolute sigma, else the F test of the gain
+    against the rest of the sum of squares. NaN where not tested (already free, too few
+    points)."""
+    gain = np.asarray(solution.nuisance_gain, float)
+    sse = np.asarray(solution.sse, float)[..., None]
+    dof = np.asarray(solution.dof, float)[..., None]
+    absolute = ~np.isnan(np.asarray(solution.chi2_dof, float))[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        chi2 = scipy.special.chdtrc(1, gain)
+        rest = np.maximum(sse - gain, 0.0) / np.maximum(dof - 1, 1)
+        f = scipy.special.fdtrc(1, np.maximum(dof - 1, 1), gain / rest)
+    p = np.where(absolute, chi2, np.where(dof >= 2, f, np.nan))
+    return np.where(np.isfinite(gain), p, np.nan)
 
 
 def _search(setup: Setup, curves: Curve) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
@@ -629,6 +677,7 @@ def _result(
     problem = best.problem
     fitted = problem == 0
     converged = fitted & (best.code == 0) & np.all(np.isfinite(best.values), axis=-1)
+    converged &= np.isfinite(best.sse)
     misfit = fitted & misfit
     alternatives = np.empty(flat, dtype=object)
     alternatives[:] = [[] for _ in range(flat)]
@@ -689,7 +738,7 @@ def _result_one(
     """:func:`_result` of one fitted curve (a curve with a data problem raises before), its
     fields read from the one row as numbers and 0-d arrays."""
     values = best.values[0]
-    converged = int(best.code[0]) == 0 and bool(np.isfinite(values).all())
+    converged = int(best.code[0]) == 0 and bool(np.isfinite([*values, best.sse[0]]).all())
     flagged = bool(misfit[0])
     alternatives = []
     if pool is not best and owner.size > 1:
@@ -777,13 +826,19 @@ def _words(
         text = "not fitted: " + PROBLEMS[int(best.problem[i])]
         return text, text
     code = int(best.code[i])
-    if code != 0:
-        message = RESULT_NAMES[code].replace("_", " ")
-    elif not np.all(np.isfinite(best.values[i])):
-        message = "non-finite result"
+    reasons = [text for bit, text in enumerate(VAGUE) if int(best.vague[i]) >> bit & 1]
+    if not np.isfinite(best.sse[i]):
+        message = "non-finite residuals"
+        reasons.insert(
+            0,
+            "the model's reflectance is NaN or infinite at some of these points near the "
+            "values reported: check it over its parameters' domains and these angles",
+        )
+    elif code != 0 or not np.all(np.isfinite(best.values[i])):
+        message = RESULT_NAMES[code].replace("_", " ") if code != 0 else "non-finite result"
+        reasons.insert(0, f"not converged ({message}): the values are where the solver stopped")
     else:
         message = "converged"
-    reasons = [text for bit, text in enumerate(VAGUE) if int(best.vague[i]) >> bit & 1]
     if misfit:
         evidence = []
         if np.nan_to_num(p, nan=1.0) < MISFIT_P:
@@ -794,9 +849,9 @@ def _words(
             )
         if joint:
             evidence.append(joint)
-        remedy = "another model, or check sigma"
-        if "scale" not in setup.free:
-            remedy = "a free scale (free_scale=True, --free-scale), " + remedy
+        nuisance = nuisance_p(best)[i]
+        evidence.extend(_nuisance_evidence(best, i, nuisance))
+        remedy = ", ".join([*_nuisance_remedies(setup, nuisance), "another model, or check sigma"])
         reasons.insert(
             0, " and ".join(evidence) + f": the model does not describe these data; try {remedy}"
         )
@@ -811,6 +866,43 @@ def _words(
         )
         reasons.append(f"ambiguous: these data cannot tell {here} from {there}")
     return message, "; ".join(reasons)
+
+
+#: What each nuisance parameter is called in a reason, and how to free it.
+_NUISANCE_WORDS = {
+    "scale": ("a free scale", "free_scale=True, --free-scale"),
+    "theta_offset_deg": ("a free angle offset", "free_theta_offset=True, --free-theta-offset"),
+}
+
+
+def _nuisance_evidence(best: Solution, i: Any, p: np.ndarray) -> list[str]:
+    """The score tests of curve ``i`` that failed, in words (both in one phrase: a metal's
+    n and k leave a scale's residue and an offset's alike)."""
+    failed = [j for j in range(len(NUISANCE)) if p[j] < MISFIT_P]
+    if not failed:
+        return []
+    gain = best.nuisance_gain[i]
+    if np.isnan(best.chi2_dof[i]):
+        drops = [f"{gain[j] / best.sse[i]:.0%}" for j in failed]
+        drop = "the sum of squares by " + " or ".join(drops)
+    else:
+        drop = "chi2 by " + " or ".join(f"{gain[j]:.3g}" for j in failed)
+    what = " or ".join(_NUISANCE_WORDS[NUISANCE[j]][0] for j in failed)
+    tests = "score test" if len(failed) == 1 else "score tests"
+    ps = " and ".join(f"{p[j]:.2g}" for j in failed)
+    alike = len(failed) > 1 and abs(gain[failed[0]] - gain[failed[1]]) < AMBIGUOUS_DELTA
+    which = ": these data cannot tell which" if alike else ""
+    return [f"{what} would lower {drop} ({tests}, p = {ps}{which})"]
+
+
+def _nuisance_remedies(setup: Setup, p: np.ndarray) -> list[str]:
+    """The nuisance parameters not yet free, the one the data point to (smallest p) first."""
+    order = np.argsort(np.nan_to_num(p, nan=1.0), kind="stable")
+    return [
+        f"{_NUISANCE_WORDS[NUISANCE[j]][0]} ({_NUISANCE_WORDS[NUISANCE[j]][1]})"
+        for j in order
+        if NUISANCE[j] not in setup.free
+    ]
 
 
 # --- the named fits -------------------------------------------------------------------------

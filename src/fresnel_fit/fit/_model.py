@@ -133,8 +133,10 @@ class Parameter:
 
     @property
     def one_sided(self) -> bool:
-        """Whether an estimate at the lower bound is an upper limit (``k >= 0``)."""
-        return self.transform == "square"
+        """Whether an estimate at the lower bound is an upper limit: a ``"square"`` quantity
+        bounded by 0 only (``k >= 0``). A lower bound above 0 is a user's limit, and a fit
+        resting there is flagged like any other on a bound."""
+        return self.transform == "square" and self.lower == 0
 
     # --- coordinates: physical p, internal z (the solver's), covariance q ----------------
     def z_bounds(self) -> tuple[float, float]:
@@ -295,7 +297,38 @@ class Model:
             r = fn(cos, **params, **extra)
             return jnp.stack([r, r]) if polarization == "sp" else r
 
-        return cls(name=name, parameters=tuple(parameters), reflectance=reflectance)
+        model = cls(name=name, parameters=tuple(parameters), reflectance=reflectance)
+        _check_arguments(fn, name, list(model.names), accepted)
+        return model
+
+
+def _check_arguments(
+    fn: Callable[..., Array], model: str, names: list[str], accepted: Mapping[str, Any]
+) -> None:
+    """``fn(cos_theta, **params)`` can be called with these parameters' names: a mismatch
+    found here is one line, found by the fit's tracing it is a page of JAX."""
+    kinds = [a.kind for a in accepted.values()]
+    if inspect.Parameter.VAR_KEYWORD not in kinds:
+        missing = [n for n in names if n not in list(accepted)[1:]]
+        if missing:
+            raise ValueError(
+                f"model {model!r}: {getattr(fn, '__name__', 'fn')} has no argument "
+                f"{missing[0]!r} for the parameter of that name; its arguments are "
+                f"{', '.join(accepted)} (the first is cos_theta)"
+            )
+    unfilled = [
+        a.name
+        for a in list(accepted.values())[1:]
+        if a.default is inspect.Parameter.empty
+        and a.kind not in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
+        and a.name not in (*names, "n_i", "polarization")
+    ]
+    if unfilled:
+        raise ValueError(
+            f"model {model!r}: {getattr(fn, '__name__', 'fn')}'s argument {unfilled[0]!r} is "
+            f"none of its parameters ({', '.join(names)}): add ff.Parameter({unfilled[0]!r}, "
+            "...) or give the argument a default"
+        )
 
 
 # --- the built-in models --------------------------------------------------------------------

@@ -94,6 +94,9 @@ class Setup:
     polarization: str
     solver: Any
     max_steps: int
+    #: The nuisance parameters whose score tests the summary makes where they are not free
+    #: (``_nuisance_gains``); a fit that tests its misfits otherwise names none.
+    tested: tuple[str, ...] = NUISANCE
 
     @property
     def free_parameters(self) -> tuple[Parameter, ...]:
@@ -102,6 +105,10 @@ class Setup:
     @property
     def square(self) -> np.ndarray:
         return np.array([p.transform == "square" for p in self.free_parameters])
+
+    @property
+    def one_sided(self) -> np.ndarray:
+        return np.array([p.one_sided for p in self.free_parameters])
 
 
 class Curve(NamedTuple):
@@ -146,6 +153,7 @@ class Solution(NamedTuple):
     basin_starts: Any  # (basins, free) each basin's best scored start, internal z
     basin_scores: Any  # (basins,) their scores (inf for an empty basin)
     runs_z: Any  # the residual signs' runs statistic (see _runs_z): << 0 for a misfit
+    nuisance_gain: Any  # (2,) sse a free scale, a free angle offset would remove (NaN: free)
     upper_95: Any  # (P,) one-sided 95 % upper limit where consistent with the bound, else NaN
     upper_pending: Any  # (P,) the limit's parabola failed its check: NaN above, see _profile
     twin_z: Any  # (free,) the model's twin of the solution, internal z (the solution: none)
@@ -419,9 +427,7 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
         code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)
     steps = getattr(sol.state, "steps", sol.stats["num_steps"])
     damping = jnp.asarray(getattr(sol.state, "damping", 0.0), cos.dtype)
-    summary = _summary(
-        setup, sol.value, _normal_at(setup, sol, clean, cos), clean, m, _sse_fn(setup, clean, cos)
-    )
+    summary = _summary(setup, sol.value, _normal_at(setup, sol, clean, cos), clean, cos, m)
     twin_z, twin_delta = _twin(setup, sol.value, summary, clean, cos, residuals)
     return Solution(
         twin_z=twin_z,
@@ -504,15 +510,16 @@ def _summary(
     z: Array,
     at: tuple[Array, Array],
     curve: Curve,
+    cos: Array,
     m: Array,
-    sse_at: Callable[[Array], Array],
     charged: int | None = None,
 ) -> dict[str, Array]:
     """Covariance, error bars and goodness of fit at ``z``, from the weighted residuals and
-    normal matrix there (:func:`_normal_at`); ``sse_at`` (:func:`_sse_fn`) checks the upper
-    limits' parabola. ``charged``: how many of the free parameters this curve's degrees of
-    freedom pay for (all; fewer where some are shared by curves)."""
+    normal matrix there (:func:`_normal_at`) of the checked curve at cosines ``cos``.
+    ``charged``: how many of the free parameters this curve's degrees of freedom pay for
+    (all; fewer where some are shared by curves)."""
     q = q_of_z(setup, z)
+    sse_at = _sse_fn(setup, curve, cos)
     f = len(setup.free)
     charged = f if charged is None else charged
     r, packed = at
@@ -573,6 +580,7 @@ def _summary(
         upper_95=upper_95,
         upper_pending=upper_pending,
         runs_z=_runs_z(r.reshape(curve.R.shape), curve.weight > 0),
+        nuisance_gain=_nuisance_gains(setup, z, curve, cos),
     )
 
 
@@ -600,6 +608,52 @@ def _runs_z(residual: Array, used: Array) -> Array:
     return jnp.where(ok, (runs - mean) / jnp.sqrt(jnp.where(ok, variance, 1.0)), 0.0)
 
 
+def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
+    """How much a free detector scale and a free angle offset would each lower the weighted
+    sum of squares (to first order: Rao's score test), NaN for one already free.
+
+    Adding a column ``a`` to the Jacobian ``J`` at the solution lowers the linearised sum of
+    squares by ``(a^T P r)**2 / (a^T P a)``, ``P`` the projection off ``J``'s columns; with
+    absolute sigma that gain is chi-squared with one degree of freedom where the model is
+    right. A metal's n and k absorb most of a 3 % scale, leaving chi2 unremarkable, while
+    the part of the scale they cannot mimic still shows here. Parameters on a bound are held
+    (their moves would leave the box), and a column the parameters can mimic exactly (``a^T
+    P a`` at rounding level) gains nothing."""
+    q = q_of_z(setup, z)
+    f = q.shape[0]
+    base = len(NUISANCE)
+    if all(name in setup.free or name not in setup.tested for name in NUISANCE):
+        return jnp.full(base, jnp.nan, q.dtype)
+
+    def weighted(y: Array, _: Any) -> tuple[Array, None]:
+        params = _params(setup, y[:f], curve.fixed, floor=True)
+        params[SCALE.name] = params.get(SCALE.name, 1.0) * (1 + y[f])
+        params[THETA_OFFSET.name] = params.get(THETA_OFFSET.name, 0.0) + y[f + 1]
+        r = setup.model.residual(_predict(setup, params, curve, cos), curve.R) * curve.weight
+        return r.reshape(-1), None
+
+    _, packed, _ = residual_and_normal(
+        weighted, jnp.concatenate([q, jnp.zeros(base, q.dtype)]), None
+    )
+    normal, gradient = packed[:-1, :-1], packed[:-1, -1]
+    lower, upper = box(setup, curve)
+    held = on_bound(z, lower, upper, np.zeros(f, bool))
+    diag = diagonal(normal[:f, :f])
+    active = (diag > 1e-20 * jnp.max(diag, initial=0.0)) & ~held
+    both = active[:, None] & active[None, :]
+    inverse = jnp.where(both, small_inverse(jnp.where(both, normal[:f, :f], np.eye(f))), 0.0)
+    gains = []
+    for j, name in enumerate(NUISANCE):
+        c = normal[:f, f + j]
+        explained = gradient[f + j] - c @ inverse @ gradient[:f]
+        rest = normal[f + j, f + j] - c @ inverse @ c
+        testable = rest > 1e-12 * normal[f + j, f + j]
+        gain = explained**2 / jnp.where(testable, rest, 1.0)
+        gain = jnp.where(testable, gain, 0.0)
+        gains.append(gain if name in setup.tested and name not in setup.free else gain * jnp.nan)
+    return jnp.stack(gains)
+
+
 #: Delta chi2 of a one-sided 95 % upper limit (the 90 % two-sided quantile of chi2 with one
 #: degree of freedom), and the delta chi2 within which a bound is consistent with the data.
 UPPER_DELTA = 2.7055
@@ -615,7 +669,7 @@ def _upper_limits(
     sse: Array,
     sse_at: Callable[[Array], Array],
 ) -> tuple[Array, Array]:
-    """For each ``"square"`` parameter (``k``) consistent with 0, the 95 % upper limit from
+    """For each one-sided parameter (``k >= 0``) consistent with 0, the 95 % upper limit from
     its profile likelihood, else NaN; and where that parabola failed its check (pending).
 
     In ``kappa = k**2`` the reflectance is regular, so chi2 profiled over the other
@@ -636,8 +690,8 @@ def _upper_limits(
     inverse = small_inverse(normal)
     newton = q - inverse @ gradient
     nan = jnp.full((), jnp.nan, q.dtype)
-    for j, square in enumerate(setup.square):
-        if not square:
+    for j, one_sided in enumerate(setup.one_sided):
+        if not one_sided:
             limits.append(nan)
             pending.append(jnp.zeros((), bool))
             continue
@@ -758,14 +812,14 @@ def _bounded(setup: Setup, z: Array, stderr: Array, curve: Curve) -> Array:
     0 is the exception: its upper limit reports that)."""
     width = np.array([p.upper - p.lower for p in setup.free_parameters])
     wide = jnp.any(jnp.isfinite(stderr) & (stderr > width))
-    resting = jnp.any(on_bound(z, *box(setup, curve), setup.square))
+    resting = jnp.any(on_bound(z, *box(setup, curve), setup.one_sided))
     return (wide.astype(jnp.int32) << VAGUE_WIDE) | (resting.astype(jnp.int32) << VAGUE_BOUND)
 
 
-def on_bound(z: Array, lower: Array, upper: Array, square: np.ndarray) -> Array:
-    """Which internal coordinates rest on a bound of their box, but a ``"square"`` one at 0
+def on_bound(z: Array, lower: Array, upper: Array, one_sided: np.ndarray) -> Array:
+    """Which internal coordinates rest on a bound of their box, but a one-sided one at 0
     (``k = 0``, whose upper limit reports it)."""
-    at: Array = ((z <= lower) & ~square) | (z >= upper)
+    at: Array = ((z <= lower) & ~one_sided) | (z >= upper)
     return at
 
 

@@ -68,8 +68,10 @@ class FitResult:
         Chi-squared per degree of freedom and the probability of a larger one, with absolute
         ``sigma``; NaN without (chi-squared cannot be tested then).
     misfit
-        ``p_value < 1e-3``: the model does not describe the data (try a free scale, another
-        model, or check sigma). The values are the best of a wrong model.
+        The model does not describe the data: ``p_value < 1e-3``, residual signs in runs
+        improbably long, or a free detector scale or angle offset that would fit improbably
+        better (score tests, each at 1e-3; ``reason`` says which, and what to try). The
+        values are the best of a wrong model.
     condition
         Condition number of the correlation matrix of the fitted parameters.
     num_points, num_steps

@@ -44,7 +44,6 @@ from ._one import (
     Setup,
     Solution,
     _checked,
-    _sse_fn,
     _summary,
     box,
     on_bound,
@@ -364,8 +363,7 @@ def _summary_program(plan: Plan) -> Any:
         def one(
             z: Array, r: Array, packed: Array, clean: Curve, cos: Array, m: Array
         ) -> dict[str, Array]:
-            sse_at = _sse_fn(plan.full, clean, cos)
-            return _summary(plan.full, z, (r, packed), clean, m, sse_at, charged=own)
+            return _summary(plan.full, z, (r, packed), clean, cos, m, charged=own)
 
         fields = jax.vmap(one)(z, r, scaled, clean, cos, m)
         # A curve pays only for its own parameters; its group's points pay for the shared
@@ -388,8 +386,8 @@ def _shared_on_bound(plan: Plan, clean: Curve, group: Array, z: Array) -> Array:
     one member's alone (an offset's, from its largest angle): every member is flagged."""
     lower, upper = _boxes(plan, clean, group)[1]
     value = jax.ops.segment_max(z[:, plan.shared_index], group, num_segments=plan.groups)
-    square = plan.full.square[plan.shared_index]
-    return jnp.any(on_bound(value, lower, upper, square), axis=-1)
+    one_sided = plan.full.one_sided[plan.shared_index]
+    return jnp.any(on_bound(value, lower, upper, one_sided), axis=-1)
 
 
 # --- the driver -----------------------------------------------------------------------------
