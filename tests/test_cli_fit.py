@@ -248,6 +248,9 @@ def test_fixed_holds_a_parameter_of_the_model_named(capsys):
         (["--model", "conductor", "--fixed", "q=1"], "the conductor model's parameters are n, k"),
         (["--model", "conductor", "--fixed", "k"], "give NAME=VALUE"),
         (["--model", "conductor", "--fixed", "k=nan"], "give NAME=VALUE"),
+        (["--model", "conductor", "--fixed", "k=-1"], "k=-1: outside the conductor model's"),
+        (["--model", "schlick", "--fixed", "f0=2"], "f0=2: outside the schlick model's"),
+        (["--model", "dielectric", "--fixed", "n=1.5"], "nothing is left to fit"),
     ]:
         status, out, err = _run(capsys, glass, *extra)
         assert status == 2 and out == "" and words in err and err.count("\n") == 1

@@ -200,3 +200,16 @@ def test_rgb_of_an_index_no_formula_evaluates_is_refused(tmp_path, capsys):
     assert main(["rgb", "--nk-csv", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "the spectrum gives no colour" in err
+
+
+def test_rgb_json_says_what_range_its_colour_rests_on(tmp_path, capsys):
+    """A spectrum of 450-650 nm is held constant beyond: the JSON, which scripts read
+    without stderr, carries the note and the range; a full spectrum carries no note."""
+    path = tmp_path / "short.csv"
+    path.write_text("wavelength_nm,n,k\n450,1.5,0\n550,1.5,0\n650,1.5,0\n")
+    assert main(["rgb", "--nk-csv", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["spectrum_nm"] == [450.0, 650.0]
+    assert len(out["notes"]) == 1 and "covers 450-650 nm" in out["notes"][0]
+    assert main(["rgb", "--material", "gold", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["notes"] == []

@@ -23,6 +23,7 @@ from fresnel_fit import _write
 from fresnel_fit.cli import main
 
 SRC = Path(__file__).resolve().parents[1] / "src"
+STACKS = Path(__file__).resolve().parents[1] / "data" / "stacks"
 THETA = np.arange(0.0, 90.0, 10.0)
 
 
@@ -561,3 +562,40 @@ def test_a_ctrl_c_swallowed_inside_a_callback_still_stops_the_run(
     assert len(calls) == 1
     assert str(inputs[0]) in out.read_text() and str(inputs[1]) not in out.read_text()
     assert signal.getsignal(signal.SIGINT) is before  # restored
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["export", "--material", "gold", "--format", "mitsuba", "--out"],
+        ["export", "--material", "gold", "--format", "mtlx", "--out"],
+        ["export", "--material", "gold", "--format", "openpbr", "--out"],
+        ["stack", str(STACKS / "ar_coating.toml"), "--wavelength-nm", "550", "--out"],
+        ["stack", str(STACKS / "ar_coating.toml"), "--wavelength-nm", "550", "--plot"],
+        ["schlick-error", "--atlas"],
+    ],
+    ids=["mitsuba", "mtlx", "openpbr", "stack table", "stack plot", "atlas"],
+)
+def test_every_output_refuses_a_file_of_another_kind_and_replaces_its_own(
+    capsys, tmp_path, command
+):
+    """A measurement named by an export's, a stack table's or a figure's output would be
+    lost: refused, and kept. The output's own earlier file (and an empty one) is replaced."""
+    data = tmp_path / "measurement.csv"
+    data.write_text("theta_deg,R\n10,0.04\n")
+    status = main([*command, str(data)])
+    err = capsys.readouterr().err
+    assert status == 2 and "Traceback" not in err and "exists and is not" in err.splitlines()[-1]
+    assert data.read_text() == "theta_deg,R\n10,0.04\n"
+    own = tmp_path / "own"
+    assert main([*command, str(own)]) == 0 and own.stat().st_size > 0
+    assert main([*command, str(own)]) == 0  # an earlier run's file is replaced
+    capsys.readouterr()
+
+
+def test_mitsuba_rgb_is_srgb_only(capsys):
+    status = main(
+        ["export", "--material", "gold", "--format", "mitsuba", "--rgb", "--colourspace", "ACEScg"]
+    )
+    err = capsys.readouterr().err
+    assert status == 2 and "read every RGB value as linear sRGB" in _one_line(err)

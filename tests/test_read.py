@@ -1040,6 +1040,8 @@ def test_n_i_is_read_as_people_write_it(tmp_path, line):
         ("# n_i=1.33nm\n", "line 1: n_i='1.33nm' is not a number"),
         ("# n_i=\n", "line 1: n_i='' is not a number"),
         ("# n_i=0\n", "line 1: n_i must be a finite number > 0"),
+        # a mention in words may be another run's medium: neither read nor ignored
+        ("# the last run used n_i=1.33, now in air\n", "line 1: 'n_i=1.33' among a comment's"),
     ],
 )
 def test_n_i_that_cannot_be_one_value_is_refused(tmp_path, lines, message):
@@ -1049,6 +1051,13 @@ def test_n_i_that_cannot_be_one_value_is_refused(tmp_path, lines, message):
     if all(line.startswith("#") for line in lines.splitlines()):
         with pytest.raises(ff.MeasurementError, match=message):
             ff.read_ellipsometry(_write(tmp_path / "e.csv", lines + psi))
+
+
+def test_n_i_set_on_a_line_of_settings_is_read_and_said(tmp_path):
+    for line in ("# Measured in water, n_i=1.33", "# sample=glass; n_i: 1.33"):
+        data = ff.read_measurements(_write(tmp_path / "m.csv", line + "\n" + PLAIN))
+        assert (data.n_i, data.n_i_line) == (1.33, 1)
+        assert any("line 1: n_i=1.33 read from it" in note for note in data.notes)
 
 
 def test_a_comment_naming_n_i_without_a_value_sets_nothing(tmp_path):
@@ -1101,6 +1110,12 @@ def test_a_spectrometers_percent_column_is_read_after_a_sample_line(tmp_path):
         ("energy_eV,theta_deg,R\n2.7,20,0.4\n2.2,20,0.8\n", "photon energies are not read"),
         ("E (eV),theta_deg,R\n2.7,20,0.4\n", "photon energies are not read"),
         ("theta_deg,polarizer_deg,R\n20,0,0.4\n20,90,0.3\n", "may be of different polarisations"),
+        ("theta_deg,pol,R\n20,s,0.4\n20,p,0.3\n", "may be of different polarisations"),
+        # ignored, wavenumbers and frequencies would merge every one's rows into one curve
+        ("wavenumber (cm-1),theta_deg,R\n25000,20,0.4\n", "wavenumbers and frequencies are"),
+        ("frequency (THz),theta_deg,R\n600,20,0.4\n", "(299792.458 / f nm, f in THz)"),
+        # nm under a µm name: not read as 450 µm
+        ("wavelength (um),theta_deg,R\n450,20,0.4\n", "450 µm is above 100 µm; looks like nm"),
     ],
 )
 def test_layouts_this_reader_does_not_take_are_refused_with_the_fix(tmp_path, text, words):

@@ -61,6 +61,27 @@ def test_coated_surface_in_mono_and_rgb():
     np.testing.assert_allclose(rgb, want, rtol=1e-12, atol=1e-15)
 
 
+def test_a_layer_too_thick_to_resolve_is_summed_incoherently():
+    """A 1 mm MgF2 layer on glass: fringes 7e-5 nm apart, which no source resolves. At
+    normal incidence its R is the closed form of two interfaces summed as intensities,
+    ``R1 + T1**2 R2 / (1 - R1 R2)``, not the coherent value at the sampled wavelengths
+    (which differs by up to 0.01); the plan says why, and a 300 nm layer stays coherent."""
+    thick = {"name": "slab", "material": "bk7", "coating": [{"n": 1.38, "thickness_nm": 1e6}]}
+    scene = _scene(thick)
+    got = np.asarray(scene.compile()(np.ones(1))["slab"])[0]
+    glass = _table("bk7", WAVELENGTHS).real
+    r1, r2 = ((1.38 - 1) / (1.38 + 1)) ** 2, ((glass - 1.38) / (glass + 1.38)) ** 2
+    want = r1 + (1 - r1) ** 2 * r2 / (1 - r1 * r2)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    layers = np.stack([np.ones(3), np.full(3, 1.38), glass], axis=-1)
+    coherent = np.asarray(ff.stack_reflectance(1.0, np.array(WAVELENGTHS), layers, [1e6]))
+    assert np.max(np.abs(coherent - want)) > 1e-3  # what it would be without
+    (plan,) = scene.plan()
+    assert any("incoherent, as intensities" in r and "would alias" in r for r in plan.reasons)
+    (thin,) = _scene({**thick, "coating": [{"n": 1.38, "thickness_nm": 300}]}).plan()
+    assert not any("incoherent" in r for r in thin.reasons)
+
+
 BARE = [
     {"name": "gold", "material": "gold"},
     {"name": "glass from under water", "medium": "water", "material": "bk7"},

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from . import materials
 from ._cli_common import UsageError
 from ._cli_show import TABLE_WAVELENGTH_NM
+from ._write import PNG, check_kind, check_output_path
 
 ERROR_JSON_KEYS = (
     "model",
@@ -66,10 +66,7 @@ def run(args: argparse.Namespace) -> int:
     _finite(args.k, "--k", positive=False)
     _finite(args.n_i, "--n-i", positive=True)
     if args.atlas is not None:
-        if not Path(args.atlas).resolve().parent.is_dir():
-            raise UsageError(
-                f"--atlas {args.atlas}: folder {Path(args.atlas).parent} does not exist"
-            )
+        check_kind(check_output_path(args.atlas, "--atlas"), "--atlas", (PNG,), "a PNG")
         from ._plot import plot_error_atlas
 
         worst = plot_error_atlas(args.atlas)

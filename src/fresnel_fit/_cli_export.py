@@ -17,7 +17,7 @@ from ._cli_common import UsageError
 from ._colour import COLOURSPACES, GRID_NM, gap_note
 from ._export import BSDFS, FORMATS, MAX_RGB_ERROR, Spectrum, check_options, export, spectrum_of
 from ._results_file import ResultsFileError, check_spectrum_rows
-from ._write import atomic_write_bytes, check_output_path, output_lock
+from ._write import atomic_write_bytes, check_kind, check_output_path, output_lock
 from .io import load_nk_csv
 
 __all__ = ["add_arguments", "run"]
@@ -106,7 +106,16 @@ def _check_out(args: argparse.Namespace, source_file: str) -> Path | None:
     target = check_output_path(args.out, "--out")
     if source_file and target.exists() and os.path.samefile(target, source_file):
         raise UsageError(f"--out {target}: refusing to write over the input file")
+    check_kind(target, "--out", _STARTS[args.format], f"a {args.format} file")
     return target
+
+
+#: How each format's files begin: an existing file that begins otherwise is not replaced.
+_STARTS = {
+    "mtlx": (b'<?xml version="1.0"?>\n<materialx',),
+    "mitsuba": (b"<bsdf ",),
+    "openpbr": (b'{\n  "material"',),
+}
 
 
 #: Below this k over the visible a medium transmits what it does not reflect.

@@ -29,7 +29,7 @@ from ._results_file import (
     resolved,
 )
 from ._resume import ResumePlan, plan_resume
-from ._write import check_output_path, output_lock
+from ._write import PNG, check_kind, check_output_path, output_lock
 from .fit._measurements import (
     AUTO_SHARED,
     CHOICES,
@@ -214,6 +214,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
                 raise UsageError(f"--{option} {value}: refusing to write over {what}")
         if option == "out" and not args.resume:  # --resume reads it, and says what it is
             check_replaceable(targets[option])
+        if option == "plot":
+            check_kind(targets[option], "--plot", (PNG,), "a PNG")
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(
             f"--out and --plot both name {args.out}: the plot would replace the results; "
@@ -316,12 +318,22 @@ def _fixed(args: argparse.Namespace) -> dict[str, float]:
         return held
     if args.model == "auto":
         raise UsageError("--fixed with --model auto: name the model whose parameters it holds")
-    names = MODELS[args.model].names
-    for name in held:
-        if name not in names:
+    model = MODELS[args.model]
+    for name, value in held.items():
+        if name not in model.names:
             raise UsageError(
-                f"--fixed {name}: the {args.model} model's parameters are {', '.join(names)}"
+                f"--fixed {name}: the {args.model} model's parameters are {', '.join(model.names)}"
             )
+        if not model.parameter(name).contains(value):
+            raise UsageError(
+                f"--fixed {name}={value:g}: outside the {args.model} model's domain of {name}, "
+                f"{model.parameter(name).domain}"
+            )
+    free = [name for name in model.names if name not in held and name != "f90"]
+    if not free:
+        raise UsageError(
+            f"--fixed holds every parameter of the {args.model} model: nothing is left to fit"
+        )
     return held
 
 

@@ -148,6 +148,9 @@ def rgb_command(args: argparse.Namespace) -> int:
         "f82_tint_rgb": [float(x) for x in tint],
         "f0_hex": _hex(f0_srgb),
         **errors,
+        # what the colour rests on, for scripts that read no stderr
+        "spectrum_nm": [float(wavelength[0]), float(wavelength[-1])],
+        "notes": [note.removeprefix("fresnel-fit rgb: note: ")] if note else [],
     }
     if args.json:
         print(json.dumps(out))

@@ -23,7 +23,7 @@ from jax import Array
 from ._cli_common import UsageError
 from ._compile import jit
 from ._results_file import resolved
-from ._write import atomic_write_bytes, check_output_path, output_lock
+from ._write import PNG, atomic_write_bytes, check_kind, check_output_path, output_lock
 from .stack import Stack, ellipsometry
 from .stack._models import _intensities
 
@@ -123,6 +123,10 @@ def _grids(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
     return theta, wavelength
 
 
+#: The first bytes of the table --out writes (see _csv_text): such a file may be replaced.
+TABLE_START = b"wavelength_nm,theta_deg,"
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
     targets = {}
     for option in ("out", "plot"):
@@ -132,6 +136,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         targets[option] = check_output_path(value, f"--{option}")
         if Path(args.file).exists() and resolved(value) == resolved(args.file):
             raise UsageError(f"--{option} {value}: refusing to write over the stack file")
+        kind = (TABLE_START, "a stack table of fresnel-fit") if option == "out" else (PNG, "a PNG")
+        check_kind(targets[option], f"--{option}", (kind[0],), kind[1])
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(f"--out and --plot both name {args.out}; give each its own file")
 

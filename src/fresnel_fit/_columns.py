@@ -217,7 +217,16 @@ class Layout:
 #: An ignored column of photon energies, or of a polariser's setting: ignored, it would merge
 #: the rows of several energies (or of s and p) into one curve.
 _ENERGY = re.compile(r"(photon_?)?energy.*|ev|e_?ev|.*[_(\[ ]ev[)\]]?")
-_POLARISER = re.compile(r".*(polari[sz]|analy[sz]er).*")
+_POLARISER = re.compile(r".*(polari[sz]|analy[sz]er).*|pol|te_?/?_?tm|s_?/_?p")
+#: Ignored columns of wavenumbers or frequencies, which would merge the rows of every one of
+#: them into one curve, each with how to give the wavelength instead.
+_SPECTRAL = (
+    (re.compile(r".*wave_?numbers?.*|.*cm-?1.*|.*cm\^-1.*|.*1/cm.*"), "1e7 / nu nm, nu in cm-1"),
+    (
+        re.compile(r"(freq(uency)?|f|nu)([_(\[].*)?|.*[_(\[](thz|ghz|hz)[)\]]?"),
+        "299792.458 / f nm, f in THz",
+    ),
+)
 
 
 def check_ignored(
@@ -242,6 +251,13 @@ def check_ignored(
                 "would merge every energy's rows into one curve; give a column wavelength_nm "
                 "(1239.84 / E nm)"
             )
+        for pattern, conversion in _SPECTRAL:
+            if not wavelengths and pattern.fullmatch(plain):
+                raise MeasurementError(
+                    f"{where}: column {name!r}: wavenumbers and frequencies are not read, and "
+                    "ignored they would merge the rows of every one into one curve; give a "
+                    f"column wavelength_nm ({conversion})"
+                )
         if polarization is None and "R" in quantities and _POLARISER.fullmatch(plain):
             raise MeasurementError(
                 f"{where}: column {name!r}: the rows may be of different polarisations, which "

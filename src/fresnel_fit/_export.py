@@ -104,6 +104,12 @@ def check_options(
     if rgb and format != "mitsuba":
         raise ValueError("rgb applies to format 'mitsuba' only (the others are RGB already)")
     colour_matrix(colourspace, illuminant)
+    if format == "mitsuba" and colourspace != "sRGB":
+        # the file has no colour space of its own: Mitsuba reads any RGB as linear sRGB
+        raise ValueError(
+            f"colourspace {colourspace!r}: Mitsuba's RGB variants read every RGB value as "
+            "linear sRGB; export sRGB (the default) and let the renderer convert"
+        )
 
 
 # --- sources ---------------------------------------------------------------------------------

@@ -49,6 +49,8 @@ SCALE_TOLERANCE = 0.25
 RADIANS_BELOW = 1.6
 #: Wavelengths in a nm column below this look like µm (EUV starts above 10 nm).
 MICRONS_BELOW = 10.0
+#: Wavelengths in a µm column above this look like nm (the far infrared ends near 100 µm).
+NANOMETRES_ABOVE_UM = 100.0
 
 
 @dataclass(frozen=True)
@@ -297,7 +299,8 @@ def _read(
     values, row_lines = rows.values()
     curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
     notes = _notes(path, header, ignored, layout) + trailer_notes(path, rows.trailer)
-    if n_i.line in header.skipped:  # a setting among the skipped lines is still read
+    if n_i.line is not None and (n_i.value != 1.0 or n_i.line in header.skipped):
+        # a medium other than air changes every fitted index: say where it came from
         notes += (f"{path}, line {n_i.line}: n_i={n_i.value:g} read from it",)
     notes += summary_notes(path, rows.summaries)
     notes += _empty_cells(path, layout, values)
@@ -471,6 +474,13 @@ def _wavelengths(
         i = _first(bad)
         raise MeasurementError(f"{path}, line {lines[i]}, column {name}: must be > 0, got {v[i]:g}")
     if unit == "um":
+        large = v > NANOMETRES_ABOVE_UM
+        if large.any():
+            i = _first(large)
+            raise MeasurementError(
+                f"{path}, line {lines[i]}, column {name}: wavelength {v[i]:g} µm is above "
+                f"{NANOMETRES_ABOVE_UM:g} µm; looks like nm: name the column wavelength_nm"
+            )
         microns: np.ndarray = v * 1000.0
         return microns
     small = v < MICRONS_BELOW

@@ -286,6 +286,8 @@ def _columns(path: Path, text: str) -> _Table:
     if preamble:
         skipped = f"{line_span(preamble)} before the header on line {header_line} skipped (text)"
         notes = (f"{path}: {skipped}", *notes)
+    if n_i_line is not None and n_i != 1.0:  # a medium other than air: say where it came from
+        notes = (*notes, f"{path}, line {n_i_line}: n_i={n_i:g} read from it")
     return _Table(columns, line_numbers, notes, n_i, n_i_line)
 
 

@@ -175,6 +175,14 @@ class IncidentIndex:
         match = _N_I.search(text)
         if not match:
             return
+        words = re.split(r"[,;\t|]", text[: match.start()].lstrip("#/;%!* \t"))[-1]
+        if words.strip():  # "# the last run used n_i=1.33": a mention, not this file's setting
+            mention = match.group(0).rstrip(",;")
+            raise MeasurementError(
+                f"{self.path}, line {number}: {mention!r} among a comment's words may or may "
+                "not be this file's incident medium; put it on a line of its own (# n_i=1.33) "
+                "or reword the comment"
+            )
         value = self._value(number, match.group(1))
         if self.line is not None and value != self.value:
             raise MeasurementError(

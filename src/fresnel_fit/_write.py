@@ -20,9 +20,11 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "PNG",
     "OutputError",
     "atomic_write_bytes",
     "atomic_write_figure",
+    "check_kind",
     "check_output_path",
     "output_lock",
 ]
@@ -72,6 +74,27 @@ def check_output_path(path: str | os.PathLike[str], option: str) -> Path:
             f"{option} {target}: no permission to write in folder {folder}; choose another folder"
         )
     return target
+
+
+#: The first bytes of a PNG, what every figure of the library is written as.
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def check_kind(target: Path, option: str, starts: tuple[bytes, ...], what: str) -> None:
+    """Refuse to replace an existing file that holds something other than this output's
+    kind (``what``, whose files begin with one of ``starts``): a measurement, a stack file or
+    another tool's output would be lost. An empty file, or one of the kind, is replaced."""
+    try:
+        with open(target, "rb") as f:
+            head = f.read(256)
+    except OSError:
+        return  # nothing there (or unreadable): check_output_path's and the write's to say
+    head = head.removeprefix(b"\xef\xbb\xbf").lstrip()
+    if head and not head.startswith(starts):
+        raise OutputError(
+            f"{option} {target}: exists and is not {what}, so writing would lose it; give "
+            "another name or remove it first"
+        )
 
 
 def _new_file_mode(target: Path) -> int:
@@ -134,7 +157,9 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 
 
 def atomic_write_figure(fig: Any, path: str | os.PathLike[str], **savefig: Any) -> None:
-    """Render a matplotlib figure as PNG in memory, then :func:`atomic_write_bytes` it."""
+    """Render a matplotlib figure as PNG in memory, then :func:`atomic_write_bytes` it
+    (never over a file that is not a PNG)."""
+    check_kind(Path(path), "figure", (PNG,), "a PNG")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", **savefig)
     atomic_write_bytes(path, buffer.getvalue())

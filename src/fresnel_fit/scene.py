@@ -51,8 +51,12 @@ coating on ``material = "air"`` (``"air"`` and ``"vacuum"`` are ``n = 1`` exactl
 coated surface gets the effect ``thin_film`` and the model ``"stack"``: the exact reflectance
 of the coherent stack (``ff.stack_amplitudes``, docs/stacks.md) at each of the scene's
 wavelengths (the 81 behind the RGB channels for rgb scenes, as interference colours need),
-R_s and R_p averaged unless polarisation is on; no approximation is tried, since
-interference is no correction a Fresnel approximation could absorb. The stack is one
+R_s and R_p averaged unless polarisation is on. A layer whose interference fringes lie
+closer than :data:`COHERENT_FRINGE_NM` at the scene's shortest wavelength (a 40 µm
+clearcoat, a 1 mm slab) is summed incoherently instead, and the plan says so: no light
+source or colour grid resolves such fringes, and sampled they alias into false colour. No
+approximation is tried, since interference is no correction a Fresnel approximation could
+absorb. The stack is one
 formula: absorption and TIR are reported where they change R, and computed regardless.
 Uncoated surfaces compile without any stack code. The stack costs far more per angle and
 wavelength than a Fresnel formula, and an rgb scene runs it at 81 wavelengths; the
@@ -100,7 +104,7 @@ from ._scene_schema import (
     read_surface,
 )
 from ._schlick import best_f0, schlick_weight
-from .stack import stack_amplitudes
+from .stack import stack_amplitudes, stack_intensities
 
 __all__ = [
     "INDEX_RANGE", "MODEL_COST_NS", "CoatingLayer", "Plan", "Scene", "SceneError", "Surface",
@@ -123,6 +127,11 @@ NO_COATING = "thin film off: no coating"
 #: Angle-wavelength pairs a coated surface's evaluator takes at a time: the stack holds some
 #: 200 bytes per pair, so 10**6 angles at 81 wavelengths at once would need ~16 GB.
 STACK_BATCH = 2**21
+#: A coating layer whose fringes at normal incidence lie closer than this (twice the 5 nm
+#: colour grid's step) is incoherent: the spacing lambda**2 / (2 n d) sampled on that grid,
+#: or seen by any real source's bandwidth, averages out, and evaluated point by point it
+#: aliases.
+COHERENT_FRINGE_NM = 10.0
 
 
 @dataclass(frozen=True)
@@ -597,7 +606,7 @@ def _plan_coated(scene: Scene, surface: Surface, judge: _Judge) -> Plan:
         "thin_film": (
             True,
             f"thin film on: a coating of {count}, outermost first ({listed}): the reflections "
-            "of its interfaces interfere",
+            "of its interfaces interfere" + _incoherent_words(scene, surface),
         ),
         "absorption": _coated_absorption(scene, surface, judge, n, k),
         "tir": _coated_tir(surface),
@@ -637,7 +646,36 @@ def _stack_parameters(
         "k": k,
         "thickness_nm": np.array([layer.thickness_nm for layer in surface.coating]),
         "wavelength_nm": scene.wavelengths_nm,
+        "incoherent": _incoherent(scene, surface),
     }
+
+
+def _fringe_nm(scene: Scene, surface: Surface) -> np.ndarray:
+    """Each layer's fringe spacing at normal incidence and the shortest wavelength, where
+    fringes lie closest: ``lambda**2 / (2 n d)`` (inf for an empty layer)."""
+    i = int(np.argmin(scene.wavelengths_nm))
+    w = scene.wavelengths_nm[i]
+    optical = np.array([layer.n[i] * layer.thickness_nm for layer in surface.coating])
+    with np.errstate(divide="ignore"):
+        spacing: np.ndarray = np.where(optical > 0, w * w / (2 * optical), np.inf)
+    return spacing
+
+
+def _incoherent(scene: Scene, surface: Surface) -> np.ndarray:
+    return _fringe_nm(scene, surface) < COHERENT_FRINGE_NM
+
+
+def _incoherent_words(scene: Scene, surface: Surface) -> str:
+    """The plan's words for the layers summed incoherently ("" for none)."""
+    spacing = _fringe_nm(scene, surface)
+    thick = np.flatnonzero(spacing < COHERENT_FRINGE_NM)
+    if not thick.size:
+        return ""
+    named = ", ".join(f"{surface.coating[i].source} ({spacing[i]:.2g} nm apart)" for i in thick)
+    return (
+        f"; incoherent, as intensities: {named}, whose fringes lie closer than "
+        f"{COHERENT_FRINGE_NM:g} nm and would alias"
+    )
 
 
 def _coated_absorption(
@@ -773,14 +811,21 @@ def _stack_evaluator(
 ) -> Callable[[Array], Array]:
     """R of the stack ambient | coating | substrate at each of the scene's wavelengths."""
 
+    incoherent = tuple(bool(x) for x in p["incoherent"])
+
     def batch(c: Array) -> Array:  # (angles,) -> (angles, [2,] channels)
         index = jnp.asarray(p["n"], c.dtype) + 1j * jnp.asarray(p["k"], c.dtype)
         wavelength = jnp.asarray(p["wavelength_nm"], c.dtype)
-        a = stack_amplitudes(
-            c[..., None], wavelength, index, jnp.asarray(p["thickness_nm"], c.dtype)
-        )
-        # R = |r|**2 clamped to [0, 1], as ff.stack_reflectance forms it
-        r_s, r_p = (clamp_unit(jnp.real(r) ** 2 + jnp.imag(r) ** 2) for r in (a.r_s, a.r_p))
+        thickness = jnp.asarray(p["thickness_nm"], c.dtype)
+        if any(incoherent):
+            out = stack_intensities(
+                c[..., None], wavelength, index, thickness, incoherent=incoherent
+            )
+            r_s, r_p = out.R_s, out.R_p
+        else:
+            a = stack_amplitudes(c[..., None], wavelength, index, thickness)
+            # R = |r|**2 clamped to [0, 1], as ff.stack_reflectance forms it
+            r_s, r_p = (clamp_unit(jnp.real(r) ** 2 + jnp.imag(r) ** 2) for r in (a.r_s, a.r_p))
         r = jnp.stack([r_s, r_p], axis=-2) if polarized else 0.5 * (r_s + r_p)
         if matrix is not None:
             r = r @ jnp.asarray(matrix.T, c.dtype)

@@ -47,15 +47,25 @@ _SETUPS: dict[tuple[Any, ...], Setup] = {}
 
 
 def _setup(
-    model: Model, free: tuple[str, ...], polarization: str, solver: Any, max_steps: int
+    model: Model,
+    free: tuple[str, ...],
+    polarization: str,
+    solver: Any,
+    max_steps: int,
+    tested: tuple[str, ...] = NUISANCE,
 ) -> Setup:
-    key = (model, free, polarization, id(solver), max_steps)
+    key = (model, free, polarization, id(solver), max_steps, tested)
     setup = _SETUPS.get(key)
     if setup is None or setup.solver is not solver:
         if len(_SETUPS) >= 64:
             _SETUPS.pop(next(iter(_SETUPS)))
         setup = _SETUPS[key] = Setup(
-            model=model, free=free, polarization=polarization, solver=solver, max_steps=max_steps
+            model=model,
+            free=free,
+            polarization=polarization,
+            solver=solver,
+            max_steps=max_steps,
+            tested=tested,
         )
     return setup
 
@@ -283,9 +293,10 @@ def _check_output(setup: Setup, m: int) -> None:
     (or one that broadcasts to it) and is real: checked once per model and length, as a
     wrong one fails deep inside the solver."""
     model = setup.model
-    number = jax.ShapeDtypeStruct((), np.float64)
+    number = jax.ShapeDtypeStruct((), np.float64)  # type: ignore[no-untyped-call]
     params = {name: number for name in model.names if name not in NUISANCE}
-    arguments = [jax.ShapeDtypeStruct((m,), np.float64), params, number]
+    cos = jax.ShapeDtypeStruct((m,), np.float64)  # type: ignore[no-untyped-call]
+    arguments = [cos, params, number]
 
     def reflectance(cos: Any, params: Any, n_i: Any, *wavelength: Any) -> Any:
         return model.reflectance(cos, params, n_i, setup.polarization, *wavelength)
@@ -467,6 +478,10 @@ def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
     return misfit
 
 
+#: An rms residual below this (in R) is a fit exact to rounding, not a measurement's noise.
+EXACT_RMS = 1e-9
+
+
 def nuisance_p(solution: Solution) -> np.ndarray:
     """Per curve, the p-values (last axis: NUISANCE's order) of the score tests that a free
     detector scale and a free angle offset would not fit better (``_one._nuisance_gains``):
@@ -481,7 +496,9 @@ def nuisance_p(solution: Solution) -> np.ndarray:
         chi2 = scipy.special.chdtrc(1, gain)
         rest = np.maximum(sse - gain, 0.0) / np.maximum(dof - 1, 1)
         f = scipy.special.fdtrc(1, np.maximum(dof - 1, 1), gain / rest)
-    p = np.where(absolute, chi2, np.where(dof >= 2, f, np.nan))
+    # without sigma, residuals at rounding level (exact data) are not noise to test against
+    resolved = np.asarray(solution.rms, float)[..., None] > EXACT_RMS
+    p = np.where(absolute, chi2, np.where((dof >= 2) & resolved, f, np.nan))
     return np.where(np.isfinite(gain), p, np.nan)
 
 

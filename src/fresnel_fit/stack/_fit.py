@@ -693,7 +693,8 @@ def fit_stack(
 def _fitted(stack: Stack, found: _Data, model: Model, max_steps: int) -> StackFit:
     """The search, the best minimum's bounds checked, and the fit summarised."""
     shortest = _check(stack, found, len(model.names))
-    setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, max_steps)
+    # the stack fit tests its misfits by chi2 and runs (_misfit), without score tests
+    setup = _setup(model, model.names, found.polarization, DEFAULT_SOLVER, max_steps, ())
     axes = _thickness_axes(stack, model, found, shortest)
     thinned = _thinned(found, _fringes(axes, found))
     with jax.enable_x64(True):
