@@ -213,3 +213,20 @@ def test_rgb_json_says_what_range_its_colour_rests_on(tmp_path, capsys):
     assert len(out["notes"]) == 1 and "covers 450-650 nm" in out["notes"][0]
     assert main(["rgb", "--material", "gold", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["notes"] == []
+
+
+def test_an_nk_file_without_k_says_k_is_zero(tmp_path, capsys):
+    """Right for glass, wrong for a metal whose k column was left out: said, in words and
+    in the JSON; a file with a k column of zeros says nothing of it."""
+    path = tmp_path / "n_only.csv"
+    path.write_text("wavelength_nm,n\n" + "".join(f"{w},1.5\n" for w in range(380, 781, 10)))
+    assert ff.load_nk_csv(path).notes == (ff.io.NO_K_NOTE,)
+    assert main(["rgb", "--nk-csv", str(path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["notes"] == [f"{path}: {ff.io.NO_K_NOTE}"]
+    assert "no k column: k = 0" in err
+    assert main(["export", "--nk-csv", str(path), "--format", "openpbr"]) == 0
+    assert "no k column: k = 0" in capsys.readouterr().err
+    zeros = tmp_path / "zeros.csv"
+    zeros.write_text("wavelength_nm,n,k\n380,1.5,0\n780,1.48,0\n")
+    assert ff.load_nk_csv(zeros).notes == ()

@@ -15,6 +15,7 @@ import pytest
 import fresnel_fit as ff
 from fresnel_fit._channel_index import THETA_BAR_DEG, _largest_tint, channel_index
 from fresnel_fit._channel_index import edge_reflectance as channel_edge
+from fresnel_fit._cli_export import _STARTS
 from fresnel_fit.cli import main
 
 mx = pytest.importorskip("MaterialX")
@@ -394,19 +395,28 @@ def bad_files(tmp_path):
     return files
 
 
+def _earlier_export(out: Path, arguments: list[str]) -> str:
+    """An earlier file of the format asked for at ``out`` (one of another kind is refused
+    before anything else is checked), its text returned."""
+    fmt = arguments[arguments.index("--format") + 1] if "--format" in arguments else "mtlx"
+    kept = _STARTS.get(fmt, _STARTS["mtlx"])[0].decode() + " kept\n"
+    out.write_text(kept)
+    return kept
+
+
 @pytest.mark.parametrize("case", BAD)
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, bad_files, tmp_path, capsys):
     arguments, words = BAD[case]
     arguments = [a.format(**bad_files) for a in arguments]
     out = tmp_path / "kept.mtlx"
-    out.write_text("kept\n")
+    kept = _earlier_export(out, arguments)
     before = sorted(p.name for p in tmp_path.iterdir())
     assert main(["export", *arguments, "--out", str(out)]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.count("\n") == 1 and captured.err.startswith("fresnel-fit export: error:")
     assert words in captured.err, captured.err
-    assert out.read_text() == "kept\n"
+    assert out.read_text() == kept
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
@@ -457,11 +467,11 @@ def _half_metal(path: Path) -> Path:
 def test_an_rgb_export_far_from_the_exact_colour_is_refused(tmp_path, capsys, options):
     table = _half_metal(tmp_path / "half.csv")
     out = tmp_path / "half.out"
-    out.write_text("before")
+    before = _earlier_export(out, options)
     assert main(["export", "--nk-csv", str(table), *options, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "misses the exact colour by up to" in err and err.count("\n") == 1
-    assert out.read_text() == "before"
+    assert out.read_text() == before
     spectrum = ff.load_nk_csv(table)
     source = (spectrum.wavelength_nm, spectrum.n, spectrum.k)
     kwargs = {"format": options[1]} | ({"rgb": True} if "--rgb" in options else {})

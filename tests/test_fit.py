@@ -165,6 +165,34 @@ def test_parameters_that_do_not_match_the_data_are_named():
     np.testing.assert_allclose(fit["n"][:2], 1.5, rtol=1e-8)
 
 
+@pytest.mark.parametrize(
+    ("keywords", "error", "match"),
+    [
+        ({"R": None}, ValueError, r"^R: expected numbers, got None$"),
+        ({"fixed": ["k"]}, TypeError, r"^fixed: expected \{name: value\}, got \['k'\]$"),
+        ({"start": [1.5, 0.1]}, TypeError, r"^start: expected \{name: value\}"),
+        ({"bounds": [("n", (1, 2))]}, TypeError, r"^bounds: expected \{name: \(lower, upper\)\}"),
+        ({"groups": [0]}, ValueError, r"^groups: labels curves for shared=; give shared="),
+        ({"bounds": {"scale": (0.9, 1.1)}}, ValueError, r"scale is fitted only with free_scale"),
+    ],
+)
+def test_options_of_the_wrong_kind_are_refused_in_one_line(keywords, error, match):
+    """Never an IndexError from inside, nor an option ignored without a word."""
+    arguments = {"R": _curves(1.5, 0.0), **keywords}
+    with pytest.raises(error, match=match):
+        ff.fit(ff.CONDUCTOR, THETA, **arguments)
+
+
+def test_bounds_on_a_freed_scale_hold_it():
+    """A 10 % low scale fitted within (0.95, 1.05) stops on the bound and says so."""
+    r = 0.9 * _curves(1.5, 0.0)
+    fit = ff.fit(ff.DIELECTRIC, THETA, r, free_scale=True, bounds={"scale": (0.95, 1.05)})
+    free = ff.fit(ff.DIELECTRIC, THETA, r, free_scale=True)
+    np.testing.assert_allclose(free["scale"], 0.9, rtol=1e-6)
+    assert 0.95 - 1e-9 <= fit["scale"] <= 0.95 + 1e-6
+    assert fit.flagged and "rests on a bound" in str(fit.reason)
+
+
 def test_a_single_curve_fits_as_it_does_inside_a_batch():
     """One curve runs its own (unvmapped) program; it agrees with the batched one.
 

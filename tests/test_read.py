@@ -739,6 +739,12 @@ REFUSED = [
         {},
         ["missing column 'theta_deg'", "--columns theta_deg=NAME"],
     ),
+    (
+        "a --columns header name misspelt",
+        "Tilt,R\n" + _rows(THETA, R),
+        {"columns": {"theta_deg": "Tlit"}},
+        ["missing column 'theta_deg'", "columns theta_deg=tlit: no such header cell"],
+    ),
 ]
 
 
@@ -1152,3 +1158,12 @@ def test_an_energy_column_beside_wavelengths_and_a_polariser_told_are_read(tmp_p
     # a column that only sounds alike is ignored as any other
     text = "theta_deg,analyst,R\n20,AB,0.4\n30,AB,0.41\n"
     assert ff.read_measurements(_write(tmp_path / "a.csv", text)).polarization == "unpolarized"
+
+
+def test_a_column_mapping_that_matches_nothing_is_noted(tmp_path):
+    """The file reads by its own names; the mapping that mapped nothing is said, not dropped."""
+    path = _write(tmp_path / "m.csv", PLAIN)
+    data = ff.read_measurements(path, columns={"theta_deg": "AOI"})
+    np.testing.assert_allclose(data.curves[0].theta_deg, THETA)
+    assert [n for n in data.notes if "columns theta_deg=aoi: no such header cell" in n]
+    assert not ff.read_measurements(path, columns={"theta_deg": "THETA_DEG"}).notes

@@ -72,10 +72,11 @@ def _read_json(path: str) -> Any:
         raise UsageError(f"--dispersion-json {path}: not JSON ({error})") from None
 
 
-def _source(args: argparse.Namespace) -> tuple[str, Spectrum]:
-    """The file the spectrum came from ("" for a library material), and the spectrum; a
-    dispersion fit is named after its file."""
+def _source(args: argparse.Namespace) -> tuple[str, Spectrum, tuple[str, ...]]:
+    """The file the spectrum came from ("" for a library material), the spectrum (a
+    dispersion fit is named after its file) and what reading it assumed."""
     name = None
+    notes: tuple[str, ...] = ()
     if args.encoding is not None and args.nk_csv is None:
         raise UsageError("--encoding applies to --nk-csv files only")
     if args.material is not None:
@@ -89,15 +90,17 @@ def _source(args: argparse.Namespace) -> tuple[str, Spectrum]:
             raise UsageError(f"--nk-csv {error}") from None
         where, source_file = f"--nk-csv {args.nk_csv}", args.nk_csv
         source = load_nk_csv(args.nk_csv, encoding=args.encoding)
+        notes = tuple(f"{args.nk_csv}: {note}" for note in source.notes)
     else:
         where, source_file = f"--dispersion-json {args.dispersion_json}", args.dispersion_json
         source, name = _read_json(source_file), Path(source_file).stem
         if not isinstance(source, dict):
             raise UsageError(f"{where}: expected one JSON object (a dispersion fit)")
     try:
-        return source_file, spectrum_of(source, name=name, allow_flagged=args.allow_flagged)
+        spectrum = spectrum_of(source, name=name, allow_flagged=args.allow_flagged)
     except ValueError as error:
         raise UsageError(f"{where}: {error}") from None
+    return source_file, spectrum, notes
 
 
 def _check_out(args: argparse.Namespace, source_file: str) -> Path | None:
@@ -134,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         check_options(args.format, args.bsdf, args.rgb, args.colourspace, args.illuminant)
     except ValueError as error:
         raise UsageError(f"--{error!s}") from None
-    source_file, spectrum = _source(args)
+    source_file, spectrum, notes = _source(args)
     target = _check_out(args, source_file)
     try:
         made = export(
@@ -156,8 +159,8 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     gap = gap_note(args.nk_csv, spectrum.wavelength_nm) if args.nk_csv is not None else None
-    if gap is not None:
-        print(f"fresnel-fit export: note: {gap}", file=sys.stderr)
+    for note in notes if gap is None else (gap, *notes):
+        print(f"fresnel-fit export: note: {note}", file=sys.stderr)
     if _transparent(spectrum) and args.format in ("mitsuba", "mtlx"):
         print(
             f"fresnel-fit export: note: {spectrum.name} is transparent (k < {TRANSPARENT_K:g} "

@@ -85,7 +85,7 @@ def _hex(rgb_linear: np.ndarray) -> str:
 def rgb_command(args: argparse.Namespace) -> int:
     from ._colour import renderer_error, rgb_f0, rgb_f82_tint
 
-    note = ""
+    notes: list[str] = []
     if args.encoding is not None and args.nk_csv is None:
         raise UsageError("--encoding applies to --nk-csv files only")
     if args.material is not None:
@@ -116,12 +116,13 @@ def rgb_command(args: argparse.Namespace) -> int:
         low, high = wavelength[0], wavelength[-1]
         gap = gap_note(args.nk_csv, wavelength)
         if low > 380 or high < 780:  # said once the colour is computed: a refusal is one line
-            note = (
-                f"fresnel-fit rgb: note: {args.nk_csv} covers {low:g}-{high:g} nm; n and k are "
+            notes.append(
+                f"{args.nk_csv} covers {low:g}-{high:g} nm; n and k are "
                 "interpolated linearly and held constant beyond, over 380-780 nm"
             )
         elif gap is not None:
-            note = f"fresnel-fit rgb: note: {gap}"
+            notes.append(gap)
+        notes += [f"{args.nk_csv}: {note}" for note in data.notes]
     options = {"colourspace": args.colourspace, "illuminant": args.illuminant}
     try:
         with jax.enable_x64(True):
@@ -138,8 +139,8 @@ def rgb_command(args: argparse.Namespace) -> int:
             f"{label}: the spectrum gives no colour (F0 is not a number): an index the "
             "formulas cannot evaluate (n <= 0, k < 0, or too large to square); check n and k"
         )
-    if note:
-        print(note, file=sys.stderr)
+    for note in notes:
+        print(f"fresnel-fit rgb: note: {note}", file=sys.stderr)
     out = {
         "material": label,
         "colourspace": args.colourspace,
@@ -150,7 +151,7 @@ def rgb_command(args: argparse.Namespace) -> int:
         **errors,
         # what the colour rests on, for scripts that read no stderr
         "spectrum_nm": [float(wavelength[0]), float(wavelength[-1])],
-        "notes": [note.removeprefix("fresnel-fit rgb: note: ")] if note else [],
+        "notes": notes,
     }
     if args.json:
         print(json.dumps(out))

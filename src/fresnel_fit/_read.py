@@ -287,8 +287,14 @@ def _read(
     numbered = Lines(source.blocks())
     header = _find_header(path, numbered, given, n_i)
     found, ignored = header_columns(path, header.line, header.cells, given.mapped, strict)
-    check_ignored(f"{path}, line {header.line}", ignored, found, polarization)
-    layout = layout_of(f"{path}, line {header.line}", found, polarization)
+    unmatched = _unmatched(header.cells, given.mapped)
+    try:
+        check_ignored(f"{path}, line {header.line}", ignored, found, polarization)
+        layout = layout_of(f"{path}, line {header.line}", found, polarization)
+    except MeasurementError as error:  # a column missing because its mapping matched nothing
+        if not unmatched:
+            raise
+        raise MeasurementError(f"{error}; {unmatched}") from None
     used = _used(layout)
     numbers = Numbers(path, given.decimal, header.delimiter)
     rows = Rows(path, header.cells, header.delimiter, used, numbers, n_i, source.lines)
@@ -299,6 +305,8 @@ def _read(
     values, row_lines = rows.values()
     curves = _curves(path, layout, _Cells(values, rows.units, row_lines), options)
     notes = _notes(path, header, ignored, layout) + trailer_notes(path, rows.trailer)
+    if unmatched:
+        notes += (f"{path}, line {header.line}: {unmatched}",)
     if n_i.line is not None and (n_i.value != 1.0 or n_i.line in header.skipped):
         # a medium other than air changes every fitted index: say where it came from
         notes += (f"{path}, line {n_i.line}: n_i={n_i.value:g} read from it",)
@@ -352,6 +360,19 @@ def _mapping(path: Path, columns: Mapping[str, str]) -> dict[str, str]:
             )
         mapped[theirs.strip().casefold()] = ours
     return mapped
+
+
+def _unmatched(cells: list[str], mapped: Mapping[str, str]) -> str:
+    """What ``columns=`` maps that this header does not have, in words ("" when all match):
+    a misspelt header name would otherwise map nothing, unsaid."""
+    present = {c.strip().casefold() for c in cells}
+    absent = [f"{ours}={theirs}" for theirs, ours in mapped.items() if theirs not in present]
+    if not absent:
+        return ""
+    return (
+        f"columns {', '.join(absent)}: no such header cell here (the header: "
+        f"{', '.join(map(repr, cells))})"
+    )
 
 
 def _used(layout: Layout) -> list[Column]:

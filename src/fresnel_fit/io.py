@@ -177,6 +177,12 @@ class NKData:
     #: Why the fits these values come from are not a precise answer, one line each (a
     #: results file's flagged rows, a dispersion table's ``# flags=``); empty when clean.
     flags: tuple[str, ...] = ()
+    #: What was assumed in reading, one line each (no k column: k = 0).
+    notes: tuple[str, ...] = ()
+
+
+#: Said where a file has no k column: right for glass, wrong for a metal whose k was left out.
+NO_K_NOTE = "no k column: k = 0 at every wavelength (a medium that absorbs nothing)"
 
 
 def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) -> NKData:
@@ -305,6 +311,7 @@ def load_nk_csv(path: str | os.PathLike[str], *, encoding: str | None = None) ->
         k=np.asarray(k)[order],
         metadata=metadata,
         flags=tuple(flags),
+        notes=() if "k" in col else (NO_K_NOTE,),
     )
 
 

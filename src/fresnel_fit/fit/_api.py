@@ -33,11 +33,12 @@ def _effective(
 ) -> Model:
     """``model`` with a user's bounds and the nuisance parameters asked for (cached, so that
     the same request reuses its compiled fit)."""
-    parameters = list(model.parameters)
+    full = with_nuisance(model, scale=scale, theta_offset=offset)
+    parameters = list(full.parameters)
     for name, lower, upper in bounds:
-        i = model.names.index(name)
+        i = full.names.index(name)
         parameters[i] = parameters[i].bounded(lower, upper)
-    return with_nuisance(model.with_parameters(parameters), scale=scale, theta_offset=offset)
+    return full.with_parameters(parameters)
 
 
 #: Setups by request, the solver by identity (hashing an optimistix solver, a pytree of
@@ -80,8 +81,12 @@ def _model_for(
     model: Model, bounds: Mapping[str, Any] | None, free_scale: bool, free_theta_offset: bool
 ) -> Model:
     items = []
-    for name, pair in (bounds or {}).items():
-        if name not in model.names:
+    nuisance = {"scale": free_scale, "theta_offset_deg": free_theta_offset}
+    for name, pair in _mapping(bounds, "bounds", "{name: (lower, upper)}").items():
+        if nuisance.get(name) is False:
+            option = "free_scale" if name == "scale" else "free_theta_offset"
+            raise ValueError(f"bounds[{name!r}]: {name} is fitted only with {option}=True")
+        if name not in model.names and name not in nuisance:
             raise ValueError(
                 f"bounds: model {model.name!r} has no parameter {name!r}; it has {model.names}"
             )
@@ -139,9 +144,9 @@ def _arrays(
             f"got {polarization!r}"
         )
     theta, r = _real(theta_deg, "theta_deg"), _real(R, "R")
-    if theta.ndim < 1 or theta.shape[-1] == 0 or r.size == 0:
-        raise ValueError("theta_deg and R: expected at least one angle and one curve")
     curve_ndim = 2 if polarization == "sp" else 1
+    if theta.ndim < 1 or theta.shape[-1] == 0 or r.size == 0 or r.ndim < 1:
+        raise ValueError("theta_deg and R: expected at least one angle and one curve")
     if polarization == "sp" and (r.ndim < 2 or r.shape[-2] != 2):
         raise ValueError(
             "R: for polarization='sp' give shape (..., 2, angles) with R[..., 0, :] = R_s and "
@@ -163,11 +168,22 @@ def _arrays(
     return theta, r, _weight(sigma, r), batch
 
 
+def _mapping(value: Any, name: str, form: str = "{name: value}") -> dict[str, Any]:
+    """``value`` (None or a mapping) as a dict, refused in one line otherwise."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name}: expected {form}, got {value!r:.60}")
+    return dict(value)
+
+
 def _real(value: Any, name: str) -> np.ndarray:
     """``value`` as float64, refused in one line where it is not real numbers (a complex
     amplitude would lose its imaginary part silently)."""
     if isinstance(value, jax.core.Tracer):
         raise TypeError(f"{name}: traced by JAX; inside jax.jit, vmap or grad fit with ff.solve")
+    if value is None:  # np.asarray(None, float) is a NaN that would pass as a curve
+        raise ValueError(f"{name}: expected numbers, got None")
     if np.iscomplexobj(value):
         raise ValueError(f"{name}: complex values; give real numbers (R is |r|**2)")
     try:
@@ -402,7 +418,9 @@ def fit(
     -----
     Computed in float64 whatever the caller's JAX settings, which are left unchanged.
     """
-    fixed = dict(fixed or {})
+    fixed = _mapping(fixed, "fixed")
+    if groups is not None and not shared:
+        raise ValueError("groups: labels curves for shared=; give shared=(names...) too")
     setup = _setup_for(
         model, fixed, bounds, free_scale, free_theta_offset, polarization, solver, max_steps
     )
@@ -410,6 +428,7 @@ def fit(
     absolute = (sigma is not None) if absolute_sigma is None else absolute_sigma
     if int(max_steps) < 1:
         raise ValueError(f"max_steps: must be at least 1, got {max_steps}")
+    start = _mapping(start, "start")
     curves = _curves(setup, theta, r, weight, batch, n_i, absolute, fixed, start, wavelength_nm)
     shared = (shared,) if isinstance(shared, str) else tuple(shared)  # "scale": one name
     with jax.enable_x64(True), _model_traced(setup.model):
@@ -997,15 +1016,15 @@ def solve(
 
     Every basin's best start and the twin of the first solution are solved (under ``vmap``),
     and the solution of least chi-squared is returned: a :class:`Solution` of arrays
-    (``values``, ``stderr``, ``sse``, ``chi2_dof``, ``p_value``, ...); its ``upper_95`` is
-    NaN where ``upper_pending`` (the limit's parabola failed its check, past a critical
-    angle), where :func:`fit` takes the exact profile instead. Precision follows the
-    inputs (call it with x64 enabled for float64). Data are not checked: give finite
-    values, angles in [0, 90] and ``sigma > 0``.
+    (``values``, ``stderr``, ``sse``, ``chi2_dof``, ...; :func:`fit`'s result adds the
+    p-value); its ``upper_95`` is NaN where ``upper_pending`` (the limit's parabola failed
+    its check, past a critical angle), where :func:`fit` takes the exact profile instead.
+    Precision follows the inputs (call it with x64 enabled for float64). Data are not
+    checked: give finite values, angles in [0, 90] and ``sigma > 0``.
     """
     if polarization not in POLARIZATIONS:
         raise ValueError(f"polarization must be one of {POLARIZATIONS}, got {polarization!r}")
-    fixed = dict(fixed or {})
+    fixed = _mapping(fixed, "fixed")
     setup = _setup_for(
         model, fixed, None, free_scale, free_theta_offset, polarization, solver, max_steps
     )
