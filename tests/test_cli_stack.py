@@ -171,7 +171,8 @@ def test_incoherent_layers_give_r_and_t_only(tmp_path, capsys) -> None:
 
 def test_out_is_atomic_and_locked(tmp_path, capsys, monkeypatch) -> None:
     out = tmp_path / "r.csv"
-    out.write_text("old\n")
+    old = "wavelength_nm,theta_deg,R\n"  # an earlier table: only such a file is replaced
+    out.write_text(old)
     with output_lock(out):  # another run holds it
         status, _, err = _run(capsys, str(OXIDE), "--wavelength-nm", "632.8", "--out", str(out))
     assert status == 2 and err.count("\n") == 1 and "another fresnel-fit run" in err
@@ -182,7 +183,7 @@ def test_out_is_atomic_and_locked(tmp_path, capsys, monkeypatch) -> None:
     monkeypatch.setattr(fresnel_fit._write.os, "replace", full)
     status, _, err = _run(capsys, str(OXIDE), "--wavelength-nm", "632.8", "--out", str(out))
     assert status == 2 and err.count("\n") == 1 and "it is unchanged" in err
-    assert out.read_text() == "old\n"
+    assert out.read_text() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]  # no temporary, no lock
 
 

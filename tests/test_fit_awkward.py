@@ -325,6 +325,24 @@ def test_the_score_tests_rarely_flag_right_models():
         assert np.mean(scored) <= 0.015, (n, k, np.mean(scored))
 
 
+@pytest.mark.parametrize("rank", [1, 2, 3])
+def test_the_score_tests_project_off_the_span_of_a_singular_jacobian(rank):
+    """A dispersion model's coefficients all move one n at one curve: J of rank 1 in three
+    columns. The projection is that onto J's span (numpy's least squares), not the noise
+    of inverting a singular matrix (it had flagged the shipped glass's Cauchy fit)."""
+    from fresnel_fit.fit._one import _eliminated
+
+    rng = np.random.default_rng(rank)
+    basis = rng.normal(size=(40, rank))
+    j = basis @ rng.normal(size=(rank, 3))  # three columns spanning `rank` directions
+    a, r = rng.normal(size=(40, 2)), rng.normal(size=40)
+    columns = np.column_stack([j, a, r])
+    got = np.asarray(_eliminated(jax.numpy.asarray(columns.T @ columns), np.zeros(3, bool)))
+    off = lambda v: v - basis @ np.linalg.lstsq(basis, v, rcond=None)[0]  # noqa: E731
+    expected = np.column_stack([off(a), off(r)])
+    np.testing.assert_allclose(got, expected.T @ expected, rtol=1e-7, atol=1e-9)
+
+
 def test_a_lower_bound_above_zero_of_a_square_parameter_is_a_bound_like_any_other():
     """k >= 0 at 0 is an upper limit; k held at a user's bound of 2.53 (truth 2.5) or 0.05
     (truth 0) rests on a bound, flagged, with no upper limit."""

@@ -618,7 +618,9 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     right. A metal's n and k absorb most of a 3 % scale, leaving chi2 unremarkable, while
     the part of the scale they cannot mimic still shows here. Parameters on a bound are held
     (their moves would leave the box), and a column the parameters can mimic exactly (``a^T
-    P a`` at rounding level) gains nothing."""
+    P a`` at rounding level) gains nothing. ``P`` is made by elimination that skips columns
+    the earlier ones span (:func:`_eliminated`): the coefficients of a dispersion model all
+    move one n at one curve, a singular J whose inverse would be noise."""
     q = q_of_z(setup, z)
     f = q.shape[0]
     base = len(NUISANCE)
@@ -635,23 +637,37 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     _, packed, _ = residual_and_normal(
         weighted, jnp.concatenate([q, jnp.zeros(base, q.dtype)]), None
     )
-    normal, gradient = packed[:-1, :-1], packed[:-1, -1]
     lower, upper = box(setup, curve)
     held = on_bound(z, lower, upper, np.zeros(f, bool))
-    diag = diagonal(normal[:f, :f])
-    active = (diag > 1e-20 * jnp.max(diag, initial=0.0)) & ~held
-    both = active[:, None] & active[None, :]
-    inverse = jnp.where(both, small_inverse(jnp.where(both, normal[:f, :f], np.eye(f))), 0.0)
+    projected = _eliminated(packed, held)  # [a_j^T P a_j, a_j^T P r] for each nuisance a_j
     gains = []
     for j, name in enumerate(NUISANCE):
-        c = normal[:f, f + j]
-        explained = gradient[f + j] - c @ inverse @ gradient[:f]
-        rest = normal[f + j, f + j] - c @ inverse @ c
-        testable = rest > 1e-12 * normal[f + j, f + j]
+        explained, rest = projected[j, -1], projected[j, j]
+        testable = rest > 1e-12 * packed[f + j, f + j]
         gain = explained**2 / jnp.where(testable, rest, 1.0)
         gain = jnp.where(testable, gain, 0.0)
         gains.append(gain if name in setup.tested and name not in setup.free else gain * jnp.nan)
     return jnp.stack(gains)
+
+
+#: A column whose part off the earlier columns is below this fraction of its length squared
+#: lies in their span (to rounding), and adds nothing to the projection.
+SPANNED = 1e-10
+
+
+def _eliminated(packed: Array, held: Array) -> Array:
+    """The Gram matrix of the last columns of ``packed`` (the normal matrix of ``[J, A]``
+    with ``J``'s ``f = len(held)`` columns first) projected off ``J``'s span: Gauss
+    elimination of the first ``f`` pivots, skipping a held column and one the earlier
+    ones span, so a rank-deficient ``J`` projects as its span does."""
+    m = packed
+    for i in range(held.shape[0]):
+        pivot = m[i, i]
+        usable = (pivot > SPANNED * packed[i, i]) & (packed[i, i] > 0) & ~held[i]
+        factor = jnp.where(usable, m[:, i] / jnp.where(usable, pivot, 1.0), 0.0)
+        m = m - factor[:, None] * m[i][None, :]
+    f = held.shape[0]
+    return m[f:, f:]
 
 
 #: Delta chi2 of a one-sided 95 % upper limit (the 90 % two-sided quantile of chi2 with one
