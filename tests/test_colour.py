@@ -1,5 +1,6 @@
 """Material library, n,k files and the colour pipeline against colour-science directly."""
 
+import csv
 import json
 import re
 import subprocess
@@ -225,6 +226,28 @@ def test_fit_out_file_feeds_rgb(tmp_path, capsys):
                 "max_rgb_error_schlick", "max_rgb_error_f82"):  # fmt: skip
         assert key in result
     assert len(result["f82_tint_rgb"]) == 3 and result["f0_hex"].startswith("#")
+
+
+def test_a_fit_of_shipped_visible_data_exports_the_colour_it_was_made_from(tmp_path, capsys):
+    """Shipped copper every 20 nm over 380-780 nm: fit --out, then export and rgb read the
+    table; its F0 is that of the index the file was generated from (truth.csv), to within
+    what the noise (sigma 1e-3) leaves, and nothing is flagged or noted."""
+    table, mtlx = tmp_path / "cu.csv", tmp_path / "copper.mtlx"
+    name = "copper_visible_noisy.csv"
+    assert main(["fit", str(DATA / name), "--model", "conductor", "--out", str(table)]) == 0
+    assert main(["export", "--nk-csv", str(table), "--format", "mtlx", "--out", str(mtlx)]) == 0
+    capsys.readouterr()
+    assert mtlx.read_text().startswith('<?xml version="1.0"?>\n<materialx')
+    assert main(["rgb", "--nk-csv", str(table), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    with open(DATA / "truth.csv", newline="") as f:
+        truth = np.array(
+            [[float(r[c]) for c in ("wavelength_nm", "n", "k")] for r in csv.DictReader(f)
+             if r["file"] == name]
+        )  # fmt: skip
+    assert truth.shape == (21, 3) and result["notes"] == []
+    expected = ff.rgb_f0(truth[:, 0], truth[:, 1], truth[:, 2])
+    np.testing.assert_allclose(result["f0_rgb"], expected, atol=3e-3)
 
 
 def test_rgb_and_materials_commands(capsys):

@@ -54,6 +54,18 @@ MATERIALS["glass_spectral"] = _spectrum(
 MATERIALS["gold_rakic"] = _spectrum(
     ff.dispersion.DrudeLorentz(5), ff.dispersion.RAKIC["gold"], np.arange(400.0, 1001.0, 30.0)
 )
+# the visible, every 20 nm, of the library's copper: a fit of it exports (export needs 380-780)
+_copper = ff.materials.load("copper")
+_visible = np.arange(380.0, 781.0, 20.0)
+MATERIALS["copper_visible"] = {
+    float(w): (float(n), float(k))
+    for w, n, k in zip(
+        _visible,
+        np.interp(_visible, _copper.wavelength_nm, _copper.n),
+        np.interp(_visible, _copper.wavelength_nm, _copper.k),
+        strict=True,
+    )
+}
 
 # file name, material, polarised?, noisy?, n_i, angles
 FILES = [
@@ -71,6 +83,7 @@ FILES = [
     ("gold_near_normal_noisy.csv", "gold", False, True, 1.0, np.arange(0.0, 13.0, 1.0)),
     ("glass_spectral_noisy.csv", "glass_spectral", False, True, 1.0, ANGLES),
     ("gold_rakic_spectral_noisy.csv", "gold_rakic", False, True, 1.0, ANGLES),
+    ("copper_visible_noisy.csv", "copper_visible", False, True, 1.0, ANGLES),
 ]
 
 
