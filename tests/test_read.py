@@ -674,10 +674,16 @@ REFUSED = [
         ["line 2, column R", "give --decimal ,"],
     ),
     (
-        "decimal comma with comma delimiter",
+        "decimal comma asked of a comma file with decimal points",
         PLAIN,
         {"decimal": ","},
-        ["decimal comma needs a file separated by semicolons"],
+        ["'0.04' has a decimal point, but the file's numbers use a decimal comma"],
+    ),
+    (
+        "decimal comma unquoted in a comma file",
+        "theta_deg,R\n0,0,04\n40,0,06\n",
+        {"decimal": ","},
+        ["expected 2 cells", "found 3"],
     ),
     (
         "Latin-1 without --encoding",
@@ -1167,3 +1173,15 @@ def test_a_column_mapping_that_matches_nothing_is_noted(tmp_path):
     np.testing.assert_allclose(data.curves[0].theta_deg, THETA)
     assert [n for n in data.notes if "columns theta_deg=aoi: no such header cell" in n]
     assert not ff.read_measurements(path, columns={"theta_deg": "THETA_DEG"}).notes
+
+
+def test_quoted_decimal_commas_in_a_comma_separated_file_are_read_when_told(tmp_path):
+    """A spreadsheet's CSV quotes each decimal-comma cell; the hint ('give --decimal ,')
+    leads to a reading, not to another refusal."""
+    rows = "".join(f'"{t:g}","{r:g}"\n'.replace(".", ",") for t, r in zip(THETA, R, strict=True))
+    path = _write(tmp_path / "q.csv", "theta_deg,R\n" + rows)
+    with pytest.raises(ff.MeasurementError, match=r"is not a number \(a decimal comma\? give"):
+        ff.read_measurements(path)
+    curve = ff.read_measurements(path, decimal=",").curves[0]
+    np.testing.assert_allclose(curve.theta_deg, THETA)
+    np.testing.assert_allclose(curve.R, R)

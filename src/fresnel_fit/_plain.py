@@ -29,8 +29,8 @@ def block_mark(block: bytes, delimiter: str, mark: str | None) -> tuple[str, int
     Only a block of plain numbers in which every column is read may resolve an undetected
     mark here: the line-by-line checks detect it from the first cell read that has one.
     """
-    if delimiter == ",":
-        return ".", None
+    if delimiter == ",":  # decimal commas here are quoted cells: for the line-by-line reader
+        return None if mark == "," else (".", None)
     comma, point = block.find(b","), block.find(b".")
     if comma >= 0 and point >= 0:
         return None

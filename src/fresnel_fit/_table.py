@@ -224,11 +224,8 @@ class Numbers:
     ) -> None:
         if decimal not in (None, ".", ","):
             raise MeasurementError(f"{path}: decimal mark {decimal!r}: expected '.' or ','")
-        if decimal == "," and delimiter == ",":
-            raise MeasurementError(
-                f"{path}: a decimal comma needs a file separated by semicolons, tabs or "
-                "whitespace, this one is comma-separated (give --delimiter)"
-            )
+        # a comma-separated file's decimal commas arrive whole only quoted ("0,04"): split
+        # unquoted, a row has more cells than its header and is refused as ragged
         detect = decimal is None and delimiter in (";", "\t")
         self.decimal = None if detect else (decimal or ".")
         self.given = decimal is not None
