@@ -511,14 +511,18 @@ def nuisance_p(solution: Solution) -> np.ndarray:
     sse = np.asarray(solution.sse, float)[..., None]
     dof = np.asarray(solution.dof, float)[..., None]
     absolute = ~np.isnan(np.asarray(solution.chi2_dof, float))[..., None]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        chi2 = scipy.special.chdtrc(1, gain)
-        rest = np.maximum(sse - gain, 0.0) / np.maximum(dof - 1, 1)
-        f = scipy.special.fdtrc(1, np.maximum(dof - 1, 1), gain / rest)
     # without sigma, residuals at rounding level (exact data) are not noise to test against
     resolved = np.asarray(solution.rms, float)[..., None] > EXACT_RMS
-    p = np.where(absolute, chi2, np.where((dof >= 2) & resolved, f, np.nan))
-    return np.where(np.isfinite(gain), p, np.nan)
+    tested = np.isfinite(gain)
+    chi2 = np.broadcast_to(absolute, gain.shape) & tested
+    f = ~absolute & (dof >= 2) & resolved & tested
+    p = np.full(gain.shape, np.nan)
+    p[chi2] = scipy.special.erfc(np.sqrt(np.maximum(gain[chi2], 0.0) / 2))  # chi2(1)'s tail
+    d = np.broadcast_to(dof - 1, gain.shape)[f]
+    rest = np.maximum(np.broadcast_to(sse, gain.shape)[f] - gain[f], 0.0) / d
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p[f] = scipy.special.fdtrc(1, d, gain[f] / rest)
+    return p
 
 
 def _search(setup: Setup, curves: Curve) -> tuple[Solution, Solution, np.ndarray, np.ndarray]:
@@ -727,8 +731,11 @@ def _result(
     message = np.full(flat, "converged", dtype=object)
     reason = np.full(flat, "", dtype=object)
     clean = converged & ~misfit & ~ambiguous & ~poorly
+    nuisance = nuisance_p(best)
     for i in np.flatnonzero(~clean):
-        message[i], reason[i] = _words(setup, best, p[i], i, misfit[i], alternatives[i], joint[i])
+        message[i], reason[i] = _words(
+            setup, best, (p[i], nuisance[i]), i, misfit[i], alternatives[i], joint[i]
+        )
 
     def shaped(a: np.ndarray) -> np.ndarray:
         return a.reshape((*batch, *a.shape[1:]))
@@ -782,7 +789,8 @@ def _result_one(
     poorly = int(best.vague[0]) != 0
     message, reason = "converged", ""
     if not converged or flagged or alternatives or poorly:
-        message, reason = _words(setup, best, p[0], 0, flagged, alternatives, joint[0])
+        tests = (p[0], nuisance_p(best)[0])
+        message, reason = _words(setup, best, tests, 0, flagged, alternatives, joint[0])
     return FitResult._of(
         model=setup.model.name,
         names=setup.model.names,
@@ -851,13 +859,15 @@ def _same(pool: Solution, a: Any, b: Any, free: list[int]) -> bool:
 def _words(
     setup: Setup,
     best: Solution,
-    p: float,
+    tests: tuple[float, np.ndarray],
     i: Any,
     misfit: bool,
     alternatives: list[dict[str, float]],
     joint: str = "",
 ) -> tuple[str, str]:
-    """The message and the reason of curve ``i`` (``joint``: its group's misfit)."""
+    """The message and the reason of curve ``i``: ``tests`` its chi2 p-value and the score
+    tests' (:func:`nuisance_p`), ``joint`` its group's misfit."""
+    p, nuisance = tests
     if best.problem[i] != 0:
         text = "not fitted: " + PROBLEMS[int(best.problem[i])]
         return text, text
@@ -885,7 +895,6 @@ def _words(
             )
         if joint:
             evidence.append(joint)
-        nuisance = nuisance_p(best)[i]
         evidence.extend(_nuisance_evidence(best, i, nuisance))
         remedy = ", ".join([*_nuisance_remedies(setup, nuisance), "another model, or check sigma"])
         reasons.insert(
