@@ -325,6 +325,35 @@ def test_the_score_tests_rarely_flag_right_models():
         assert np.mean(scored) <= 0.015, (n, k, np.mean(scored))
 
 
+def test_the_score_tests_quick_decision_is_the_exact_one():
+    """The comparison with chi2(1)'s critical value that spares most fits the p-values
+    decides as the p-values do, with sigma (chi2) and without (F), on either side."""
+    from types import SimpleNamespace
+
+    from fresnel_fit.fit._api import MISFIT_P, _nuisance_misfit, nuisance_p
+
+    rng = np.random.default_rng(7)
+    rows = 20_000
+    dof = rng.integers(1, 200, rows).astype(float)
+    sse = dof * rng.uniform(0.2, 3.0, rows) * 10.0 ** rng.uniform(-8, 0, rows)
+    gain = np.column_stack([sse * rng.uniform(0, 1.2, rows), rng.exponential(8.0, rows)])
+    gain[rng.uniform(size=(rows, 2)) < 0.05] = np.nan  # already free
+    solution = SimpleNamespace(
+        nuisance_gain=gain,
+        sse=sse,
+        dof=dof,
+        chi2_dof=np.where(rng.uniform(size=rows) < 0.5, sse / dof, np.nan),
+        rms=np.sqrt(sse / (dof + 2)),
+    )
+    exact = np.any(nuisance_p(solution) < MISFIT_P, axis=-1)
+    assert 0.05 < exact.mean() < 0.95
+    np.testing.assert_array_equal(_nuisance_misfit(solution), exact)
+    quiet = SimpleNamespace(
+        **{**vars(solution), "nuisance_gain": np.minimum(gain, 1e-9 * sse[:, None])}
+    )
+    assert not _nuisance_misfit(quiet).any()
+
+
 @pytest.mark.parametrize("rank", [1, 2, 3])
 def test_the_score_tests_project_off_the_span_of_a_singular_jacobian(rank):
     """A dispersion model's coefficients all move one n at one curve: J of rank 1 in three

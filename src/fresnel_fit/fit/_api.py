@@ -492,9 +492,28 @@ def _misfit(solution: Solution, p: np.ndarray) -> np.ndarray:
     """chi-squared improbably large, residual signs in improbably long runs (a test that
     needs no sigma), or a free scale or angle offset improbably good: each at MISFIT_P."""
     runs_p = scipy.special.ndtr(solution.runs_z)
-    nuisance = np.any(nuisance_p(solution) < MISFIT_P, axis=-1)
+    nuisance = _nuisance_misfit(solution)
     misfit: np.ndarray = (p < MISFIT_P) | (runs_p < MISFIT_P) | nuisance  # NaN compares False
     return misfit
+
+
+#: chi2(1)'s value with tail MISFIT_P: the F(1, d) test's critical value exceeds it at any d.
+CHI2_1_CRITICAL = float(scipy.special.chdtri(1, MISFIT_P))
+
+
+def _nuisance_misfit(solution: Solution) -> np.ndarray:
+    """Per curve, whether a score test has p < MISFIT_P. The p-values are computed only
+    where a statistic exceeds the least critical value: most fits of a batch, and a clean
+    single fit, are decided by this comparison alone."""
+    gain = np.asarray(solution.nuisance_gain, float)
+    sse = np.asarray(solution.sse, float)[..., None]
+    dof = np.asarray(solution.dof, float)[..., None]
+    # NaN (untested) compares False and warns of nothing
+    possible = (gain > CHI2_1_CRITICAL) | (gain * (dof - 1) > CHI2_1_CRITICAL * (sse - gain))
+    if not possible.any():
+        return np.zeros(gain.shape[:-1], bool)
+    flags: np.ndarray = np.any(nuisance_p(solution) < MISFIT_P, axis=-1)
+    return flags
 
 
 #: An rms residual below this (in R) is a fit exact to rounding, not a measurement's noise.

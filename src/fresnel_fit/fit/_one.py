@@ -23,7 +23,7 @@ import optimistix as optx
 from jax import Array
 
 from ._model import NUISANCE, SCALE, THETA_OFFSET, Model, Parameter, incidence_cos
-from ._solver import diagonal, residual_and_normal, small_inverse
+from ._solver import diagonal, residual_and_jacobian, residual_and_normal, small_inverse
 
 #: Where ``k**2`` is the coordinate, the derivative is taken at ``k >= K_FLOOR`` (see
 #: :func:`_sqrt_floor`): it differs from the exact limit by a relative ``O(K_FLOOR**2)``.
@@ -627,16 +627,20 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     if all(name in setup.free or name not in setup.tested for name in NUISANCE):
         return jnp.full(base, jnp.nan, q.dtype)
 
-    def weighted(y: Array, _: Any) -> tuple[Array, None]:
+    def weighted(y: Array, _: Any) -> tuple[Array, Array]:
         params = _params(setup, y[:f], curve.fixed, floor=True)
-        params[SCALE.name] = params.get(SCALE.name, 1.0) * (1 + y[f])
-        params[THETA_OFFSET.name] = params.get(THETA_OFFSET.name, 0.0) + y[f + 1]
-        r = setup.model.residual(_predict(setup, params, curve, cos), curve.R) * curve.weight
-        return r.reshape(-1), None
+        params[THETA_OFFSET.name] = params.get(THETA_OFFSET.name, 0.0) + y[f]
+        predicted = _predict(setup, params, curve, cos)
+        return (setup.model.residual(predicted, curve.R) * curve.weight).reshape(-1), predicted
 
-    _, packed, _ = residual_and_normal(
-        weighted, jnp.concatenate([q, jnp.zeros(base, q.dtype)]), None
-    )
+    y = jnp.concatenate([q, jnp.zeros(1, q.dtype)])
+    r, jacobian, predicted = residual_and_jacobian(weighted, y, None)
+    # a relative scale moves the prediction along itself: its column needs the residual's
+    # derivative there, not another pass through the model
+    _, along = jax.jvp(lambda p: setup.model.residual(p, curve.R), (predicted,), (predicted,))
+    scale = (along * curve.weight).reshape(-1)
+    columns = jnp.column_stack([jacobian[:, :f], scale, jacobian[:, f], r])
+    packed = columns.T @ columns  # NUISANCE's order: scale, then the angle offset
     lower, upper = box(setup, curve)
     held = on_bound(z, lower, upper, np.zeros(f, bool))
     projected = _eliminated(packed, held)  # [a_j^T P a_j, a_j^T P r] for each nuisance a_j

@@ -176,15 +176,13 @@ def _numbers(
     return jnp.stack([jnp.asarray(x).astype(dtype) for x in parts])
 
 
-def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
-    """Residuals ``r``, ``[[J^T J, J^T r], [r^T J, r^T r]]`` and the aux output of ``fn`` at
-    ``y``.
+def residual_and_jacobian(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
+    """Residuals ``r`` (flattened), the Jacobian ``J`` and the aux output of ``fn`` at ``y``.
 
     One forward-mode pass per parameter (there are a handful): each column of ``J`` is then
     an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
     own; ``jacfwd``'s batched tangents would split it into twice the kernels, each costing
-    compile and launch time. The products are matrix products, exact in any batch layout,
-    packed into one array for the solver's state.
+    compile and launch time.
     """
 
     def evaluate(z: Array) -> tuple[Array, Any]:
@@ -195,8 +193,15 @@ def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any
     for e in np.eye(y.size, dtype=y.dtype):  # constants, not a computed identity
         out, tangent, aux = jax.jvp(evaluate, (y,), (e.reshape(y.shape),), has_aux=True)
         columns.append(tangent.reshape(-1))
-    r = out.reshape(-1)
-    j = jnp.stack(columns, axis=1)
+    return out.reshape(-1), jnp.stack(columns, axis=1), aux
+
+
+def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
+    """Residuals ``r``, ``[[J^T J, J^T r], [r^T J, r^T r]]`` and the aux output of ``fn`` at
+    ``y`` (:func:`residual_and_jacobian`). The products are matrix products, exact in any
+    batch layout, packed into one array for the solver's state.
+    """
+    r, j, aux = residual_and_jacobian(fn, y, args)
     jtj, g, rr = j.T @ j, j.T @ r, jnp.sum(r * r)
     normal = jnp.concatenate(
         [jnp.concatenate([jtj, g[:, None]], axis=1), jnp.concatenate([g, rr[None]])[None, :]]
