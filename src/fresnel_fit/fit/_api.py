@@ -750,8 +750,9 @@ def _result(
     message = np.full(flat, "converged", dtype=object)
     reason = np.full(flat, "", dtype=object)
     clean = converged & ~misfit & ~ambiguous & ~poorly
-    nuisance = nuisance_p(best)
-    for i in np.flatnonzero(~clean):
+    worded = np.flatnonzero(~clean)
+    nuisance = nuisance_p(best) if worded.size else np.empty((0, len(NUISANCE)))  # for words
+    for i in worded:
         message[i], reason[i] = _words(
             setup, best, (p[i], nuisance[i]), i, misfit[i], alternatives[i], joint[i]
         )
