@@ -251,6 +251,7 @@ def test_fixed_holds_a_parameter_of_the_model_named(capsys):
         (["--model", "conductor", "--fixed", "k=-1"], "k=-1: outside the conductor model's"),
         (["--model", "schlick", "--fixed", "f0=2"], "f0=2: outside the schlick model's"),
         (["--model", "dielectric", "--fixed", "n=1.5"], "nothing is left to fit"),
+        (["--model", "schlick", "--fixed", "f0=0.04"], "nothing is left to fit"),  # f90 held
     ]:
         status, out, err = _run(capsys, glass, *extra)
         assert status == 2 and out == "" and words in err and err.count("\n") == 1

@@ -329,7 +329,8 @@ def _fixed(args: argparse.Namespace) -> dict[str, float]:
                 f"--fixed {name}={value:g}: outside the {args.model} model's domain of {name}, "
                 f"{model.parameter(name).domain}"
             )
-    free = [name for name in model.names if name not in held and name != "f90"]
+    # as the fit chooses them: a parameter with a default (Schlick's f90) is held unless given
+    free = [p.name for p in model.parameters if p.name not in held and p.default is None]
     if not free:
         raise UsageError(
             f"--fixed holds every parameter of the {args.model} model: nothing is left to fit"

@@ -125,6 +125,8 @@ def _grids(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
 
 #: The first bytes of the table --out writes (see _csv_text): such a file may be replaced.
 TABLE_START = b"wavelength_nm,theta_deg,"
+#: What each output option's existing file must begin with to be replaced, and its name.
+_KINDS = {"out": (TABLE_START, "a stack table of fresnel-fit"), "plot": (PNG, "a PNG")}
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -136,8 +138,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         targets[option] = check_output_path(value, f"--{option}")
         if Path(args.file).exists() and resolved(value) == resolved(args.file):
             raise UsageError(f"--{option} {value}: refusing to write over the stack file")
-        kind = (TABLE_START, "a stack table of fresnel-fit") if option == "out" else (PNG, "a PNG")
-        check_kind(targets[option], f"--{option}", (kind[0],), kind[1])
+        start, what = _KINDS[option]
+        check_kind(targets[option], f"--{option}", (start,), what)
     if len(targets) == 2 and resolved(targets["out"]) == resolved(targets["plot"]):
         raise UsageError(f"--out and --plot both name {args.out}; give each its own file")
 
