@@ -315,6 +315,26 @@ def test_the_score_tests_predict_what_refitting_gains(error):
     assert "a free angle offset (free_theta_offset=True" in remedy and "a free scale (" in remedy
 
 
+@pytest.mark.parametrize("offset", [0.3, -0.3])
+def test_with_grazing_measured_the_offset_test_is_one_sided(offset):
+    """With 90 degrees measured a free offset can only be negative (no light reflects past
+    grazing): glass read 0.3 degrees low has no offset gain to claim, and refitting with the
+    offset free gains nothing; read 0.3 degrees high, the test's gain is refitting's."""
+    theta = np.append(FULL, 90.0)
+    clean = ff.dielectric(np.cos(np.radians(np.clip(theta + offset, 0.0, 90.0))), SILICA_550)
+    r = np.asarray(clean) + np.random.default_rng(41).normal(0.0, SIGMA, theta.size)
+    held = ff.fit_ior(theta, r, sigma=SIGMA)
+    free = ff.fit_ior(theta, r, sigma=SIGMA, free_theta_offset=True)
+    refit = held.chi2_dof * (theta.size - 1) - free.chi2_dof * (theta.size - 2)
+    evidence = str(held.reason).split(" (score test")[0]
+    assert held.misfit
+    if offset > 0:
+        assert refit < 1 and "angle offset would" not in evidence
+    else:
+        assert refit > 100 and "angle offset would" in evidence
+        assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
+
+
 def test_the_score_tests_rarely_flag_right_models():
     """Right models, right sigma: 200 replicates each of gold and silica, unflagged by the
     score tests (two more tests at p < 1e-3: about 0.4 % expected) in at most 1.5 %."""

@@ -23,7 +23,7 @@ import optimistix as optx
 from jax import Array
 
 from ._model import NUISANCE, SCALE, THETA_OFFSET, Model, Parameter, incidence_cos
-from ._solver import diagonal, residual_and_jacobian, residual_and_normal, small_inverse
+from ._solver import diagonal, gram, residual_and_normal, residual_and_tangents, small_inverse
 
 #: Where ``k**2`` is the coordinate, the derivative is taken at ``k >= K_FLOOR`` (see
 #: :func:`_sqrt_floor`): it differs from the exact limit by a relative ``O(K_FLOOR**2)``.
@@ -376,11 +376,15 @@ def box(setup: Setup, curve: Curve) -> tuple[Array, Array]:
         for bound in zip(*(p.z_bounds() for p in setup.free_parameters), strict=True)
     )
     if THETA_OFFSET.name in setup.free:
-        measured = (curve.weight > 0).reshape(-1, curve.theta_deg.shape[-1]).any(axis=0)
-        largest = jnp.max(jnp.where(measured, curve.theta_deg, -jnp.inf))
         j = setup.free.index(THETA_OFFSET.name)
-        upper = upper.at[j].min(90.0 - largest)
+        upper = upper.at[j].min(90.0 - _largest_measured(curve))
     return lower, upper
+
+
+def _largest_measured(curve: Curve) -> Array:
+    """The largest angle of incidence with a measured point (-inf for none)."""
+    measured = (curve.weight > 0).reshape(-1, curve.theta_deg.shape[-1]).any(axis=0)
+    return jnp.max(jnp.where(measured, curve.theta_deg, -jnp.inf))
 
 
 def residual_fn(setup: Setup, clean: Curve, cos: Array) -> Callable[[Array, Any], Array]:
@@ -627,27 +631,34 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     if all(name in setup.free or name not in setup.tested for name in NUISANCE):
         return jnp.full(base, jnp.nan, q.dtype)
 
+    # The offset moves the cosines the model sees, d cos / d theta = -sin theta a degree:
+    # no trigonometry in the passes through the model. (A free offset's own column makes
+    # this one zero: _predict then takes its cosines from the fitted offset.)
+    slope = -jnp.sqrt(jnp.maximum(1.0 - cos * cos, 0.0)) * (np.pi / 180)
+
     def weighted(y: Array, _: Any) -> tuple[Array, Array]:
         params = _params(setup, y[:f], curve.fixed, floor=True)
-        params[THETA_OFFSET.name] = params.get(THETA_OFFSET.name, 0.0) + y[f]
-        predicted = _predict(setup, params, curve, cos)
+        predicted = _predict(setup, params, curve, cos + y[f] * slope)
         return (setup.model.residual(predicted, curve.R) * curve.weight).reshape(-1), predicted
 
     y = jnp.concatenate([q, jnp.zeros(1, q.dtype)])
-    r, jacobian, predicted = residual_and_jacobian(weighted, y, None)
+    r, columns, predicted = residual_and_tangents(weighted, y, None)
     # a relative scale moves the prediction along itself: its column needs the residual's
     # derivative there, not another pass through the model
     _, along = jax.jvp(lambda p: setup.model.residual(p, curve.R), (predicted,), (predicted,))
     scale = (along * curve.weight).reshape(-1)
-    columns = jnp.column_stack([jacobian[:, :f], scale, jacobian[:, f], r])
-    packed = columns.T @ columns  # NUISANCE's order: scale, then the angle offset
+    packed = gram([*columns[:f], scale, columns[f], r])  # NUISANCE's order: scale, offset
     lower, upper = box(setup, curve)
     held = on_bound(z, lower, upper, np.zeros(f, bool))
     projected = _eliminated(packed, held)  # [a_j^T P a_j, a_j^T P r] for each nuisance a_j
     gains = []
+    # the offset's best move, -explained / rest, cannot be positive where 90 degrees is
+    # measured (the box of a free offset): such a gain is none
+    wrong_way = np.array([name == THETA_OFFSET.name for name in NUISANCE])
+    wrong_way = wrong_way & (_largest_measured(curve) >= 90.0)
     for j, name in enumerate(NUISANCE):
         explained, rest = projected[j, -1], projected[j, j]
-        testable = rest > 1e-12 * packed[f + j, f + j]
+        testable = (rest > 1e-12 * packed[f + j, f + j]) & ~(wrong_way[j] & (explained < 0))
         gain = explained**2 / jnp.where(testable, rest, 1.0)
         gain = jnp.where(testable, gain, 0.0)
         gains.append(gain if name in setup.tested and name not in setup.free else gain * jnp.nan)

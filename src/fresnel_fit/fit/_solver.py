@@ -176,8 +176,9 @@ def _numbers(
     return jnp.stack([jnp.asarray(x).astype(dtype) for x in parts])
 
 
-def residual_and_jacobian(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
-    """Residuals ``r`` (flattened), the Jacobian ``J`` and the aux output of ``fn`` at ``y``.
+def residual_and_tangents(fn: Any, y: Array, args: Any) -> tuple[Array, list[Array], Any]:
+    """Residuals ``r`` (flattened), the columns of the Jacobian ``J`` and the aux output of
+    ``fn`` at ``y``.
 
     One forward-mode pass per parameter (there are a handful): each column of ``J`` is then
     an elementwise computation of the residuals' shape, which XLA fuses with the residuals'
@@ -193,7 +194,23 @@ def residual_and_jacobian(fn: Any, y: Array, args: Any) -> tuple[Array, Array, A
     for e in np.eye(y.size, dtype=y.dtype):  # constants, not a computed identity
         out, tangent, aux = jax.jvp(evaluate, (y,), (e.reshape(y.shape),), has_aux=True)
         columns.append(tangent.reshape(-1))
-    return out.reshape(-1), jnp.stack(columns, axis=1), aux
+    return out.reshape(-1), columns, aux
+
+
+def residual_and_jacobian(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
+    """Residuals ``r`` (flattened), the Jacobian ``J`` and the aux output of ``fn`` at ``y``
+    (:func:`residual_and_tangents`)."""
+    r, columns, aux = residual_and_tangents(fn, y, args)
+    return r, jnp.stack(columns, axis=1), aux
+
+
+def gram(vectors: list[Array]) -> Array:
+    """The matrix of the vectors' inner products. They are stacked as rows: XLA:CPU fuses a
+    stack along the minor axis with all that computes it into one loop that evaluates, for
+    every element, the whole of its column's producer (a model's evaluation, once a column
+    and unvectorised), where rows keep each producer's loop whole."""
+    rows = jnp.stack(vectors)
+    return rows @ rows.T
 
 
 def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
