@@ -326,10 +326,11 @@ def test_with_grazing_measured_the_offset_test_is_one_sided(offset):
     held = ff.fit_ior(theta, r, sigma=SIGMA)
     free = ff.fit_ior(theta, r, sigma=SIGMA, free_theta_offset=True)
     refit = held.chi2_dof * (theta.size - 1) - free.chi2_dof * (theta.size - 2)
-    evidence = str(held.reason).split(" (score test")[0]
+    evidence, _, remedy = str(held.reason).partition("; try ")
     assert held.misfit
     if offset > 0:
         assert refit < 1 and "angle offset would" not in evidence
+        assert "free_theta_offset" not in remedy, remedy
     else:
         assert refit > 100 and "angle offset would" in evidence
         assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)

@@ -961,12 +961,14 @@ def _nuisance_evidence(best: Solution, i: Any, p: np.ndarray) -> list[str]:
 
 
 def _nuisance_remedies(setup: Setup, p: np.ndarray) -> list[str]:
-    """The nuisance parameters not yet free, the one the data point to (smallest p) first."""
+    """The nuisance parameters not yet free, the one the data point to (smallest p) first.
+    One whose test found no gain at all (p = 1: its column is spanned, or its only move
+    leaves its box) is left out: refitting with it free would change nothing."""
     order = np.argsort(np.nan_to_num(p, nan=1.0), kind="stable")
     return [
         f"{_NUISANCE_WORDS[NUISANCE[j]][0]} ({_NUISANCE_WORDS[NUISANCE[j]][1]})"
         for j in order
-        if NUISANCE[j] not in setup.free
+        if NUISANCE[j] not in setup.free and not p[j] >= 1.0
     ]
 
 
