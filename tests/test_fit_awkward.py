@@ -336,6 +336,18 @@ def test_with_grazing_measured_the_offset_test_is_one_sided(offset):
         assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
 
 
+def test_a_held_offset_is_tested_from_where_it_is_held():
+    """Glass read 0.8 degrees off, fitted with the offset held at 0.5: the offset's test
+    starts from the held offset, and its gain is what freeing the offset gains."""
+    clean = ff.dielectric(np.cos(np.radians(FULL + 0.8)), SILICA_550)
+    r = np.asarray(clean) + np.random.default_rng(43).normal(0.0, SIGMA, FULL.size)
+    held = ff.fit_ior(FULL, r, sigma=SIGMA, free_theta_offset=True, fixed={"theta_offset_deg": 0.5})
+    free = ff.fit_ior(FULL, r, sigma=SIGMA, free_theta_offset=True)
+    refit = held.chi2_dof * (FULL.size - 1) - free.chi2_dof * (FULL.size - 2)
+    assert held.misfit and refit > 50 and "a free angle offset would" in str(held.reason)
+    assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
+
+
 def test_the_score_tests_rarely_flag_right_models():
     """Right models, right sigma: 200 replicates each of gold and silica, unflagged by the
     score tests (two more tests at p < 1e-3: about 0.4 % expected) in at most 1.5 %."""

@@ -631,14 +631,15 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     if all(name in setup.free or name not in setup.tested for name in NUISANCE):
         return jnp.full(base, jnp.nan, q.dtype)
 
-    # The offset moves the cosines the model sees, d cos / d theta = -sin theta a degree:
-    # no trigonometry in the passes through the model. (A free offset's own column makes
-    # this one zero: _predict then takes its cosines from the fitted offset.)
-    slope = -jnp.sqrt(jnp.maximum(1.0 - cos * cos, 0.0)) * (np.pi / 180)
-
     def weighted(y: Array, _: Any) -> tuple[Array, Array]:
         params = _params(setup, y[:f], curve.fixed, floor=True)
-        predicted = _predict(setup, params, curve, cos + y[f] * slope)
+        # the tested offset moves the cosines the model sees, d cos / d theta = -sin theta
+        # a degree, from where a fixed or fitted offset puts them: without either, no
+        # trigonometry in the passes through the model
+        offset = params.pop(THETA_OFFSET.name, None)
+        seen = cos if offset is None else incidence_cos(curve.theta_deg, offset)
+        slope = -jnp.sqrt(jnp.maximum(1.0 - seen * seen, 0.0)) * (np.pi / 180)
+        predicted = _predict(setup, params, curve, seen + y[f] * slope)
         return (setup.model.residual(predicted, curve.R) * curve.weight).reshape(-1), predicted
 
     y = jnp.concatenate([q, jnp.zeros(1, q.dtype)])
