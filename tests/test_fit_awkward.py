@@ -348,6 +348,22 @@ def test_a_held_offset_is_tested_from_where_it_is_held():
     assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
 
 
+def test_an_offset_held_below_grazing_is_tested_both_ways():
+    """Glass measured to 90 degrees with no offset, fitted with the offset held at -0.3: the
+    measured angles reach 89.7 degrees, so the offset's move back up to 0 is inside the box,
+    and the test's gain is what freeing the offset gains."""
+    theta = np.append(FULL, 90.0)
+    clean = ff.dielectric(np.cos(np.radians(theta)), SILICA_550)
+    r = np.asarray(clean) + np.random.default_rng(47).normal(0.0, SIGMA, theta.size)
+    held = ff.fit_ior(
+        theta, r, sigma=SIGMA, free_theta_offset=True, fixed={"theta_offset_deg": -0.3}
+    )
+    free = ff.fit_ior(theta, r, sigma=SIGMA, free_theta_offset=True)
+    refit = held.chi2_dof * (theta.size - 1) - free.chi2_dof * (theta.size - 2)
+    assert held.misfit and refit > 50 and "a free angle offset would" in str(held.reason)
+    assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
+
+
 def test_the_score_tests_rarely_flag_right_models():
     """Right models, right sigma: 200 replicates each of gold and silica, unflagged by the
     score tests (two more tests at p < 1e-3: about 0.4 % expected) in at most 1.5 %."""

@@ -631,15 +631,18 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     if all(name in setup.free or name not in setup.tested for name in NUISANCE):
         return jnp.full(base, jnp.nan, q.dtype)
 
+    # Without a held or fitted offset the tested one moves the cosines along d cos / d theta
+    # = -sin theta a degree: no trigonometry in the passes through the model.
+    slope = -jnp.sqrt(jnp.maximum(1.0 - cos * cos, 0.0)) * (np.pi / 180)
+
     def weighted(y: Array, _: Any) -> tuple[Array, Array]:
         params = _params(setup, y[:f], curve.fixed, floor=True)
-        # the tested offset moves the cosines the model sees, d cos / d theta = -sin theta
-        # a degree, from where a fixed or fitted offset puts them: without either, no
-        # trigonometry in the passes through the model
         offset = params.pop(THETA_OFFSET.name, None)
-        seen = cos if offset is None else incidence_cos(curve.theta_deg, offset)
-        slope = -jnp.sqrt(jnp.maximum(1.0 - seen * seen, 0.0)) * (np.pi / 180)
-        predicted = _predict(setup, params, curve, seen + y[f] * slope)
+        if offset is None:
+            seen = cos + y[f] * slope
+        else:
+            seen = incidence_cos(curve.theta_deg, offset + y[f])
+        predicted = _predict(setup, params, curve, seen)
         return (setup.model.residual(predicted, curve.R) * curve.weight).reshape(-1), predicted
 
     y = jnp.concatenate([q, jnp.zeros(1, q.dtype)])
@@ -652,14 +655,16 @@ def _nuisance_gains(setup: Setup, z: Array, curve: Curve, cos: Array) -> Array:
     lower, upper = box(setup, curve)
     held = on_bound(z, lower, upper, np.zeros(f, bool))
     projected = _eliminated(packed, held)  # [a_j^T P a_j, a_j^T P r] for each nuisance a_j
+    # the offset's best move, -explained / rest, cannot be positive once a measured angle
+    # is at grazing (the box of a free offset): such a gain is none
+    held_offset = _params(setup, q, curve.fixed, floor=True).get(THETA_OFFSET.name, 0.0)
+    at_grazing = _largest_measured(curve) + held_offset >= 90.0
     gains = []
-    # the offset's best move, -explained / rest, cannot be positive where 90 degrees is
-    # measured (the box of a free offset): such a gain is none
-    wrong_way = np.array([name == THETA_OFFSET.name for name in NUISANCE])
-    wrong_way = wrong_way & (_largest_measured(curve) >= 90.0)
     for j, name in enumerate(NUISANCE):
         explained, rest = projected[j, -1], projected[j, j]
-        testable = (rest > 1e-12 * packed[f + j, f + j]) & ~(wrong_way[j] & (explained < 0))
+        testable = rest > 1e-12 * packed[f + j, f + j]
+        if name == THETA_OFFSET.name:
+            testable = testable & ~(at_grazing & (explained < 0))
         gain = explained**2 / jnp.where(testable, rest, 1.0)
         gain = jnp.where(testable, gain, 0.0)
         gains.append(gain if name in setup.tested and name not in setup.free else gain * jnp.nan)

@@ -197,13 +197,6 @@ def residual_and_tangents(fn: Any, y: Array, args: Any) -> tuple[Array, list[Arr
     return out.reshape(-1), columns, aux
 
 
-def residual_and_jacobian(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
-    """Residuals ``r`` (flattened), the Jacobian ``J`` and the aux output of ``fn`` at ``y``
-    (:func:`residual_and_tangents`)."""
-    r, columns, aux = residual_and_tangents(fn, y, args)
-    return r, jnp.stack(columns, axis=1), aux
-
-
 def gram(vectors: list[Array]) -> Array:
     """The matrix of the vectors' inner products. They are stacked as rows: XLA:CPU fuses a
     stack along the minor axis with all that computes it into one loop that evaluates, for
@@ -215,10 +208,11 @@ def gram(vectors: list[Array]) -> Array:
 
 def residual_and_normal(fn: Any, y: Array, args: Any) -> tuple[Array, Array, Any]:
     """Residuals ``r``, ``[[J^T J, J^T r], [r^T J, r^T r]]`` and the aux output of ``fn`` at
-    ``y`` (:func:`residual_and_jacobian`). The products are matrix products, exact in any
+    ``y`` (:func:`residual_and_tangents`). The products are matrix products, exact in any
     batch layout, packed into one array for the solver's state.
     """
-    r, j, aux = residual_and_jacobian(fn, y, args)
+    r, columns, aux = residual_and_tangents(fn, y, args)
+    j = jnp.stack(columns, axis=1)
     jtj, g, rr = j.T @ j, j.T @ r, jnp.sum(r * r)
     normal = jnp.concatenate(
         [jnp.concatenate([jtj, g[:, None]], axis=1), jnp.concatenate([g, rr[None]])[None, :]]
