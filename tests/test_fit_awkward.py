@@ -346,6 +346,9 @@ def test_a_held_offset_is_tested_from_where_it_is_held():
     refit = held.chi2_dof * (FULL.size - 1) - free.chi2_dof * (FULL.size - 2)
     assert held.misfit and refit > 50 and "a free angle offset would" in str(held.reason)
     assert _gains(held.reason)[-1] == pytest.approx(refit, rel=0.1)
+    # the remedy releases the held offset; it does not repeat the flag already given
+    assert "theta_offset_deg is held: leave it out of fixed=" in str(held.reason)
+    assert "free_theta_offset=True" not in str(held.reason)
 
 
 def test_an_offset_held_below_grazing_is_tested_both_ways():

@@ -966,10 +966,19 @@ def _nuisance_remedies(setup: Setup, p: np.ndarray) -> list[str]:
     leaves its box) is left out: refitting with it free would change nothing."""
     order = np.argsort(np.nan_to_num(p, nan=1.0), kind="stable")
     return [
-        f"{_NUISANCE_WORDS[NUISANCE[j]][0]} ({_NUISANCE_WORDS[NUISANCE[j]][1]})"
+        _nuisance_remedy(setup, NUISANCE[j])
         for j in order
         if NUISANCE[j] not in setup.free and not p[j] >= 1.0
     ]
+
+
+def _nuisance_remedy(setup: Setup, name: str) -> str:
+    """How to free nuisance parameter ``name``: asked for and held (``fixed=``), it is
+    freed by releasing it, not by the flag the user already gave."""
+    what, how = _NUISANCE_WORDS[name]
+    if name in setup.model.names:
+        how = f"{name} is held: leave it out of fixed= or --fixed"
+    return f"{what} ({how})"
 
 
 # --- the named fits -------------------------------------------------------------------------
