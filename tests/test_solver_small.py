@@ -53,3 +53,48 @@ def test_the_solvers_default_norm_is_optimistixs_max_norm():
     ):
         np.testing.assert_array_equal(max_norm(x), optx.max_norm(x))
     assert SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10).norm is max_norm
+
+
+def _near_normal_residuals(padding):
+    """Weighted residuals of a metal (n = 1.7, k = 2.6) seen at 0-20 degrees, in the fit's
+    coordinates z = (log n, k**2), with ``padding`` residuals that are always 0 (points of
+    zero weight), and the truth's z."""
+    import fresnel_fit as ff
+
+    theta = np.linspace(0.0, 20.0, 21)
+    cos = jnp.cos(jnp.radians(jnp.asarray(theta)))
+    r = np.asarray(ff.conductor(cos, 1.7, 2.6))
+    r = r + np.random.default_rng(5).normal(0.0, 1e-3, theta.size)
+
+    def residuals(z, _):
+        model = ff.conductor(cos, jnp.exp(z[0]), jnp.sqrt(z[1]))
+        return jnp.concatenate([(model - r) / 1e-3, jnp.zeros(padding)])
+
+    return residuals
+
+
+@pytest.mark.parametrize("deferred_start", [False, True])
+def test_the_ill_conditioned_tolerance_counts_the_points_not_the_padding(deferred_start):
+    """Near-normal data leave n and k in a long valley (condition number of the scaled J^T J
+    far above 1e6), where the loss tolerance is per degree of freedom: points that are
+    always 0 (padding) are no degrees of freedom, and the solve takes the same steps to
+    the same point with or without them."""
+    import optimistix as optx
+
+    from fresnel_fit import SmallLevenbergMarquardt
+    from fresnel_fit.fit._solver import _scaled_condition, residual_and_normal
+
+    solver = SmallLevenbergMarquardt(rtol=1e-10, atol=1e-10, deferred_start=deferred_start)
+    z0 = jnp.array([np.log(2.0), 4.0])
+    solved = [
+        optx.least_squares(_near_normal_residuals(p), solver, z0, max_steps=400, throw=False)
+        for p in (0, 70)
+    ]
+    a, b = solved
+    assert a.result == optx.RESULTS.successful and b.result == optx.RESULTS.successful
+    assert int(a.state.steps) == int(b.state.steps) > 5
+    # sums over the longer vector round differently, which the flat valley lets show
+    np.testing.assert_allclose(a.value, b.value, rtol=1e-6, atol=0)
+    fn = _near_normal_residuals(0)
+    normal = residual_and_normal(lambda z, _: (fn(z, None), None), a.value, None)[1]
+    assert _scaled_condition(normal[:-1, :-1]) > 1e6  # the loose tolerance applied

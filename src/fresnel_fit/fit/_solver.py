@@ -119,7 +119,7 @@ class _State(eqx.Module):
 
     residual: Array  # flattened residuals at y
     normal: Array  # [[J^T J, J^T r], [r^T J, r^T r]] at y: (p + 1, p + 1)
-    numbers: Array  # damping lambda, growth nu, steps taken, done, fresh, cap (see _NUMBERS)
+    numbers: Array  # damping, growth, steps taken, done, fresh, cap, dof (see _NUMBERS)
     result: Any  # an optx.RESULTS item
 
     @property
@@ -162,18 +162,29 @@ class _State(eqx.Module):
         """``options["step_cap"]`` (inf without one), carried instead of read in the loop."""
         return self.numbers[_NUMBERS["cap"]]
 
+    @property
+    def dof(self) -> Array:
+        """Degrees of freedom: the residuals not exactly 0 at the start (a point of zero
+        weight adds none) less the parameters, at least 1."""
+        return self.numbers[_NUMBERS["dof"]]
+
 
 _NUMBERS = {
-    name: i for i, name in enumerate(("damping", "growth", "steps", "done", "fresh", "cap"))
+    name: i for i, name in enumerate(("damping", "growth", "steps", "done", "fresh", "cap", "dof"))
 }
 
 
 def _numbers(
-    damping: Any, growth: Any, steps: Any, done: Any, fresh: Any, cap: Any, dtype: Any
+    damping: Any, growth: Any, steps: Any, done: Any, fresh: Any, cap: Any, dof: Any, dtype: Any
 ) -> Array:
     """The ``numbers`` of a :class:`_State`, in the order of _NUMBERS."""
-    parts = (damping, growth, steps, done, fresh, cap)
+    parts = (damping, growth, steps, done, fresh, cap, dof)
     return jnp.stack([jnp.asarray(x).astype(dtype) for x in parts])
+
+
+def _dof(residual: Array, parameters: int) -> Array:
+    """:attr:`_State.dof` of the residuals at the start."""
+    return jnp.maximum(jnp.sum(residual != 0) - parameters, 1)
 
 
 def residual_and_tangents(fn: Any, y: Array, args: Any) -> tuple[Array, list[Array], Any]:
@@ -379,11 +390,12 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ill_conditioned, ill_ftol
         Where the scaled ``J^T J`` has a condition number above ``ill_conditioned`` (the
         parameters trade off: correlation beyond 0.999998 for two), the loss tolerance is
-        ``ill_ftol`` instead of ``ftol``. Such fits crawl along a valley in which the loss
-        changes by far less than the data can resolve; they stop there, and are reported
-        as poorly determined by their covariance. With ``sigma`` given (loss = chi2 / 2,
-        about the degrees of freedom), ``ill_ftol = 1e-4`` stops where a step gains a few
-        thousandths in chi2, against the 1 of a one-sigma change.
+        ``ill_ftol`` of the loss per degree of freedom instead of ``ftol`` of the loss.
+        Such fits crawl along a valley in which the loss changes by far less than the data
+        can resolve; they stop there, and are reported as poorly determined by their
+        covariance. With ``sigma`` given (loss = chi2 / 2, chi2 about the degrees of
+        freedom), ``ill_ftol = 0.01`` stops where a step gains about 0.02 in chi2, against
+        the 1 of a one-sigma change, however many points are fitted.
     """
 
     rtol: float
@@ -393,7 +405,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     initial_damping: float = 1e-6
     deferred_start: bool = False
     ill_conditioned: float = 1e6
-    ill_ftol: float = 1e-4
+    ill_ftol: float = 0.01
 
     def _state(
         self, fn: Any, y: Array, args: Any, damping: Any, growth: Any, cap: Any
@@ -402,7 +414,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         state = _State(
             residual=r,
             normal=normal,
-            numbers=_numbers(damping, growth, 0, False, False, cap, y.dtype),
+            numbers=_numbers(damping, growth, 0, False, False, cap, _dof(r, y.size), y.dtype),
             result=optx.RESULTS.successful,
         )
         return state, aux
@@ -427,7 +439,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             return _State(
                 residual=jnp.zeros(size, y.dtype),
                 normal=jnp.asarray(normal),
-                numbers=_numbers(damping, 2.0, 0, False, True, cap, y.dtype),
+                numbers=_numbers(damping, 2.0, 0, False, True, cap, 1, y.dtype),
                 result=optx.RESULTS.successful,
             )
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap)
@@ -478,7 +490,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
         ill = _ill_conditioned(state.jtj, self.ill_conditioned)
-        ftol = jnp.where(ill, self.ill_ftol, self.ftol)
+        dof = jnp.where(fresh, _dof(trial.residual, y.size), state.dof)
+        ftol = jnp.where(ill, self.ill_ftol / dof, self.ftol)
         # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
         # the minimum a step's actual change is rounding (often slightly negative, so the
         # step is rejected) and the damping would otherwise double until the step is small.
@@ -509,7 +522,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         new_state = _State(
             residual=residual,
             normal=normal,
-            numbers=_numbers(damping, growth, steps, done, False, state.cap, y.dtype),
+            numbers=_numbers(damping, growth, steps, done, False, state.cap, dof, y.dtype),
             result=result,
         )
         return y_out, new_state, aux
