@@ -361,38 +361,6 @@ def test_chunks_and_rounds_give_the_same_fits(monkeypatch):
     np.testing.assert_allclose(chunked.stderr, whole.stderr, rtol=1e-5, atol=1e-9)
 
 
-def test_a_given_start_is_solved_alike_in_a_chunk_that_scores_starts_and_one_that_does_not(
-    monkeypatch,
-):
-    """A chunk of curves whose starts are all given (the search of other basins, a later
-    round) skips the scoring of starts; beside a curve that needs its starts scored, the
-    same curves get the same rows, to the bit: nothing depends on the chunk's mates."""
-    from fresnel_fit.fit import _batch
-
-    near = THETA < 15
-    rng = np.random.default_rng(8)
-    r = np.stack([_curves(n, k)[near] for n, k in ((0.338, 2.549), (1.2, 3.4), (0.9, 0.4))])
-    r = r + rng.normal(0, 1e-3, r.shape)
-    chunks = []
-    solve_chunk = _batch._solve_chunk
-
-    def recording(setup, rows):
-        chunks.append((setup, rows.copy()))
-        return solve_chunk(setup, rows)
-
-    monkeypatch.setattr(_batch, "_solve_chunk", recording)
-    ff.fit_nk(THETA[near], r, sigma=1e-3)  # poorly determined: every basin is searched
-    (setup, scored), (_, restarts) = chunks[:2]
-    given = slice(*_batch._columns(setup, int(near.sum()))["given"])
-    assert not scored[:, given].any() and restarts[:, given].all()
-    mixed = restarts.copy()
-    mixed[0] = scored[0]
-    program = _batch._program(setup)
-    alone, beside = np.asarray(program(restarts)), np.asarray(program(mixed))
-    assert alone.tobytes() != beside.tobytes()  # the first row differs
-    assert alone[1:].tobytes() == beside[1:].tobytes()
-
-
 def _numpy_conductor(c, n, k):
     index = complex(n, k)
     root = np.sqrt(index * index - (1 - c * c))

@@ -24,7 +24,7 @@ import numpy as np
 from jax import Array
 
 from .._compile import FIT_OPTIONS, SINGLE_OPTIONS, Jitted
-from ._one import RESULT_NAMES, Curve, Setup, Solution, scored_starts, solve_curve
+from ._one import RESULT_NAMES, Curve, Setup, Solution, solve_curve
 
 #: Largest chunk: one compiled shape for any large batch, bounded memory.
 CHUNK = 512
@@ -138,22 +138,15 @@ class _Program:
         self._jitted = Jitted(self._fn, FIT_OPTIONS)
         self._single = Jitted(self._fn, SINGLE_OPTIONS)
 
-    def _one(self, row: Array, starts: Any = None) -> Array:
-        solution = solve_curve(self.setup, _unpack_curve(self.setup, row), starts)
+    def _one(self, row: Array) -> Array:
+        solution = solve_curve(self.setup, _unpack_curve(self.setup, row))
         packed, self.layout = pack_solution(solution, row.dtype)
         return packed
 
     def _fn(self, rows: Array) -> Array:
         if rows.shape[0] == 1:
             return self._one(rows[0])[None]
-        curves = jax.vmap(functools.partial(_unpack_curve, self.setup))(rows)
-        score = jax.vmap(functools.partial(scored_starts, self.setup))
-        # A chunk whose every start is given (a later round, the search of other basins)
-        # scores none: under vmap a per-curve choice would score every chunk.
-        starts = jax.lax.cond(
-            jnp.all(curves.given), functools.partial(_unscored, score), score, curves
-        )
-        return jax.vmap(self._one)(rows, starts)
+        return jax.vmap(self._one)(rows)
 
     def __call__(self, rows: Any) -> Array:
         program = self._single if rows.shape[0] == 1 else self._jitted
@@ -162,13 +155,6 @@ class _Program:
     def unpack(self, rows: np.ndarray) -> Solution:
         """Packed solutions (on the host) to a :class:`Solution` of numpy arrays."""
         return unpack_solutions(rows, self.layout)
-
-
-def _unscored(score: Any, curves: Curve) -> Any:
-    """What ``score(curves)`` returns, as zeros: starts for curves that use none."""
-    return jax.tree_util.tree_map(
-        lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(score, curves)
-    )
 
 
 @functools.lru_cache(maxsize=64)

@@ -419,25 +419,11 @@ def bounded_solve(setup: Setup, clean: Curve, cos: Array, z0: Array) -> Any:
     )
 
 
-def scored_starts(setup: Setup, curve: Curve) -> tuple[Array, Array, Array]:
-    """Each basin's best scored start (internal z), its score and the best basin."""
-    clean, cos, _, _ = _checked(setup, curve)
-    return _basin_starts(setup, clean, cos)
-
-
-def solve_curve(
-    setup: Setup, curve: Curve, starts: tuple[Array, Array, Array] | None = None
-) -> Solution:
-    """Fit one curve from its best scored start (or ``curve.start`` where ``given``);
-    ``starts``: its :func:`scored_starts`, where the caller has them (or needs none: a curve
-    whose start is given reports no basins, starts 0 and scores inf, whatever it is passed)."""
+def solve_curve(setup: Setup, curve: Curve) -> Solution:
+    """Fit one curve from its best scored start (or ``curve.start`` where ``given``)."""
     clean, cos, problem, m = _checked(setup, curve)
-    basin_starts, basin_scores, best = (
-        _basin_starts(setup, clean, cos) if starts is None else starts
-    )
+    basin_starts, basin_scores, best = _basin_starts(setup, clean, cos)
     z0 = jnp.where(clean.given, clean.start, basin_starts[best])
-    basin_starts = jnp.where(clean.given, 0.0, basin_starts)
-    basin_scores = jnp.where(clean.given, jnp.inf, basin_scores)
     residuals = residual_fn(setup, clean, cos)
     sol = bounded_solve(setup, clean, cos, z0)
     code = jnp.asarray(len(RESULT_NAMES) - 1)
