@@ -398,13 +398,15 @@ def residual_fn(setup: Setup, clean: Curve, cos: Array) -> Callable[[Array, Any]
     return residuals
 
 
-def bounded_solve(setup: Setup, clean: Curve, cos: Array, z0: Array) -> Any:
-    """optimistix's least-squares solve of a checked curve from ``z0`` within its box, with
-    the curve's damping and step cap (a round resumes where the last one stopped)."""
+def bounded_solve(setup: Setup, clean: Curve, cos: Array, z0: Array, m: Array) -> Any:
+    """optimistix's least-squares solve of a checked curve of ``m`` points from ``z0``
+    within its box, with the curve's damping and step cap (a round resumes where the last
+    one stopped)."""
     lower, upper = box(setup, clean)
     options = {
         "damping": clean.damping,
         "step_cap": clean.step_cap,
+        "dof": (m - len(setup.free)).astype(cos.dtype),
         "lower_bound": lower.astype(cos.dtype),
         "upper_bound": upper.astype(cos.dtype),
     }
@@ -425,7 +427,7 @@ def solve_curve(setup: Setup, curve: Curve) -> Solution:
     basin_starts, basin_scores, best = _basin_starts(setup, clean, cos)
     z0 = jnp.where(clean.given, clean.start, basin_starts[best])
     residuals = residual_fn(setup, clean, cos)
-    sol = bounded_solve(setup, clean, cos, z0)
+    sol = bounded_solve(setup, clean, cos, z0, m)
     code = jnp.asarray(len(RESULT_NAMES) - 1)
     for i, name in enumerate(RESULT_NAMES[:-1]):
         code = jnp.where(sol.result == getattr(optx.RESULTS, name), i, code)

@@ -223,8 +223,8 @@ def _held_program(setup: Setup) -> Jitted:
     profile does not need (a smaller program, compiled sooner)."""
 
     def one(curve: Curve) -> tuple[Array, Array]:
-        clean, cos, problem, _ = _checked(setup, curve)
-        sol = bounded_solve(setup, clean, cos, clean.start)
+        clean, cos, problem, m = _checked(setup, curve)
+        sol = bounded_solve(setup, clean, cos, clean.start, m)
         r = residual_fn(setup, clean, cos)(sol.value, None)
         converged = sol.result == optx.RESULTS.successful
         return jnp.where(problem == 0, jnp.sum(r * r), jnp.inf), converged

@@ -164,8 +164,8 @@ class _State(eqx.Module):
 
     @property
     def dof(self) -> Array:
-        """Degrees of freedom: the residuals not exactly 0 at the start (a point of zero
-        weight adds none) less the parameters, at least 1."""
+        """Degrees of freedom: ``options["dof"]``, or the residuals not exactly 0 at the
+        start (a point of zero weight adds none) less the parameters; at least 1."""
         return self.numbers[_NUMBERS["dof"]]
 
 
@@ -390,7 +390,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ill_conditioned, ill_ftol
         Where the scaled ``J^T J`` has a condition number above ``ill_conditioned`` (the
         parameters trade off: correlation beyond 0.999998 for two), the loss tolerance is
-        ``ill_ftol`` of the loss per degree of freedom instead of ``ftol`` of the loss.
+        ``ill_ftol`` of the loss per degree of freedom (``options["dof"]``, or counted from
+        the residuals at the start) instead of ``ftol`` of the loss.
         Such fits crawl along a valley in which the loss changes by far less than the data
         can resolve; they stop there, and are reported as poorly determined by their
         covariance. With ``sigma`` given (loss = chi2 / 2, chi2 about the degrees of
@@ -431,6 +432,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ) -> _State:
         resumed = options.get("damping")  # the damping a previous solve ended with
         cap = options.get("step_cap", np.inf)
+        dof = jnp.maximum(options["dof"], 1) if "dof" in options else 1
         if self.deferred_start:  # a placeholder, replaced by the first iteration (see step)
             size = sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(f_struct))
             normal = np.zeros((y.size + 1, y.size + 1), y.dtype)
@@ -439,10 +441,14 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             return _State(
                 residual=jnp.zeros(size, y.dtype),
                 normal=jnp.asarray(normal),
-                numbers=_numbers(damping, 2.0, 0, False, True, cap, 1, y.dtype),
+                numbers=_numbers(damping, 2.0, 0, False, True, cap, dof, y.dtype),
                 result=optx.RESULTS.successful,
             )
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap)
+        if "dof" in options:
+            state = eqx.tree_at(
+                lambda s: s.numbers, state, state.numbers.at[_NUMBERS["dof"]].set(dof)
+            )
         damping = jnp.asarray(self.initial_damping, y.dtype)
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
@@ -490,7 +496,9 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         growth = jnp.where(accept, 2.0, 2 * state.growth)
         small_step = self.norm(delta) <= self.atol + self.rtol * self.norm(y)
         ill = _ill_conditioned(state.jtj, self.ill_conditioned)
-        dof = jnp.where(fresh, _dof(trial.residual, y.size), state.dof)
+        dof = state.dof
+        if "dof" not in options:  # counted at the first evaluation (a reduction each step)
+            dof = jnp.where(fresh, _dof(trial.residual, y.size), dof)
         ftol = jnp.where(ill, self.ill_ftol / dof, self.ftol)
         # MINPACK's test (lmder, info = 1), taken whether or not the step was accepted: at
         # the minimum a step's actual change is rounding (often slightly negative, so the
