@@ -58,7 +58,7 @@ def test_the_solvers_default_norm_is_optimistixs_max_norm():
 def _near_normal_residuals(padding):
     """Weighted residuals of a metal (n = 1.7, k = 2.6) seen at 0-20 degrees, in the fit's
     coordinates z = (log n, k**2), with ``padding`` residuals that are always 0 (points of
-    zero weight), and the truth's z."""
+    zero weight)."""
     import fresnel_fit as ff
 
     theta = np.linspace(0.0, 20.0, 21)
@@ -90,9 +90,14 @@ def test_the_ill_conditioned_tolerance_counts_the_points_not_the_padding(deferre
         optx.least_squares(_near_normal_residuals(p), solver, z0, max_steps=400, throw=False)
         for p in (0, 70)
     ]
+    # as the fit engine solves: the degrees of freedom given (21 points less 2 parameters)
+    given = optx.least_squares(
+        _near_normal_residuals(70), solver, z0, options={"dof": 19.0}, max_steps=400, throw=False
+    )
     a, b = solved
     assert a.result == optx.RESULTS.successful and b.result == optx.RESULTS.successful
-    assert int(a.state.steps) == int(b.state.steps) > 5
+    assert int(a.state.steps) == int(b.state.steps) == int(given.state.steps) > 5
+    np.testing.assert_allclose(given.value, b.value, rtol=1e-12, atol=0)
     # sums over the longer vector round differently, which the flat valley lets show
     np.testing.assert_allclose(a.value, b.value, rtol=1e-6, atol=0)
     fn = _near_normal_residuals(0)
