@@ -409,13 +409,23 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ill_ftol: float = 0.01
 
     def _state(
-        self, fn: Any, y: Array, args: Any, damping: Any, growth: Any, cap: Any
+        self, fn: Any, y: Array, args: Any, damping: Any, growth: Any, cap: Any, dof: Any = None
     ) -> tuple[_State, Any]:
+        """The state at ``y``; ``dof`` None: counted from its residuals (see _dof)."""
         r, normal, aux = residual_and_normal(fn, y, args)
         state = _State(
             residual=r,
             normal=normal,
-            numbers=_numbers(damping, growth, 0, False, False, cap, _dof(r, y.size), y.dtype),
+            numbers=_numbers(
+                damping,
+                growth,
+                0,
+                False,
+                False,
+                cap,
+                _dof(r, y.size) if dof is None else dof,
+                y.dtype,
+            ),
             result=optx.RESULTS.successful,
         )
         return state, aux
@@ -444,11 +454,8 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
                 numbers=_numbers(damping, 2.0, 0, False, True, cap, dof, y.dtype),
                 result=optx.RESULTS.successful,
             )
-        state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap)
-        if "dof" in options:
-            state = eqx.tree_at(
-                lambda s: s.numbers, state, state.numbers.at[_NUMBERS["dof"]].set(dof)
-            )
+        given = dof if "dof" in options else None
+        state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap, given)
         damping = jnp.asarray(self.initial_damping, y.dtype)
         if resumed is not None:
             damping = jnp.where(resumed > 0, resumed, damping)
@@ -482,7 +489,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
         fresh = state.fresh
         y_new = _project(y + jnp.where(fresh, 0, delta), options)
         delta = y_new - y  # the step actually taken, for the predicted reduction
-        trial, aux = self._state(fn, y_new, args, state.damping, state.growth, state.cap)
+        trial, aux = self._state(fn, y_new, args, state.damping, state.growth, state.cap, state.dof)
         predicted = -small_dot(delta, state.gradient) - 0.5 * small_dot(
             delta, small_dot(state.jtj, delta)
         )
