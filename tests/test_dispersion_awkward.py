@@ -6,6 +6,9 @@ spectrum leads the joint fit astray."""
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.optimize
@@ -15,6 +18,7 @@ from dispersion_data import SIGMA, WAVELENGTHS, measurements, reflectance, silic
 from fresnel_fit.io import Curve, Measurements
 
 d = ff.dispersion
+SHIPPED = Path(__file__).resolve().parents[1] / "data" / "synthetic"
 
 
 def near_normal(index: np.ndarray, theta: np.ndarray, seed: int) -> Measurements:
@@ -103,6 +107,20 @@ def test_a_misfit_suggests_a_free_scale_only_where_the_scale_is_held(free_scale)
     fit = ff.fit_dispersion(data, "cauchy", free_scale=free_scale)
     assert fit.misfit and "does not describe the data" in fit.reason
     assert ("try a free scale" in fit.reason) != free_scale
+
+
+def test_a_coefficient_the_spectrum_drives_to_zero_still_starts_in_its_domain() -> None:
+    """The shipped gold file at every fifth angle: its spectrum's Cauchy fit drives A to 0
+    (n < 1 over most of it), past where exp of its internal coordinate is a float64. The
+    joint fit still starts inside A > 0 and reports the misfit, not a start it refuses."""
+    shipped = ff.read_measurements(SHIPPED / "gold_rakic_spectral_noisy.csv")
+    curves = tuple(
+        dataclasses.replace(c, theta_deg=c.theta_deg[::5], R=c.R[::5], sigma=c.sigma[::5])
+        for c in shipped.curves
+    )
+    fit = ff.fit_dispersion(dataclasses.replace(shipped, curves=curves), "cauchy")
+    assert fit.misfit and "does not describe the data" in fit.reason
+    assert 0 < fit.coefficients["A"] < np.inf
 
 
 def test_a_goniometer_zero_is_one_offset_for_every_wavelength() -> None:

@@ -36,6 +36,8 @@ from ._starts import starts as candidate_starts
 
 __all__ = ["AUTO_CANDIDATES", "DispersionFit", "fit_dispersion"]
 
+#: A start's internal coordinates stay within +-this: exp of it is a normal float64 (> 0).
+LOG_Z_LIMIT = 700.0
 #: ``model="auto"``: the candidates, compared by BIC.
 AUTO_CANDIDATES = ("cauchy", "sellmeier:2", "drude", "drude-lorentz:2", "tauc-lorentz:1")
 
@@ -317,7 +319,11 @@ def _spectrum_fit(
                 best = (cost, found.x)
         if best is None:
             return {name: float(held.get(name, model.typical()[name])) for name in free}
-        return {p.name: float(p.q_of_z(jnp.asarray(best[1][i]))) for i, p in enumerate(parameters)}
+        # a log coefficient the spectrum drives to 0 (a Cauchy A of a metal) ends at a z
+        # whose exp underflows: a start must lie inside the domain, so z stays where exp
+        # is a normal float64
+        z = np.clip(best[1], -LOG_Z_LIMIT, LOG_Z_LIMIT)
+        return {p.name: float(p.q_of_z(jnp.asarray(z[i]))) for i, p in enumerate(parameters)}
 
 
 def _information(sse: float, points: int, parameters: int, absolute: bool) -> tuple[float, float]:
