@@ -7,6 +7,8 @@ are module fixtures: the engine compiles once per model and shape."""
 
 from __future__ import annotations
 
+import re
+
 import jax
 import numpy as np
 import pytest
@@ -145,6 +147,15 @@ def test_auto_picks_drude_lorentz_for_a_metal_and_says_why_by_bic(auto_metal) ->
     others = [row["bic"] for spec, row in table.items() if spec != "drude-lorentz:2"
               and "error" not in row]  # fmt: skip
     assert others and auto_metal.bic < min(others)
+    # every other candidate is named: with its BIC, or as one that did not converge
+    for spec, row in table.items():
+        if spec == "drude-lorentz:2":
+            continue
+        compared = row["converged"] and f"{spec} {row['bic']:.1f}" in auto_metal.reason
+        dropped = re.search(
+            rf"; [^;]*\b{re.escape(spec)}\b[^;]* did not converge", auto_metal.reason
+        )
+        assert compared or (not row["converged"] and dropped), (spec, auto_metal.reason)
     assert auto_metal.chi2_dof < 1.5
     np.testing.assert_allclose(auto_metal.k, silver().imag, rtol=2e-2)
 

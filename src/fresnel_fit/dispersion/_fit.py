@@ -672,6 +672,12 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
     refused = [f"{row['dispersion']}: {row['error']}" for row in table if "error" in row]
     if others:
         why = f"auto: {spec} has the least BIC, {best.bic:.1f} (against {others})"
+        # every candidate is accounted for: one left out of the comparison says why
+        unconverged = [s for s, f in fits if (s, f) not in usable]
+        if unconverged:
+            why += f"; {', '.join(unconverged)} did not converge"
+        if refused:
+            why += f"; not fitted: {'; '.join(refused)}"
     else:  # no comparison was made: say so, and why the first other was not fitted
         more = f"; and {len(refused) - 1} more" if len(refused) > 1 else ""
         why = f"auto: {spec} is the only candidate fitted" + (
