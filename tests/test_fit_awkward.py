@@ -424,6 +424,29 @@ def test_the_score_tests_project_off_the_span_of_a_singular_jacobian(rank):
     np.testing.assert_allclose(got, expected.T @ expected, rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.parametrize(
+    ("kappa_variance", "k_error"),
+    [(-1e-3, np.inf), (np.nan, np.inf), (np.inf, np.inf), (0.0, 0.0), (4e-4, 0.02**0.5)],
+)
+def test_a_variance_of_k_squared_that_rounding_broke_is_no_error_bar(kappa_variance, k_error):
+    """Near normal incidence n, k and a free scale trade off so closely that the inverse
+    normal matrix can come out with a variance of kappa = k**2 below 0. That had become an
+    error bar of exactly 0 ("k = 0.000000000000 +- 0" from the shipped near-normal gold at
+    650 nm, batched with its file's other curves); it is none (inf), as for n and the scale.
+    A usable variance at k = 0 gives sqrt(sigma_kappa), the rise of k for one sigma of
+    kappa."""
+    from fresnel_fit.fit._model import CONDUCTOR
+    from fresnel_fit.fit._one import Setup, _square_to_value
+
+    setup = Setup(CONDUCTOR, ("n", "k"), "unpolarized", None, 10)
+    covariance = np.array([[1e-4, 0.0], [0.0, kappa_variance]])
+    got = np.asarray(_square_to_value(setup, jax.numpy.array([1.5, 0.0]), covariance))
+    variance = got[1, 1]
+    error = np.sqrt(variance) if variance >= 0 else np.inf  # the summary's rule
+    assert error == pytest.approx(k_error, rel=1e-12)
+    assert got[0, 0] == 1e-4
+
+
 def test_a_lower_bound_above_zero_of_a_square_parameter_is_a_bound_like_any_other():
     """k >= 0 at 0 is an upper limit; k held at a user's bound of 2.53 (truth 2.5) or 0.05
     (truth 0) rests on a bound, flagged, with no upper limit."""

@@ -792,11 +792,13 @@ def _square_to_value(setup: Setup, values: Array, covariance: Array) -> Array:
             factors.append(jnp.ones((), covariance.dtype))
             continue
         var = covariance[j, j]
-        sigma = jnp.sqrt(var)
-        positive = sigma > 0
+        usable = (var > 0) & jnp.isfinite(var)
+        sigma = jnp.sqrt(jnp.where(usable, var, 1.0))
         k = values[j]
-        factor = jnp.where(positive, 1 / (jnp.sqrt(k * k + jnp.where(positive, sigma, 1)) + k), 0)
-        factors.append(jnp.where(jnp.isinf(var), 1.0, factor))
+        # a variance that is inf, NaN or below 0 (an inverse that rounding broke) stays as
+        # it is, so that its error bar is none (inf), never the 0 a zeroed factor would give
+        otherwise = jnp.where(var == 0, 0.0, 1.0)
+        factors.append(jnp.where(usable, 1 / (jnp.sqrt(k * k + sigma) + k), otherwise))
     scale = jnp.stack(factors)
     return covariance * scale[:, None] * scale[None, :]
 
