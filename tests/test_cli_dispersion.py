@@ -123,6 +123,7 @@ def _fails(capsys, tmp_path, wavelengths, spec):
         ([500.0, 600.0], "sellmeier:3", "more than the 2 wavelengths"),
         ([250.0, 500.0, 600.0], "cauchy", "250 nm is outside the cauchy model's range"),
         ([500.0, 600.0], "sellmeier:x", "must be an integer"),
+        ([500.0, 600.0], "cauchy:4", "dispersion 'cauchy:4': Cauchy: n_terms must be 1, 2 or 3"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, tmp_path, wavelengths, spec, words) -> None:

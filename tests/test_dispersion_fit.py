@@ -129,7 +129,10 @@ def test_auto_picks_a_transparent_model_for_a_glass_and_says_why_by_bic(auto_gla
     assert auto_glass.model.name in ("cauchy", "sellmeier")
     assert not auto_glass.model.absorbing and np.all(auto_glass.k == 0)
     table = {row["dispersion"]: row for row in auto_glass.comparison}
-    assert set(table) == set(d.AUTO_CANDIDATES)
+    assert set(d.AUTO_CANDIDATES) <= set(table)
+    for spec in set(table) - set(d.AUTO_CANDIDATES):  # a term fewer, of a vague candidate
+        (parent,) = [p for p, simpler in d.AUTO_SIMPLER.items() if simpler == spec]
+        assert table[parent]["poorly_determined"] and not table[parent]["misfit"]
     fitted = [row for row in table.values() if "error" not in row and row["converged"]]
     assert auto_glass.bic == min(row["bic"] for row in fitted)
     assert f"has the least BIC, {auto_glass.bic:.1f}" in auto_glass.reason
@@ -195,6 +198,26 @@ def test_auto_tries_a_plain_drude_metal_that_few_wavelengths_support() -> None:
     assert fit.model.name == "drude" and not (fit.misfit or fit.poorly_determined), fit.reason
     assert "auto: drude has the least BIC" in fit.reason
     np.testing.assert_allclose(fit.n + 1j * fit.k, metal, rtol=1e-2)
+
+
+def test_auto_tries_a_term_fewer_where_the_data_support_no_more(monkeypatch) -> None:
+    """Fused silica at six wavelengths over 450-700 nm: Cauchy's third term trades off with
+    the first two, a poorly determined fit. auto also fits the two-term form (C held at 0),
+    whose BIC is less, and keeps it: precise, unflagged, within its bands of the truth. It
+    had kept the flagged three-term fit (the shipped glass's, which export then refused)."""
+    from fresnel_fit.dispersion import _fit as dispersion_fit
+
+    monkeypatch.setattr(dispersion_fit, "AUTO_CANDIDATES", ("cauchy",))
+    w = np.linspace(450.0, 700.0, 6)
+    truth = np.asarray(d.Sellmeier(3)(w, SILICA)).real
+    fit = ff.fit_dispersion(measurements(truth + 0j, w, sigma=SIGMA, seed=5), "auto")
+    table = {row["dispersion"]: row for row in fit.comparison}
+    assert table["cauchy"]["poorly_determined"] and not table["cauchy"]["misfit"]
+    assert table["cauchy:2"]["bic"] < table["cauchy"]["bic"]
+    assert fit.model == d.Cauchy(n_terms=2) and fit.coefficients["C"] == 0
+    assert not (fit.poorly_determined or fit.misfit or fit.ambiguous), fit.reason
+    assert "auto: cauchy:2 has the least BIC" in fit.reason and "cauchy " in fit.reason
+    assert np.all(np.abs(fit.n - truth) < 4 * fit.n_stderr)
 
 
 def test_auto_with_one_candidate_fitted_says_no_comparison_was_made(monkeypatch) -> None:

@@ -90,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--dispersion",
         metavar="MODEL",
-        help="fit one dispersion model over every wavelength: cauchy, sellmeier[:N], drude, "
+        help="fit one dispersion model over every wavelength: cauchy[:N], sellmeier[:N], drude, "
         "drude-lorentz[:N], tauc-lorentz[:N] or auto (the least BIC)",
     )
     fit.add_argument(

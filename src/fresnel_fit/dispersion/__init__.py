@@ -14,6 +14,7 @@ from ._base import DispersionSum as DispersionSum
 from ._base import energy_ev as energy_ev
 from ._base import nk_from_epsilon as nk_from_epsilon
 from ._fit import AUTO_CANDIDATES as AUTO_CANDIDATES
+from ._fit import AUTO_SIMPLER as AUTO_SIMPLER
 from ._fit import DispersionFit as DispersionFit
 from ._fit import fit_dispersion as fit_dispersion
 from ._kramers_kronig import KramersKronigResidual as KramersKronigResidual
@@ -31,6 +32,7 @@ from ._transparent import Sellmeier as Sellmeier
 
 __all__ = [
     "AUTO_CANDIDATES",
+    "AUTO_SIMPLER",
     "HC_EV_NM",
     "RAKIC",
     "Cauchy",

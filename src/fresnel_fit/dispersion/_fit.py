@@ -34,12 +34,19 @@ from ._model import as_model, from_spec
 from ._search import branches, library_tables
 from ._starts import starts as candidate_starts
 
-__all__ = ["AUTO_CANDIDATES", "DispersionFit", "fit_dispersion"]
+__all__ = ["AUTO_CANDIDATES", "AUTO_SIMPLER", "DispersionFit", "fit_dispersion"]
 
 #: A start's internal coordinates stay within +-this: exp of it is a normal float64 (> 0).
 LOG_Z_LIMIT = 700.0
 #: ``model="auto"``: the candidates, compared by BIC.
 AUTO_CANDIDATES = ("cauchy", "sellmeier:2", "drude", "drude-lorentz:2", "tauc-lorentz:1")
+#: ``model="auto"``: a candidate's form with one term fewer, also tried where the candidate
+#: is poorly determined but describes the data (its terms may be more than they support).
+AUTO_SIMPLER = {
+    "cauchy": "cauchy:2",
+    "sellmeier:2": "sellmeier:1",
+    "drude-lorentz:2": "drude-lorentz:1",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,7 +84,7 @@ class DispersionFit:
         "chi2": value}``, and ``ambiguous`` where there is one.
     comparison
         For ``"auto"``: per candidate ``{"dispersion", "chi2_dof", "aic", "bic",
-        "converged"}`` (or ``"error"``).
+        "converged", "misfit", "poorly_determined"}`` (or ``"error"``).
     result
         The engine's :class:`FitResult` of the joint fit (one row per curve).
     theta_deg, residual
@@ -382,6 +389,23 @@ def _one(
     return _with_alternatives(found, minima, batch)
 
 
+def _may_win_simpler(spec: str, found: DispersionFit, fits: list[tuple[str, Any]]) -> bool:
+    """Whether the form of ``spec`` with a term fewer is worth fitting: ``found`` describes
+    the data but is poorly determined, and the simpler form could still have the least BIC.
+    Its chi-squared is no less (it is nested in ``spec``'s), its penalty less by ln(points)
+    a coefficient dropped."""
+    if spec not in AUTO_SIMPLER or not found.poorly_determined or found.misfit:
+        return False
+    least = min((f.bic for _, f in fits if f.converged), default=np.inf)
+    dropped = _free_count(spec) - _free_count(AUTO_SIMPLER[spec])
+    return bool(found.bic - dropped * np.log(max(found.num_points, 1)) < least)
+
+
+def _free_count(spec: str) -> int:
+    """The coefficients a fit of ``spec`` frees by default (those without a held value)."""
+    return sum(p.default is None for p in from_spec(spec).parameters)
+
+
 def _spectrum_of(result: FitResult) -> dict[str, np.ndarray]:
     """The per-wavelength fits' (n, k) and their errors (k = 0 for a dielectric's)."""
     zero = np.zeros_like(result["n"])
@@ -611,7 +635,9 @@ def fit_dispersion(
     model
         A :class:`Dispersion`, a name (``"cauchy"``, ``"sellmeier:3"``, ``"drude"``,
         ``"drude-lorentz:3"``, ``"tauc-lorentz:1"``, ...) or ``"auto"``: the candidates of
-        ``AUTO_CANDIDATES`` fitted, the one of least BIC kept, and ``reason`` says why.
+        ``AUTO_CANDIDATES`` fitted (and, where one is poorly determined without a misfit,
+        its form with a term fewer, ``AUTO_SIMPLER``), the one of least BIC kept, and
+        ``reason`` says why.
     n_i
         Incident index for every file (default: each file's own).
     sigma
@@ -652,18 +678,26 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
     fits: list[tuple[str, DispersionFit]] = []
     table: list[dict[str, Any]] = []
     errors = []
-    for spec in AUTO_CANDIDATES:
+
+    def attempt(spec: str) -> None:
         try:
             found = _one(from_spec(spec), files, **options)
         except ValueError as error:
             errors.append(str(error))
             table.append({"dispersion": spec, "error": str(error)})
-            continue
+            return
         fits.append((spec, found))
         table.append(
             {"dispersion": spec, "chi2_dof": _finite_or_none(found.chi2_dof), "aic": found.aic,
-             "bic": found.bic, "converged": found.converged}
+             "bic": found.bic, "converged": found.converged, "misfit": found.misfit,
+             "poorly_determined": found.poorly_determined}
         )  # fmt: skip
+
+    for spec in AUTO_CANDIDATES:
+        attempt(spec)
+    for spec, found in sorted(fits, key=lambda pair: pair[1].bic):
+        if _may_win_simpler(spec, found, fits):
+            attempt(AUTO_SIMPLER[spec])
     usable = [(s, f) for s, f in fits if f.converged] or fits
     if not usable:
         raise ValueError(errors[0] if errors else "auto: no candidate model could be fitted")

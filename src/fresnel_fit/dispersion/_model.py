@@ -24,8 +24,8 @@ __all__ = ["SPECS", "as_model", "from_spec"]
 
 #: The names ``fit_dispersion`` and ``--dispersion`` take, each with its default count.
 SPECS: dict[str, tuple[Callable[[int], Dispersion], int | None]] = {
-    "cauchy": (lambda n: Cauchy(), None),
-    "cauchy-urbach": (lambda n: Cauchy(urbach=True), None),
+    "cauchy": (lambda n: Cauchy(n_terms=n), 3),
+    "cauchy-urbach": (lambda n: Cauchy(urbach=True, n_terms=n), 3),
     "sellmeier": (Sellmeier, 2),
     "drude": (lambda n: Drude(), None),
     "drude-lorentz": (DrudeLorentz, 2),
@@ -47,7 +47,10 @@ def from_spec(spec: str) -> Dispersion:
         number = int(count) if count else default
     except ValueError:
         raise ValueError(f"dispersion {spec!r}: the count after ':' must be an integer") from None
-    return make(number or 0)
+    try:
+        return make(number or 0)
+    except ValueError as error:  # a count the model does not take
+        raise ValueError(f"dispersion {spec!r}: {error}") from None
 
 
 @functools.lru_cache(maxsize=64)

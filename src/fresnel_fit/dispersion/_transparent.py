@@ -28,6 +28,8 @@ class Cauchy(Dispersion):
     An empirical expansion, not Kramers–Kronig consistent; valid in the transparent region
     of a glass or film, here 300-2500 nm. ``edge_eV`` is held (default 3.5 eV) since only
     ``k0 exp(-urbach_per_eV edge_eV)`` is determined: give ``fixed={"edge_eV": ...}``.
+    ``n_terms`` (1 to 3, spec ``"cauchy:2"``) keeps the first terms: the others are held
+    at 0 (``C`` for two, as the data of a narrow band often support no more).
 
     >>> import fresnel_fit as ff
     >>> round(float(ff.dispersion.Cauchy()(587.6, {"A": 1.5, "B": 0.004, "C": 0.0}).real), 6)
@@ -35,9 +37,14 @@ class Cauchy(Dispersion):
     """
 
     urbach: bool = False
+    n_terms: int = 3
     name = "cauchy"
     kk_consistent = False
     valid_nm = (300.0, 2500.0)
+
+    def __post_init__(self) -> None:
+        if self.n_terms not in (1, 2, 3):
+            raise ValueError(f"Cauchy: n_terms must be 1, 2 or 3, got {self.n_terms}")
 
     @property
     def absorbing(self) -> bool:  # type: ignore[override]
@@ -45,10 +52,13 @@ class Cauchy(Dispersion):
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
+        # the terms past n_terms are held at 0: the same names, so that every Cauchy fit
+        # reports (and an export rebuilds) A, B and C
+        held = [None if j < self.n_terms else 0.0 for j in range(3)]
         base = (
             Parameter("A", "log", 0.0, starts=(1.5,)),
-            Parameter("B", "identity", -1.0, 1.0, starts=(0.005,)),
-            Parameter("C", "identity", -1.0, 1.0, starts=(0.0,)),
+            Parameter("B", "identity", -1.0, 1.0, starts=(0.005,), default=held[1]),
+            Parameter("C", "identity", -1.0, 1.0, starts=(0.0,), default=held[2]),
         )
         if not self.urbach:
             return base
