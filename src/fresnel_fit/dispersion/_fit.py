@@ -389,23 +389,6 @@ def _one(
     return _with_alternatives(found, minima, batch)
 
 
-def _may_win_simpler(spec: str, found: DispersionFit, fits: list[tuple[str, Any]]) -> bool:
-    """Whether the form of ``spec`` with a term fewer is worth fitting: ``found`` describes
-    the data but is poorly determined, and the simpler form could still have the least BIC.
-    Its chi-squared is no less (it is nested in ``spec``'s), its penalty less by ln(points)
-    a coefficient dropped."""
-    if spec not in AUTO_SIMPLER or not found.poorly_determined or found.misfit:
-        return False
-    least = min((f.bic for _, f in fits if f.converged), default=np.inf)
-    dropped = _free_count(spec) - _free_count(AUTO_SIMPLER[spec])
-    return bool(found.bic - dropped * np.log(max(found.num_points, 1)) < least)
-
-
-def _free_count(spec: str) -> int:
-    """The coefficients a fit of ``spec`` frees by default (those without a held value)."""
-    return sum(p.default is None for p in from_spec(spec).parameters)
-
-
 def _spectrum_of(result: FitResult) -> dict[str, np.ndarray]:
     """The per-wavelength fits' (n, k) and their errors (k = 0 for a dielectric's)."""
     zero = np.zeros_like(result["n"])
@@ -719,3 +702,20 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
         )
     reason = "; ".join(r for r in (best.reason, why) if r)
     return dataclasses.replace(best, reason=reason, comparison=tuple(table))
+
+
+def _may_win_simpler(spec: str, found: DispersionFit, fits: list[tuple[str, Any]]) -> bool:
+    """Whether the form of ``spec`` with a term fewer is worth fitting: ``found`` describes
+    the data but is poorly determined, and the simpler form could still have the least BIC.
+    Its chi-squared is no less (it is nested in ``spec``'s), its penalty less by ln(points)
+    a coefficient dropped."""
+    if spec not in AUTO_SIMPLER or not found.poorly_determined or found.misfit:
+        return False
+    least = min((f.bic for _, f in fits if f.converged), default=np.inf)
+    dropped = _free_count(spec) - _free_count(AUTO_SIMPLER[spec])
+    return bool(found.bic - dropped * np.log(max(found.num_points, 1)) < least)
+
+
+def _free_count(spec: str) -> int:
+    """The coefficients a fit of ``spec`` frees by default (those without a held value)."""
+    return sum(p.default is None for p in from_spec(spec).parameters)
