@@ -447,6 +447,29 @@ def test_a_variance_of_k_squared_that_rounding_broke_is_no_error_bar(kappa_varia
     assert got[0, 0] == 1e-4
 
 
+@pytest.mark.parametrize(
+    ("effect", "words", "not_words"),
+    [
+        ((True, True), "parameters trade off", "no effect"),  # the inverse broke
+        ((True, False), "no effect", "trade off"),  # k has no effect: inf is its error bar
+    ],
+)
+def test_an_infinite_error_bar_says_whether_its_parameter_has_an_effect(effect, words, not_words):
+    """An infinite error bar of a parameter that has an effect comes of an inverse that
+    trade-offs broke (n, k and a scale near normal): the reason says they trade off, not
+    that a parameter has no effect on the data, as it had for every infinite error bar."""
+    from fresnel_fit.fit._model import CONDUCTOR
+    from fresnel_fit.fit._one import VAGUE, Setup, _vague
+
+    setup = Setup(CONDUCTOR, ("n", "k"), "unpolarized", None, 10)
+    j = jax.numpy
+    values, stderr = j.array([1.5, 0.1]), j.array([0.01, j.inf])
+    fit = (j.array(10.0), j.array(20), j.array(18), 2)  # condition, points, dof, charged
+    bits = int(_vague(setup, values, stderr, j.array(effect), *fit))
+    reason = "; ".join(text for bit, text in enumerate(VAGUE) if bits >> bit & 1)
+    assert words in reason and not_words not in reason, reason
+
+
 def test_a_lower_bound_above_zero_of_a_square_parameter_is_a_bound_like_any_other():
     """k >= 0 at 0 is an upper limit; k held at a user's bound of 2.53 (truth 2.5) or 0.05
     (truth 0) rests on a bound, flagged, with no upper limit."""

@@ -557,7 +557,7 @@ def _summary(
     correlation = jnp.where(exact, eye, correlation)
     correlation = jnp.where((eye > 0) & jnp.isfinite(stderr)[:, None], 1.0, correlation)
     condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
-    vague = _vague(setup, values_free, stderr, condition, m, dof, charged)
+    vague = _vague(setup, values_free, stderr, effect, condition, m, dof, charged)
     vague = vague | _bounded(setup, z, stderr, curve)
     diff = jnp.where(
         curve.weight > 0,
@@ -825,6 +825,7 @@ def _vague(
     setup: Setup,
     values: Array,
     stderr: Array,
+    effect: Array,
     condition: Array,
     m: Array,
     dof: Array,
@@ -832,15 +833,17 @@ def _vague(
 ) -> Array:
     """The VAGUE bits of a fit. An error bar larger than its value counts for parameters
     whose domain starts at 0 (an index, F0, a scale); not for ``k``, which near 0 gets an
-    upper limit instead, nor for an offset around 0."""
+    upper limit instead, nor for an offset around 0. An infinite error bar of a parameter
+    that has an effect (``effect``) comes of an inverse that collinear columns made singular
+    or rounding made negative: parameters that trade off, not one without effect."""
     positive = np.array(
         [p.transform in ("log", "sin2") and p.lower >= 0 for p in setup.free_parameters]
     )
     bits = [
-        condition > CONDITION_LIMIT,
+        (condition > CONDITION_LIMIT) | jnp.any(jnp.isinf(stderr) & effect),
         jnp.any(positive & (stderr > jnp.abs(values)) & (values != 0)),
         m < POINTS_PER_PARAMETER * charged,
-        jnp.any(jnp.isinf(stderr)),
+        jnp.any(~effect),
         dof <= 0,
     ]
     return sum((b.astype(jnp.int32) << i for i, b in enumerate(bits)), jnp.int32(0))
