@@ -505,6 +505,24 @@ def test_a_toml_stack_builds_the_arrays_by_name(tmp_path):
             stack.ellipsometry(0.9, wl)
 
 
+def test_a_coefficient_a_model_holds_by_default_may_be_left_out():
+    """``cauchy:2`` holds C at 0: a layer may omit it, and is the three-term form with C = 0;
+    the three-term form still needs its C."""
+    text = (
+        'ambient = 1\nsubstrate = 1.5\n[[layer]]\ndispersion = "{spec}"\n'
+        "coefficients = {{A = {{start = 1.45, min = 1.3, max = 1.7}}, B = 0.0036}}\n"
+        "thickness_nm = 50"
+    )
+    stack = ff.Stack.from_toml(text.format(spec="cauchy:2"))
+    assert list(stack.free) == ["layer1.A"] and stack.parameters["layer1.C"] == 0.0
+    wl = np.array([450.0, 600.0])
+    with jax.enable_x64(True):
+        three = ff.dispersion.Cauchy()(wl, {"A": 1.45, "B": 0.0036, "C": 0.0})
+        np.testing.assert_array_equal(np.asarray(stack.indices(wl))[:, 1], np.asarray(three))
+    with pytest.raises(ValueError, match=r"missing \['C'\]"):
+        ff.Stack.from_toml(text.format(spec="cauchy"))
+
+
 def test_an_open_bound_may_be_written_inf():
     stack = ff.Stack.from_toml(
         "ambient = 1\nsubstrate = 1.5\n[[layer]]\nn = 1.4\n"

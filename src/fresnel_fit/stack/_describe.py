@@ -91,6 +91,10 @@ class Medium:
         if self.material is not None and self.material.lower() not in CONSTANTS:
             materials.load(self.material)  # a KeyError naming the library, now
         if self.dispersion is not None:
+            # a coefficient the model holds by default (``cauchy:2``'s C, an Urbach edge)
+            # may be left out: it is held at that default, as in ``fit_dispersion``
+            held = {p.name: p.default for p in self.dispersion.parameters if p.default is not None}
+            object.__setattr__(self, "coefficients", {**held, **self.coefficients})
             missing = set(self.dispersion.names) - set(self.coefficients)
             extra = set(self.coefficients) - set(self.dispersion.names)
             if missing or extra:
