@@ -86,6 +86,10 @@ class Dispersion:
     def names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters)
 
+    def held(self) -> dict[str, float]:
+        """The coefficients the model holds unless told otherwise: ``{name: default}``."""
+        return {p.name: float(p.default) for p in self.parameters if p.default is not None}
+
     def typical(self) -> dict[str, float]:
         """Each parameter's typical value (its first start, or its held default)."""
         return {

@@ -354,7 +354,7 @@ def _one(
         raise ValueError(
             f"fixed: the {model.name} model has no {unknown[0]!r}; it has {model.names}"
         )
-    held = {p.name: float(p.default) for p in model.parameters if p.default is not None}
+    held = model.held()
     held |= {name: float(v) for name, v in fixed.items()}
     free = tuple(name for name in model.names if name not in held)
     _check(model, wavelength, free, files[0].path if len(files) == 1 else f"{len(files)} files")
@@ -690,7 +690,7 @@ def _auto(files: list[Measurements], options: dict[str, Any]) -> DispersionFit:
     if others:
         why = f"auto: {spec} has the least BIC, {best.bic:.1f} (against {others})"
         # every candidate is accounted for: one left out of the comparison says why
-        unconverged = [s for s, f in fits if (s, f) not in usable]
+        unconverged = [s for s, f in fits if not f.converged] if len(usable) < len(fits) else []
         if unconverged:
             why += f"; {', '.join(unconverged)} did not converge"
         if refused:
@@ -717,5 +717,6 @@ def _may_win_simpler(spec: str, found: DispersionFit, fits: list[tuple[str, Any]
 
 
 def _free_count(spec: str) -> int:
-    """The coefficients a fit of ``spec`` frees by default (those without a held value)."""
-    return sum(p.default is None for p in from_spec(spec).parameters)
+    """The coefficients a fit of ``spec`` frees by default (those it does not hold)."""
+    model = from_spec(spec)
+    return len(model.names) - len(model.held())

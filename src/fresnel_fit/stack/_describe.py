@@ -93,7 +93,7 @@ class Medium:
         if self.dispersion is not None:
             # a coefficient the model holds by default (``cauchy:2``'s C, an Urbach edge)
             # may be left out: it is held at that default, as in ``fit_dispersion``
-            held = {p.name: p.default for p in self.dispersion.parameters if p.default is not None}
+            held = self.dispersion.held()
             object.__setattr__(self, "coefficients", {**held, **self.coefficients})
             missing = set(self.dispersion.names) - set(self.coefficients)
             extra = set(self.coefficients) - set(self.dispersion.names)
