@@ -329,8 +329,11 @@ def _spectrum_fit(
         # a log coefficient the spectrum drives to 0 (a Cauchy A of a metal) ends at a z
         # whose exp underflows: a start must lie inside the domain, so z stays where exp
         # is a normal float64
-        z = np.clip(best[1], -LOG_Z_LIMIT, LOG_Z_LIMIT)
-        return {p.name: float(p.q_of_z(jnp.asarray(z[i]))) for i, p in enumerate(parameters)}
+        z = [
+            np.clip(v, -LOG_Z_LIMIT, LOG_Z_LIMIT) if p.transform == "log" else v
+            for v, p in zip(best[1], parameters, strict=True)
+        ]
+        return {p.name: float(p.q_of_z(jnp.asarray(v))) for v, p in zip(z, parameters, strict=True)}
 
 
 def _information(sse: float, points: int, parameters: int, absolute: bool) -> tuple[float, float]:

@@ -442,7 +442,7 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
     ) -> _State:
         resumed = options.get("damping")  # the damping a previous solve ended with
         cap = options.get("step_cap", np.inf)
-        dof = jnp.maximum(options["dof"], 1) if "dof" in options else 1
+        given = jnp.maximum(options["dof"], 1) if "dof" in options else None
         if self.deferred_start:  # a placeholder, replaced by the first iteration (see step)
             size = sum(math.prod(leaf.shape) for leaf in jax.tree_util.tree_leaves(f_struct))
             normal = np.zeros((y.size + 1, y.size + 1), y.dtype)
@@ -451,10 +451,11 @@ class SmallLevenbergMarquardt(optx.AbstractLeastSquaresSolver):  # type: ignore[
             return _State(
                 residual=jnp.zeros(size, y.dtype),
                 normal=jnp.asarray(normal),
-                numbers=_numbers(damping, 2.0, 0, False, True, cap, dof, y.dtype),
+                numbers=_numbers(
+                    damping, 2.0, 0, False, True, cap, 1 if given is None else given, y.dtype
+                ),
                 result=optx.RESULTS.successful,
             )
-        given = dof if "dof" in options else None
         state, _ = self._state(fn, y, args, jnp.zeros((), y.dtype), 2.0, cap, given)
         damping = jnp.asarray(self.initial_damping, y.dtype)
         if resumed is not None:
