@@ -885,6 +885,60 @@ def test_unflagged_near_normal_fits_are_rarely_far_from_the_truth():
     assert summary["tio2"][0] >= 0.9 * replicates, summary
 
 
+#: Angles that see one side of a metal's curve only, with the polarisation measured: over
+#: them n and k trade off along a valley that bends within the linearised error bars.
+CURVED_VALLEYS = {
+    "near normal, s": (np.linspace(0.0, 20.0, 10), "s"),
+    "grazing only, s": (np.linspace(70.0, 89.0, 10), "s"),
+    "mid-range only, unpolarised": (np.linspace(35.0, 55.0, 10), "unpolarized"),
+}
+
+
+@pytest.mark.parametrize("window", CURVED_VALLEYS)
+def test_error_bars_over_a_valley_that_bends_are_flagged_not_reported(window):
+    """Metals and dielectrics seen over one side of their curve: n and k trade off along a
+    curved valley, whose straight error bars put the truth hundreds of them away (a
+    dielectric of n = 2.56 seen at grazing in s: n = 1.56 +- 0.58, k = 1.011 +- 0.0035).
+    Those fits are flagged: at most 1 % of all fits are left unflagged more than 3 sigma
+    from the truth (before: 13 of 300 near normal in s, 5 at grazing in s, 5 in the
+    mid-range; now 0, 1 and 0)."""
+    theta, polarization = CURVED_VALLEYS[window]
+    rng = np.random.default_rng(sorted(CURVED_VALLEYS).index(window))
+    count = 300
+    dielectric = rng.random(count) < 0.4
+    n = np.where(dielectric, rng.uniform(1.2, 3.0, count), rng.uniform(0.05, 3.5, count))
+    k = np.where(dielectric, 0.0, rng.uniform(0.5, 7.0, count))
+    with jax.enable_x64(True):
+        c = np.cos(np.radians(theta))
+        clean = np.asarray(ff.conductor(c, n[:, None], k[:, None], polarization=polarization))
+    r = clean + rng.normal(0.0, 2e-3, clean.shape)
+    fit = ff.fit_nk(np.broadcast_to(theta, r.shape), r, sigma=2e-3, polarization=polarization)
+    ok = ~flagged(fit)
+    wrong = ok & ~right(fit, {"n": n, "k": k})
+    assert wrong.sum() <= 0.01 * count, (int(ok.sum()), int(wrong.sum()))
+    curved = "chi-squared is not quadratic over the error bars (a curved valley)"
+    assert any(curved in str(reason) for reason in np.ravel(fit.reason))
+
+
+def test_a_metal_seen_over_its_whole_curve_is_not_called_curved():
+    """The check of the error bars' ends leaves well-measured fits alone: of metals and
+    dielectrics over 0-88 degrees only dielectrics whose k came out a few error bars above 0
+    (where k's error bar is lopsided: it is that of k**2) are flagged, about 1 % of fits."""
+    rng = np.random.default_rng(41)
+    count = 300
+    dielectric = rng.random(count) < 0.4
+    n = np.where(dielectric, rng.uniform(1.2, 3.0, count), rng.uniform(0.05, 3.5, count))
+    k = np.where(dielectric, 0.0, rng.uniform(0.5, 7.0, count))
+    with jax.enable_x64(True):
+        clean = np.asarray(ff.conductor(np.cos(np.radians(FULL)), n[:, None], k[:, None]))
+    r = clean + rng.normal(0.0, SIGMA, clean.shape)
+    fit = ff.fit_nk(np.broadcast_to(FULL, r.shape), r, sigma=SIGMA)
+    vague = np.asarray(fit.poorly_determined)
+    assert vague.sum() <= 0.02 * count, fit.reason[vague]
+    assert np.all(dielectric[vague]) and np.all(fit["k"][vague] < 8 * fit.error("k")[vague])
+    assert right(fit, {"n": n, "k": k})[~vague].mean() > 0.99
+
+
 # --- a user-defined model ------------------------------------------------------------------
 def _rough_dielectric(cos_theta, n, g):
     """A dielectric with a Debye-Waller roughness factor, R = R_F exp(-g cos**2), with

@@ -40,17 +40,24 @@ def advice(record: dict[str, Any], theta_deg: np.ndarray) -> str:
     reason, tips = record["reason"], []
     if "points per free parameter" in reason or "no degrees of freedom" in reason:
         tips.append("measure at more angles")
-    vague = ("trade off", "larger than its value", "wider than its parameter's bounds")
+    vague = (
+        "trade off",
+        "larger than its value",
+        "wider than its parameter's bounds",
+        "not quadratic",
+    )
     narrow = float(np.ptp(theta_deg)) < NARROW_SPAN_DEG
     if narrow and any(words in reason for words in vague):
         tips.append("measure over a wider range of angles")
-    elif "trade off" in reason:
+    elif "trade off" in reason or "not quadratic" in reason:
         fixed = record.get("fixed", ())
         free = [n for n in ("scale", "theta_offset_deg") if n in record and n not in fixed]
         if free:
             tips.append(f"hold {' and '.join(free)} at a calibrated value if one is known")
         if record["polarization"] == "unpolarized":
             tips.append("measure R_s and R_p apart")
+        elif record["polarization"] in ("s", "p"):
+            tips.append("measure the other polarisation as well")
     if "rests on a bound" in reason:
         tips.append("check the model and its bounds: the data pull a parameter beyond them")
     return "; ".join(tips)

@@ -37,6 +37,11 @@ CONDITION_LIMIT = 1e3
 #: Fewer points than this many per free parameter leave too few degrees of freedom for the
 #: error bars to mean much (the t-distribution's tails, a misjudged residual variance).
 POINTS_PER_PARAMETER = 4
+#: A one-sigma move of a parameter (the others moving with it as the covariance says) must
+#: change chi-squared within this factor of what the normal matrix predicts: beyond it
+#: chi-squared is not quadratic over the error bars (a curved valley, a kink), and they do
+#: not state the uncertainty (docs/fitting.md has the figures).
+QUADRATIC_FACTOR = 1.35
 
 #: The optimistix outcomes a fit can report; anything else is "unknown solver outcome".
 RESULT_NAMES = (
@@ -75,6 +80,7 @@ VAGUE = (
     "no degrees of freedom left",
     "an error bar is wider than its parameter's bounds",
     "a parameter rests on a bound (the data pull it further)",
+    "chi-squared is not quadratic over the error bars (a curved valley)",
 )
 #: The bits of the two that count points (a joint fit sets them for a whole group).
 VAGUE_FEW = VAGUE.index(f"fewer than {POINTS_PER_PARAMETER} points per free parameter")
@@ -82,6 +88,7 @@ VAGUE_NO_DOF = VAGUE.index("no degrees of freedom left")
 #: The bits of the two that its bounds set (:func:`_bounded`).
 VAGUE_WIDE = VAGUE.index("an error bar is wider than its parameter's bounds")
 VAGUE_BOUND = VAGUE.index("a parameter rests on a bound (the data pull it further)")
+VAGUE_CURVED = len(VAGUE) - 1
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -523,7 +530,8 @@ def _summary(
     """Covariance, error bars and goodness of fit at ``z``, from the weighted residuals and
     normal matrix there (:func:`_normal_at`) of the checked curve at cosines ``cos``.
     ``charged``: how many of the free parameters this curve's degrees of freedom pay for
-    (all; fewer where some are shared by curves)."""
+    (all; fewer where some are shared by curves: a joint fit, whose error bars are the
+    joint problem's, is not checked for a curved valley of the curve's own)."""
     q = q_of_z(setup, z)
     sse_at = _sse_fn(setup, curve, cos)
     f = len(setup.free)
@@ -545,6 +553,7 @@ def _summary(
     covariance = jnp.where(jnp.isinf(inverse), jnp.inf, covariance)
     values_free = jnp.stack(list(_params(setup, q, curve.fixed, floor=False).values()))
     values_free = values_free[np.array([n in setup.free for n in setup.model.names])]
+    covariance_q = covariance
     covariance = _square_to_value(setup, values_free, covariance)
     variance = diagonal(covariance)
     singular = jnp.any(jnp.isnan(covariance))
@@ -559,6 +568,7 @@ def _summary(
     condition = _condition(jnp.where(jnp.isfinite(correlation), correlation, 0.0))
     vague = _vague(setup, values_free, stderr, effect, condition, m, dof, charged)
     vague = vague | _bounded(setup, z, stderr, curve)
+    unit = jnp.where(absolute, 1.0, residual_variance)  # of a delta chi2
     diff = jnp.where(
         curve.weight > 0,
         r.reshape(curve.R.shape) / jnp.where(curve.weight > 0, curve.weight, 1.0),
@@ -567,8 +577,14 @@ def _summary(
     chi2_dof = jnp.where(absolute & (dof > 0), sse / jnp.maximum(dof, 1), jnp.nan)
     values = _params(setup, q, curve.fixed, floor=False)
     full = _embed(setup, stderr, covariance, correlation)
-    unit = jnp.where(absolute, 1.0, residual_variance)
     upper, pending = _upper_limits(setup, q, normal, gradient, unit, sse, sse_at)
+    if charged == f:
+        # a k consistent with 0 reports its profile's upper limit, not an error bar
+        limited = jnp.any(jnp.isfinite(upper) | pending)
+        covariances = (covariance, covariance_q)
+        moves = _sigma_moves(setup, q, values_free, covariances, box(setup, curve))
+        curved = ~limited & _curved(q, moves, gradient, sse, sse_at, unit)
+        vague = vague | (curved.astype(jnp.int32) << VAGUE_CURVED)
     upper_95 = _embed(setup, upper, covariance, correlation)[0]
     upper_pending = _embed(setup, pending.astype(upper.dtype), covariance, correlation)[0] > 0
     return dict(
@@ -770,6 +786,69 @@ def _upper_limits(
         limits.append(jnp.where(usable & consistent & agrees, limit, nan))
         pending.append(~agrees)
     return jnp.stack(limits), jnp.stack(pending)
+
+
+def _sigma_moves(
+    setup: Setup,
+    q: Array,
+    values: Array,
+    covariances: tuple[Array, Array],
+    z_box: tuple[Array, Array],
+) -> tuple[Array, Array]:
+    """Both ends of each free parameter's error bar, the others moved with it as the
+    covariance says (its column over the error bar), in covariance coordinates q: shape
+    ``(2 * free, free)``; and which ends are usable (a finite error bar resolved above
+    rounding, inside the domain and the solver's box).
+
+    An end is taken as reported, from the values' covariance, where it keeps every
+    ``"square"`` parameter at or above 0 (the error bar a user reads); else from the
+    covariance in q, whose ``k**2`` error bar is what a ``k`` near 0 reports
+    (:func:`_square_to_value`)."""
+    square = setup.square
+    ends, usable = [], []
+    for centre, covariance in zip((values, q), covariances, strict=True):
+        variance = diagonal(covariance)
+        ok = (variance > 0) & jnp.isfinite(variance) & jnp.all(jnp.isfinite(covariance), 0)
+        # error bars within a millionth of their values are resolved by rounding only
+        ok = ok & (jnp.sqrt(jnp.where(ok, variance, 0.0)) > 1e-6 * jnp.abs(centre))
+        columns = jnp.where(ok, covariance / jnp.sqrt(jnp.where(ok, variance, 1.0)), 0.0)
+        ends.append(centre[None, :] + jnp.concatenate([columns.T, -columns.T]))
+        usable.append(jnp.concatenate([ok, ok]))
+    reported, in_q = ends
+    as_read = jnp.all(~square | (reported >= 0), axis=1, keepdims=True)
+    points = jnp.where(as_read, jnp.where(square, reported * reported, reported), in_q)
+    inside = jnp.where(as_read[:, 0], usable[0], usable[1])
+    for j, p in enumerate(setup.free_parameters):
+        value = points[:, j]
+        if p.transform == "square":  # q is k**2, which may not go below 0
+            inside = inside & (value >= 0)
+            value = jnp.sqrt(jnp.maximum(value, 0.0))
+        z = p.to_z(value)
+        inside = inside & (value >= p.lower) & (value <= p.upper) & jnp.isfinite(z)
+        inside = inside & (z >= z_box[0][j]) & (z <= z_box[1][j])
+    return points, inside
+
+
+def _curved(
+    q: Array,
+    moves: tuple[Array, Array],
+    gradient: Array,
+    sse: Array,
+    sse_at: Callable[[Array], Array],
+    unit: Array,
+) -> Array:
+    """Whether chi-squared at the ends of the error bars (:func:`_sigma_moves`) rises by
+    other than 1 (beyond QUADRATIC_FACTOR), once the gradient's linear part is taken off (a
+    solution on a bound, k = 0, is no minimum in that direction). Error bars claim that
+    rise; where chi-squared is not quadratic over them (a valley that bends, as the
+    few-angle or one-polarisation data of a metal give) they misstate where the data
+    leave the parameters."""
+    points, usable = moves
+    linear = 2 * (points - q[None, :]) @ gradient
+    rise = (jax.vmap(sse_at)(points) - sse - linear) / unit  # one evaluation compiled
+    outside = ~((rise >= 1 / QUADRATIC_FACTOR) & (rise <= QUADRATIC_FACTOR))
+    bent: Array = jnp.any(usable & outside)
+    return bent
 
 
 def _close(actual: Array, predicted: Array) -> Array:
