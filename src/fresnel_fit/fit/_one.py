@@ -38,9 +38,9 @@ CONDITION_LIMIT = 1e3
 #: error bars to mean much (the t-distribution's tails, a misjudged residual variance).
 POINTS_PER_PARAMETER = 4
 #: A one-sigma move of a parameter (the others moving with it as the covariance says) must
-#: change chi-squared within this factor of what the normal matrix predicts: beyond it
-#: chi-squared is not quadratic over the error bars (a curved valley, a kink), and they do
-#: not state the uncertainty (docs/fitting.md has the figures).
+#: raise chi-squared by 1 within this factor, the gradient's linear part taken off: beyond
+#: it chi-squared is not quadratic over the error bars (a curved valley, a kink), and they
+#: do not state the uncertainty (docs/fitting.md has the figures).
 QUADRATIC_FACTOR = 1.35
 
 #: The optimistix outcomes a fit can report; anything else is "unknown solver outcome".
